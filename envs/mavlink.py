@@ -14,8 +14,12 @@ The message ids are below 256, so pymavlink's default MAVLink 1 framing works; s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from pymavlink import mavutil
 
+from envs._fields import from_mapping
+from sim import validation as check
 from sim.control import MAVLINK_TYPE_MASK, VelocitySetpoint
 
 #: Connection-string schemes accepted (pymavlink's network endpoints).
@@ -23,6 +27,41 @@ SCHEMES = ("udpout:", "udpin:", "udp:", "tcp:", "tcpin:")
 
 #: Seconds of simulated time between heartbeats.
 HEARTBEAT_PERIOD_S = 1.0
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Settings of the MAVLink bridge (a scenario's ``mavlink`` mapping).
+
+    Attributes
+    ----------
+    url : str or None
+        pymavlink connection string (one of :data:`SCHEMES`), e.g.
+        ``"udpout:127.0.0.1:14550"``; None: no bridge.
+    system_id : int
+        Our MAVLink system id, 1..255 (default 1: the vehicle's own system).
+    component_id : int
+        Our component id, 1..255 (default 191, ``MAV_COMP_ID_ONBOARD_COMPUTER``).
+    """
+
+    url: str | None = None
+    system_id: int = 1
+    component_id: int = 191
+
+    def __post_init__(self) -> None:
+        if self.url is not None and (not isinstance(self.url, str)
+                                     or not self.url.startswith(SCHEMES)):
+            raise ValueError(f"BridgeConfig.url must start with one of {SCHEMES}, "
+                             f"got {self.url!r}")
+        for name in ("system_id", "component_id"):
+            value = check.integer("BridgeConfig", name, getattr(self, name), low=1)
+            if value > 255:
+                raise ValueError(f"BridgeConfig.{name} must be in 1..255, got {value}")
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, object]) -> BridgeConfig:
+        """Build from a scenario's ``mavlink`` mapping (unknown keys raise, naming them)."""
+        return from_mapping(cls, values)
 
 
 class MavlinkSetpointSender:

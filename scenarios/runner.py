@@ -5,11 +5,11 @@ scenario's duration (one step per camera frame: frame -> tracker -> loss status
 -> controller -> vehicle setpoint) and writes into its run directory:
 
 ``metrics.json``
-    See :func:`summarise` (lock fraction, first loss, IoU, DP, AUC, loss-detection
+    See :func:`scenarios.metrics.summarise` (lock fraction, first loss, IoU, DP, AUC, loss-detection
     precision/recall, camera FPS, per-stage milliseconds, success criteria) plus a
     ``run`` block (scenario, tracker, controller, seed, resolution, versions).
 ``frames.csv``
-    One row per camera frame, columns :data:`CSV_COLUMNS` (time, ground-truth box,
+    One row per camera frame, columns :data:`scenarios.records.CSV_COLUMNS` (time, ground-truth box,
     track box, confidence, status, IoU, drone pose and velocity, gimbal angles,
     setpoint, stage times). Missing values (no ground truth, no track) are empty.
 ``video.mp4``
@@ -30,7 +30,6 @@ import argparse
 import contextlib
 import csv
 import json
-import math
 import os
 import platform
 import shutil
@@ -39,257 +38,45 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import yaml
 from tqdm import tqdm
 
 import adtrack
-from adtrack.eval.metrics import iou as box_iou
-from adtrack.eval.metrics import score_sequence
-from envs.loss import TrackStatus, ground_truth_lost, score_loss_detection
 from scenarios import DEFAULT_SCENARIO
+from scenarios.metrics import LOCK_IOU, summarise
+from scenarios.records import CSV_COLUMNS, FrameRecord, csv_row, record_of
 from scenarios.video import Overlay, RunVideo
 
 if TYPE_CHECKING:
-    from scenarios.schema import Scenario, SuccessSection
+    from envs.loop import LoopStep, PursuitLoop
+    from scenarios.schema import Scenario
 
 #: Controllers of ``--controller``.
 CONTROLLERS = ("ibvs", "oracle")
-#: IoU at or above which a frame counts as locked.
-LOCK_IOU = 0.3
 #: Default parent of run directories.
 RUNS_DIR = Path("runs")
 #: Appended to a scenario's source when the command line changed it.
 OVERRIDDEN = " (with command-line overrides)"
-#: Loop stages timed per frame (ms), in CSV order (the runner adds ``video`` and ``loop_total``).
-STAGES = ("physics", "render", "night", "truth", "tracker", "controller")
 
 
-@dataclass(frozen=True)
-class FrameRecord:
-    """What the runner keeps of one camera frame (0-based pixels, SI units).
+class RunObserver(Protocol):
+    """Something that sees every frame of a run (e.g. a MAVLink bridge, a frame keeper).
 
-    Attributes
-    ----------
-    frame : int
-        Camera frame index.
-    time_s : float
-        Simulated time, seconds.
-    truth_box, track_box : (4,) float
-        ``(x, y, w, h)`` of the target's visible pixels / of the tracker; NaN when absent.
-    visibility : float
-        Unoccluded, in-frame fraction of the target's silhouette, [0, 1].
-    confidence : float
-        Tracker confidence (NaN without a tracker).
-    status : str
-        ``"tracking"``, ``"uncertain"`` or ``"lost"``.
-    iou : float
-        IoU of ``track_box`` with ``truth_box``; NaN without ground truth.
-    position : (3,) float
-        Drone position, world ENU, metres.
-    euler : (3,) float
-        Drone (roll, pitch, yaw), NED aerospace ZYX, radians.
-    velocity : (3,) float
-        Drone velocity, world ENU, m/s.
-    gimbal : (2,) float
-        Gimbal (pitch, yaw), radians (see :mod:`sim.camera`).
-    setpoint : (4,) float
-        ``(vx_forward, vy_right, vz_down)`` m/s and ``yaw_rate`` rad/s (:mod:`sim.control`).
-    servo_mode : str
-        ``"track"``, ``"hold"`` or ``"search"`` (empty without a controller).
-    crashed : bool
-        The drone touched the ground or an obstacle.
-    stage_ms : dict of str to float
-        Wall milliseconds of the loop stages of this frame (:data:`STAGES`).
+    ``on_frame`` is called after each loop step, in frame order, before the next
+    step; it may act on the loop for the coming frames (e.g. restart its tracker).
+    ``finish`` is called once after the last frame with the run's temporary
+    directory (files written there land in the run directory) and returns a block
+    for ``metrics.json`` under the observer's ``name``, or None for none.
     """
 
-    frame: int
-    time_s: float
-    truth_box: tuple[float, float, float, float]
-    track_box: tuple[float, float, float, float]
-    visibility: float
-    confidence: float
-    status: str
-    iou: float
-    position: tuple[float, float, float]
-    euler: tuple[float, float, float]
-    velocity: tuple[float, float, float]
-    gimbal: tuple[float, float]
-    setpoint: tuple[float, float, float, float]
-    servo_mode: str
-    crashed: bool
-    stage_ms: dict[str, float]
+    name: str
 
+    def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord) -> None: ...
 
-def _tuple(values: object, size: int) -> tuple[float, ...]:
-    if values is None:
-        return (math.nan,) * size
-    out = tuple(float(v) for v in np.asarray(values, dtype=np.float64).reshape(-1))
-    if len(out) != size:
-        raise ValueError(f"expected {size} values, got {values!r}")
-    return out
-
-
-def pair_iou(track_box: Sequence[float], truth_box: Sequence[float]) -> float:
-    """IoU of two ``(x, y, w, h)`` boxes; NaN when the truth box is NaN, 0 for a NaN track."""
-    if not all(math.isfinite(v) for v in truth_box):
-        return math.nan
-    if not all(math.isfinite(v) for v in track_box):
-        return 0.0
-    return float(box_iou(np.asarray([track_box], float), np.asarray([truth_box], float))[0])
-
-
-def record_of(step: Any) -> FrameRecord:
-    """The :class:`FrameRecord` of an :class:`envs.loop.LoopStep` (IoU against the visible box)."""
-    truth = step.truth
-    track = step.track
-    truth_box = _tuple(truth.visible_box, 4)
-    track_box = _tuple(None if track is None else track.box, 4)
-    drone = step.drone
-    setpoint = step.setpoint
-    return FrameRecord(
-        frame=int(step.index),
-        time_s=float(step.time_s),
-        truth_box=truth_box,  # type: ignore[arg-type]
-        track_box=track_box,  # type: ignore[arg-type]
-        visibility=float(truth.visibility),
-        confidence=math.nan if track is None else float(track.confidence),
-        status=TrackStatus.parse(step.status).label,
-        iou=pair_iou(track_box, truth_box),
-        position=_tuple(drone.position, 3),  # type: ignore[arg-type]
-        euler=_tuple(drone.euler, 3),  # type: ignore[arg-type]
-        velocity=_tuple(drone.velocity, 3),  # type: ignore[arg-type]
-        gimbal=(float(step.gimbal_pitch_rad), float(step.gimbal_yaw_rad)),
-        setpoint=(setpoint.vx_forward, setpoint.vy_right, setpoint.vz_down, setpoint.yaw_rate),
-        servo_mode=step.servo_mode or "",
-        crashed=bool(step.crashed),
-        stage_ms={name: float(step.stage_ms.get(name, 0.0)) for name in STAGES},
-    )
-
-
-# ----------------------------------------------------------------------------- CSV
-
-#: Columns of ``frames.csv``.
-CSV_COLUMNS = (
-    "frame", "time_s",
-    "gt_x", "gt_y", "gt_w", "gt_h", "visibility",
-    "track_x", "track_y", "track_w", "track_h", "confidence", "status", "iou",
-    "drone_x_m", "drone_y_m", "drone_z_m", "drone_roll_rad", "drone_pitch_rad", "drone_yaw_rad",
-    "drone_vx_mps", "drone_vy_mps", "drone_vz_mps", "gimbal_pitch_rad", "gimbal_yaw_rad",
-    "sp_forward_mps", "sp_right_mps", "sp_down_mps", "sp_yaw_rate_rad_s", "servo_mode",
-    "crashed",
-    *(f"{name}_ms" for name in STAGES),
-)
-
-
-def _cell(value: object) -> str:
-    if isinstance(value, str):
-        return value
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    number = float(value)  # type: ignore[arg-type]
-    return "" if not math.isfinite(number) else repr(round(number, 6))
-
-
-def csv_row(record: FrameRecord) -> list[str]:
-    """One ``frames.csv`` row, in :data:`CSV_COLUMNS` order."""
-    values: list[object] = [record.frame, record.time_s, *record.truth_box, record.visibility,
-                            *record.track_box, record.confidence, record.status, record.iou,
-                            *record.position, *record.euler, *record.velocity, *record.gimbal,
-                            *record.setpoint, record.servo_mode, int(record.crashed),
-                            *(record.stage_ms[name] for name in STAGES)]
-    return [_cell(v) for v in values]
-
-
-# ----------------------------------------------------------------------------- metrics
-
-
-def summarise(records: Sequence[FrameRecord], frame_period_s: float, success: SuccessSection,
-              loop_wall_s: float, stage_extra_ms: dict[str, float] | None = None
-              ) -> dict[str, Any]:
-    """The metrics of a run.
-
-    Parameters
-    ----------
-    records : sequence of FrameRecord
-        Every scored frame (the frames after the tracker's initialisation frame).
-    frame_period_s : float
-        Camera frame period, seconds.
-    success : SuccessSection
-        Pass/fail criteria.
-    loop_wall_s : float
-        Wall-clock seconds spent in the loop's steps (camera frame to setpoint).
-    stage_extra_ms : dict or None
-        Mean per-frame milliseconds of runner stages to report next to the loop's
-        (e.g. ``video``).
-
-    Returns
-    -------
-    dict
-        ``frames``; ``duration_s`` (simulated); ``lock_fraction`` (frames with IoU >=
-        0.3 over all frames; a frame without ground truth counts as IoU 0);
-        ``first_loss_s`` (start time of the first ground-truth loss, IoU < 0.1 for
-        >= 0.5 s, null if none); ``mean_iou`` (same IoU convention); ``dp`` (centre
-        error <= 20 px) and ``auc`` (success-plot area) over the frames with ground
-        truth (OPE convention, :mod:`adtrack.eval.metrics`); ``visible_fraction``;
-        ``loss_detection`` (precision/recall of status ``lost`` against the
-        ground-truth loss, :func:`envs.loss.score_loss_detection`); ``status_counts``;
-        ``crashed_at_s`` (time of the first frame with the drone touching the ground or
-        an obstacle, null if none); ``camera_fps`` (frames per wall second of the
-        loop); ``realtime_factor`` (simulated over wall seconds); ``stage_ms`` (mean per frame of
-        :data:`STAGES`, the extra stages and their ``loop_total``); ``success``.
-    """
-    if not records:
-        raise ValueError("a run needs at least one scored frame")
-    ious = np.array([r.iou for r in records])
-    scored = np.nan_to_num(ious, nan=0.0)
-    lost = ground_truth_lost(ious, frame_period_s)
-    times = np.array([r.time_s for r in records])
-    first_loss = float(times[np.argmax(lost)]) if lost.any() else None
-    crashes = [r.time_s for r in records if r.crashed]
-    scores = score_sequence(np.array([r.track_box for r in records]),
-                            np.array([r.truth_box for r in records]))
-    statuses = [r.status for r in records]
-    loss = score_loss_detection(statuses, ious, frame_period_s).to_dict()
-    n = len(records)
-    stage = {name: float(np.mean([r.stage_ms[name] for r in records])) for name in STAGES}
-    stage["loop_total"] = 1e3 * loop_wall_s / n
-    stage.update(stage_extra_ms or {})
-    lock = float(np.mean(scored >= LOCK_IOU))
-    mean_iou = float(np.mean(scored))
-    checks = {
-        "min_lock_fraction": {"required": success.min_lock_fraction, "value": lock,
-                              "passed": lock >= success.min_lock_fraction},
-        "min_mean_iou": {"required": success.min_mean_iou, "value": mean_iou,
-                         "passed": mean_iou >= success.min_mean_iou},
-    }
-    if success.max_first_loss_s is not None:
-        checks["max_first_loss_s"] = {
-            "required": success.max_first_loss_s, "value": first_loss,
-            "passed": first_loss is None or first_loss <= success.max_first_loss_s}
-    return {
-        "frames": n,
-        "duration_s": n * frame_period_s,
-        "lock_fraction": lock,
-        "first_loss_s": first_loss,
-        "mean_iou": mean_iou,
-        "dp": _finite(scores.dp),
-        "auc": _finite(scores.auc),
-        "visible_fraction": float(np.mean(np.isfinite(ious))),
-        "loss_detection": loss,
-        "status_counts": {s.label: statuses.count(s.label) for s in TrackStatus},
-        "crashed_at_s": crashes[0] if crashes else None,
-        "camera_fps": n / loop_wall_s if loop_wall_s > 0 else None,
-        "realtime_factor": n * frame_period_s / loop_wall_s if loop_wall_s > 0 else None,
-        "stage_ms": stage,
-        "success": {"passed": all(c["passed"] for c in checks.values()), "checks": checks},
-    }
-
-
-def _finite(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+    def finish(self, run_dir: Path) -> dict[str, Any] | None: ...
 
 
 # ----------------------------------------------------------------------------- run directory
@@ -421,8 +208,12 @@ class RunResult:
     metrics: dict[str, Any]
 
 
-def run(options: RunOptions) -> RunResult:
-    """Run a scenario closed-loop and write its run directory (see the module docstring)."""
+def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult:
+    """Run a scenario closed-loop and write its run directory (see the module docstring).
+
+    ``observers`` see every frame (:class:`RunObserver`); their ``finish`` blocks go
+    into ``metrics.json`` under their names.
+    """
     from envs.loop import PursuitLoop
 
     scenario = configured_scenario(options)
@@ -436,11 +227,16 @@ def run(options: RunOptions) -> RunResult:
         loop = PursuitLoop(scenario, tracker=scenario.tracker.preset,
                            controller=options.controller, resolution=resolution)
         try:
-            records, loop_wall, video_ms = _drive(loop, scenario, tmp, title, options)
+            records, loop_wall, video_ms = _drive(loop, scenario, tmp, title, options,
+                                                  observers)
         finally:
             loop.close()
         metrics = summarise(records, period, scenario.success, loop_wall,
                             {"video": video_ms} if options.video else None)
+        for observer in observers:
+            block = observer.finish(tmp)
+            if block is not None:
+                metrics[observer.name] = block
         metrics["run"] = {
             "scenario": scenario.name, "description": scenario.description,
             "scenario_file": scenario.source.removesuffix(OVERRIDDEN),
@@ -457,8 +253,8 @@ def run(options: RunOptions) -> RunResult:
     return RunResult(final[0], metrics)
 
 
-def _drive(loop: Any, scenario: Scenario, tmp: Path, title: str,
-           options: RunOptions) -> tuple[list[FrameRecord], float, float]:
+def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options: RunOptions,
+           observers: Sequence[RunObserver]) -> tuple[list[FrameRecord], float, float]:
     """Step the loop for the scenario's frames; write the CSV (and video) as it goes."""
     records: list[FrameRecord] = []
     loop_wall = 0.0
@@ -485,6 +281,8 @@ def _drive(loop: Any, scenario: Scenario, tmp: Path, title: str,
                 sender.send(step.setpoint, step.time_s)
             record = record_of(step)
             records.append(record)
+            for observer in observers:
+                observer.on_frame(loop, step, record)
             writer.writerow(csv_row(record))
             if video is not None:
                 t1 = time.perf_counter()
@@ -586,6 +384,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=_run_command)
 
 
-__all__ = ["CSV_COLUMNS", "FrameRecord", "RunOptions", "RunResult", "configured_scenario",
-           "csv_row", "default_run_dir", "record_of", "register", "run", "staged_directory",
-           "summarise"]
+__all__ = ["RunObserver", "RunOptions", "RunResult", "configured_scenario", "default_run_dir",
+           "register", "run", "staged_directory"]

@@ -426,6 +426,9 @@ class Scenario:
         "docs/envs.md)."))
     success: SuccessSection = field(default_factory=SuccessSection,
                                    metadata=_meta_of("Success criteria."))
+    mavlink: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+        "MAVLink bridge settings passed to envs.mavlink.BridgeConfig.from_mapping (see "
+        "docs/mavlink.md); empty or url null: no bridge (adtrack run --mavlink URL sets url)."))
     name: str = field(default="", metadata={"internal": True})
     source: str = field(default="<mapping>", metadata={"internal": True})
 
@@ -862,6 +865,7 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
     scenario.night_camera_config()
     scenario.tracker_config()
     _check_controller(scenario)
+    _check_mavlink(scenario)
     return scenario
 
 
@@ -874,6 +878,15 @@ def _check_controller(scenario: Scenario) -> None:
     known = ", ".join(f.name for f in fields(ServoConfig))
     with _Rewrap(scenario.source, "controller", f"keys {known} (see docs/envs.md)"):
         ServoConfig.from_mapping(dict(scenario.controller))
+
+
+def _check_mavlink(scenario: Scenario) -> None:
+    """Validate ``mavlink`` with ``envs.mavlink.BridgeConfig.from_mapping``."""
+    from envs.mavlink import BridgeConfig
+
+    known = ", ".join(f.name for f in fields(BridgeConfig))
+    with _Rewrap(scenario.source, "mavlink", f"keys {known} (see docs/mavlink.md)"):
+        BridgeConfig.from_mapping(dict(scenario.mavlink))
 
 
 def builtin_dir() -> Path:

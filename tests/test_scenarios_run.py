@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from envs.loop import PursuitLoop
-from scenarios.runner import CSV_COLUMNS, RunOptions, configured_scenario, run
+from scenarios.records import CSV_COLUMNS
+from scenarios.runner import RunOptions, configured_scenario, run
 from scenarios.schema import load_scenario
 
 FRAMES = 6
@@ -132,3 +133,30 @@ def test_failed_run_leaves_no_directory(first_run: tuple[Path, dict],
                        progress=False, out=out.with_name("failing")))
     assert sorted(p.name for p in out.parent.iterdir()) == before
     assert len(calls) == 3
+
+
+class FrameCounter:
+    """A run observer that writes a file and reports the frames it saw."""
+
+    name = "counter"
+
+    def __init__(self) -> None:
+        self.frames: list[int] = []
+
+    def on_frame(self, loop: PursuitLoop, step: object, record: object) -> None:
+        assert loop.last is step
+        self.frames.append(record.frame)  # type: ignore[attr-defined]
+
+    def finish(self, run_dir: Path) -> dict:
+        (run_dir / "counter.txt").write_text(f"{len(self.frames)}\n")
+        return {"frames": self.frames}
+
+
+def test_observers_see_every_frame_and_report(tmp_path: Path) -> None:
+    counter = FrameCounter()
+    result = run(dataclasses.replace(OPTIONS, out=tmp_path / "observed", video=False),
+                 observers=[counter])
+    assert counter.frames == list(range(1, FRAMES + 1))
+    assert (result.directory / "counter.txt").read_text() == f"{FRAMES}\n"
+    on_disk = json.loads((result.directory / "metrics.json").read_text())
+    assert on_disk["counter"] == {"frames": counter.frames}

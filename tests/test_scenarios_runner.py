@@ -12,18 +12,9 @@ import numpy as np
 import pytest
 
 from adtrack.cli import build_parser
-from scenarios.runner import (
-    CSV_COLUMNS,
-    STAGES,
-    FrameRecord,
-    RunOptions,
-    configured_scenario,
-    csv_row,
-    default_run_dir,
-    pair_iou,
-    staged_directory,
-    summarise,
-)
+from scenarios.metrics import summarise
+from scenarios.records import CSV_COLUMNS, STAGES, FrameRecord, csv_row, pair_iou
+from scenarios.runner import RunOptions, configured_scenario, default_run_dir, staged_directory
 from scenarios.schema import ScenarioError, SuccessSection
 from scenarios.video import Overlay, RunVideo, compose, response_inset, video_scale
 

@@ -1,0 +1,105 @@
+"""The metrics of a closed-loop run (``metrics.json``), computed from its frame records."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from adtrack.eval.metrics import score_sequence
+from envs.loss import TrackStatus, ground_truth_lost, score_loss_detection
+from scenarios.records import STAGES, FrameRecord
+
+if TYPE_CHECKING:
+    from scenarios.schema import SuccessSection
+
+#: IoU at or above which a frame counts as locked.
+LOCK_IOU = 0.3
+
+
+def summarise(records: Sequence[FrameRecord], frame_period_s: float, success: SuccessSection,
+              loop_wall_s: float, stage_extra_ms: dict[str, float] | None = None
+              ) -> dict[str, Any]:
+    """The metrics of a run.
+
+    Parameters
+    ----------
+    records : sequence of FrameRecord
+        Every scored frame (the frames after the tracker's initialisation frame).
+    frame_period_s : float
+        Camera frame period, seconds.
+    success : SuccessSection
+        Pass/fail criteria.
+    loop_wall_s : float
+        Wall-clock seconds spent in the loop's steps (camera frame to setpoint).
+    stage_extra_ms : dict or None
+        Mean per-frame milliseconds of runner stages to report next to the loop's
+        (e.g. ``video``).
+
+    Returns
+    -------
+    dict
+        ``frames``; ``duration_s`` (simulated); ``lock_fraction`` (frames with IoU >=
+        0.3 over all frames; a frame without ground truth counts as IoU 0);
+        ``first_loss_s`` (start time of the first ground-truth loss, IoU < 0.1 for
+        >= 0.5 s, null if none); ``mean_iou`` (same IoU convention); ``dp`` (centre
+        error <= 20 px) and ``auc`` (success-plot area) over the frames with ground
+        truth (OPE convention, :mod:`adtrack.eval.metrics`); ``visible_fraction``;
+        ``loss_detection`` (precision/recall of status ``lost`` against the
+        ground-truth loss, :func:`envs.loss.score_loss_detection`); ``status_counts``;
+        ``crashed_at_s`` (time of the first frame with the drone touching the ground or
+        an obstacle, null if none); ``camera_fps`` (frames per wall second of the
+        loop); ``realtime_factor`` (simulated over wall seconds); ``stage_ms`` (mean per frame of
+        :data:`STAGES`, the extra stages and their ``loop_total``); ``success``.
+    """
+    if not records:
+        raise ValueError("a run needs at least one scored frame")
+    ious = np.array([r.iou for r in records])
+    scored = np.nan_to_num(ious, nan=0.0)
+    lost = ground_truth_lost(ious, frame_period_s)
+    times = np.array([r.time_s for r in records])
+    first_loss = float(times[np.argmax(lost)]) if lost.any() else None
+    crashes = [r.time_s for r in records if r.crashed]
+    scores = score_sequence(np.array([r.track_box for r in records]),
+                            np.array([r.truth_box for r in records]))
+    statuses = [r.status for r in records]
+    loss = score_loss_detection(statuses, ious, frame_period_s).to_dict()
+    n = len(records)
+    stage = {name: float(np.mean([r.stage_ms[name] for r in records])) for name in STAGES}
+    stage["loop_total"] = 1e3 * loop_wall_s / n
+    stage.update(stage_extra_ms or {})
+    lock = float(np.mean(scored >= LOCK_IOU))
+    mean_iou = float(np.mean(scored))
+    checks = {
+        "min_lock_fraction": {"required": success.min_lock_fraction, "value": lock,
+                              "passed": lock >= success.min_lock_fraction},
+        "min_mean_iou": {"required": success.min_mean_iou, "value": mean_iou,
+                         "passed": mean_iou >= success.min_mean_iou},
+    }
+    if success.max_first_loss_s is not None:
+        checks["max_first_loss_s"] = {
+            "required": success.max_first_loss_s, "value": first_loss,
+            "passed": first_loss is None or first_loss <= success.max_first_loss_s}
+    return {
+        "frames": n,
+        "duration_s": n * frame_period_s,
+        "lock_fraction": lock,
+        "first_loss_s": first_loss,
+        "mean_iou": mean_iou,
+        "dp": _finite(scores.dp),
+        "auc": _finite(scores.auc),
+        "visible_fraction": float(np.mean(np.isfinite(ious))),
+        "loss_detection": loss,
+        "status_counts": {s.label: statuses.count(s.label) for s in TrackStatus},
+        "crashed_at_s": crashes[0] if crashes else None,
+        "camera_fps": n / loop_wall_s if loop_wall_s > 0 else None,
+        "realtime_factor": n * frame_period_s / loop_wall_s if loop_wall_s > 0 else None,
+        "stage_ms": stage,
+        "success": {"passed": all(c["passed"] for c in checks.values()), "checks": checks},
+    }
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
