@@ -1,0 +1,256 @@
+"""Real MAVLink peers for the bridge's tests: MAVSDK (autopilot or ground station), MAVProxy.
+
+Every peer listens on a free UDP port of 127.0.0.1, is bounded in time (each wait has a
+timeout and names what it waited for) and is shut down when its ``with`` block ends,
+also on a failure. MAVSDK comes from PyPI ``mavsdk`` (>= 4: the C++ library through
+ctypes, no ``mavsdk_server``); MAVProxy from PyPI ``MAVProxy``, run as a subprocess
+(``python -m MAVProxy.mavproxy``). Tests skip, naming the missing package, only when a
+peer is not installed; CI installs both (``requirements-peers.txt``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+import pytest
+
+#: Upper bound of every wait for a peer, seconds.
+PEER_TIMEOUT_S = 15.0
+
+T = TypeVar("T")
+
+
+def free_udp_port() -> int:
+    """A UDP port of 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(probe: Callable[[], T | None], what: str, timeout_s: float = PEER_TIMEOUT_S) -> T:
+    """Poll ``probe`` every 20 ms until it returns something truthy; fail naming ``what``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = probe()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def require_mavsdk() -> Any:
+    """The ``mavsdk`` module (>= 4), or skip naming the missing package."""
+    mavsdk = pytest.importorskip(
+        "mavsdk", reason="MAVSDK peer tests need PyPI 'mavsdk' (pip install -e '.[test]')")
+    if not hasattr(mavsdk, "Mavsdk"):
+        pytest.skip(f"mavsdk {getattr(mavsdk, '__version__', '?')} is the gRPC wrapper; "
+                    "the peer tests need mavsdk >= 4 (the C++ library through ctypes)")
+    return mavsdk
+
+
+def require_mavproxy() -> None:
+    """Skip unless MAVProxy is importable (installed with --no-deps, see the README)."""
+    if importlib.util.find_spec("MAVProxy") is None:
+        pytest.skip("MAVProxy peer tests need PyPI 'MAVProxy' and 'pyserial' "
+                    "(pip install --no-deps -r requirements-peers.txt)")
+
+
+# ----------------------------------------------------------------------------- MAVSDK
+
+
+@dataclass(frozen=True)
+class Decoded:
+    """One message as MAVSDK's own decoder (libmav) delivered it.
+
+    ``fields`` is MAVSDK's JSON of the payload: names as in the MAVLink XML, NaN
+    floats as None (JSON has no NaN).
+    """
+
+    name: str
+    system_id: int
+    component_id: int
+    fields: dict[str, Any]
+
+    def value(self, field: str) -> float:
+        """A float field, with MAVSDK's null turned back into NaN."""
+        raw = self.fields[field]
+        return math.nan if raw is None else float(raw)
+
+
+class MavsdkPeer:
+    """A MAVSDK instance listening on ``udpin://127.0.0.1:port`` that records what it decodes.
+
+    Parameters
+    ----------
+    configuration : callable
+        Makes the ``mavsdk.Configuration`` (called inside ``__enter__``), e.g.
+        ``lambda m: m.Configuration.create_manual(1, 1, True)`` for an autopilot with
+        system id 1, component 1 that sends its own heartbeats.
+    port : int
+        UDP port to listen on.
+
+    Every message reaching the instance is recorded (its MavlinkDirectServer
+    plugin, subscribed to all message names) in arrival order.
+    """
+
+    def __init__(self, configuration: Callable[[Any], Any], port: int) -> None:
+        self.mavsdk = require_mavsdk()
+        self.port = port
+        self._configuration = configuration
+        self._lock = threading.Lock()
+        self._received: list[Decoded] = []
+        self.instance: Any = None
+
+    def __enter__(self) -> MavsdkPeer:
+        from mavsdk.plugins.mavlink_direct_server import MavlinkDirectServer
+
+        self.instance = self.mavsdk.Mavsdk(self._configuration(self.mavsdk))
+        try:
+            result = self.instance.add_any_connection(f"udpin://127.0.0.1:{self.port}")
+            assert result == self.mavsdk.ConnectionResult.SUCCESS, \
+                f"MAVSDK could not listen on udp port {self.port}: {result!r}"
+            self._direct = MavlinkDirectServer(self.instance.server_component())
+            self._direct.subscribe_message("", self._record)
+        except BaseException:
+            self.instance.destroy()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.instance.destroy()
+
+    def _record(self, message: Any, _user_data: Any) -> None:
+        decoded = Decoded(message.message_name, message.system_id, message.component_id,
+                          json.loads(message.fields_json))
+        with self._lock:
+            self._received.append(decoded)
+
+    def messages(self, name: str | None = None) -> list[Decoded]:
+        """The decoded messages so far (of one message name), in arrival order."""
+        with self._lock:
+            return [m for m in self._received if name is None or m.name == name]
+
+    def wait_messages(self, name: str, count: int,
+                      timeout_s: float = PEER_TIMEOUT_S) -> list[Decoded]:
+        """Wait until ``count`` messages ``name`` arrived; return all of them."""
+        return wait_for(lambda: (found := self.messages(name)) and len(found) >= count
+                        and found, f"{count} {name} at MAVSDK", timeout_s)
+
+    def camera_system(self, timeout_s: float = PEER_TIMEOUT_S) -> Any:
+        """The first discovered system that has a camera component."""
+        return wait_for(lambda: next((s for s in self.instance.get_systems()
+                                      if s.has_camera()), None),
+                        "a system with a camera component", timeout_s)
+
+
+def mavsdk_autopilot(port: int) -> MavsdkPeer:
+    """MAVSDK as the vehicle's autopilot: system 1, component 1, sending heartbeats."""
+    return MavsdkPeer(lambda m: m.Configuration.create_manual(1, 1, True), port)
+
+
+def mavsdk_ground_station(port: int) -> MavsdkPeer:
+    """MAVSDK as a ground station (its own system and component ids)."""
+    return MavsdkPeer(
+        lambda m: m.Configuration.create_with_component_type(m.ComponentType.GROUND_STATION),
+        port)
+
+
+# ----------------------------------------------------------------------------- MAVProxy
+
+
+class MavproxyRouter:
+    """MAVProxy between a master link and output links, logging a ``.tlog``.
+
+    Parameters
+    ----------
+    master : str
+        MAVProxy ``--master`` (e.g. ``udpin:127.0.0.1:PORT``: the bridge sends there).
+    outputs : sequence of str
+        ``--out`` links (e.g. ``udpout:127.0.0.1:PORT`` of a listener).
+    tlog : Path
+        Telemetry log MAVProxy writes (timestamped raw packets of the master link).
+    commands : sequence of str
+        MAVProxy commands run at start (``--cmd``), e.g. ``"signing key PASSPHRASE"``.
+    """
+
+    def __init__(self, master: str, outputs: Sequence[str], tlog: Path,
+                 commands: Sequence[str] = ()) -> None:
+        require_mavproxy()
+        self.tlog = Path(tlog)
+        self.argv = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={master}",
+                     *(f"--out={o}" for o in outputs), f"--logfile={self.tlog}",
+                     "--non-interactive", "--nowait", "--mav20",
+                     f"--state-basedir={self.tlog.parent}", "--default-modules=signing"]
+        if commands:
+            self.argv.append(f"--cmd={'; '.join(commands)}")
+        self.output = ""
+        self._process: subprocess.Popen[str] | None = None
+
+    def __enter__(self) -> MavproxyRouter:
+        env = {**os.environ, "HOME": str(self.tlog.parent)}  # MAVProxy keeps state in ~
+        self._process = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL,
+                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                         text=True, cwd=self.tlog.parent, env=env)
+        wait_for(lambda: self.tlog.exists() or self._process.poll() is not None,
+                 "MAVProxy to open its telemetry log")
+        if self._process.poll() is not None:
+            self.__exit__()
+            raise AssertionError(f"MAVProxy exited at start:\n{self.output}")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        process, self._process = self._process, None
+        if process is None:
+            return
+        process.terminate()
+        try:
+            self.output, _ = process.communicate(timeout=5)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            self.output, _ = process.communicate(timeout=5)
+
+
+def read_tlog(path: Path) -> list[Any]:
+    """Every message of a ``.tlog`` (pymavlink's log reader), in order."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path))
+    try:
+        messages = []
+        while (message := log.recv_match()) is not None:
+            if message.get_type() != "BAD_DATA":
+                messages.append(message)
+        return messages
+    finally:
+        log.close()
+
+
+# ----------------------------------------------------------------------------- runs
+
+
+class FrameKeeper:
+    """A run observer keeping every frame's record (``scenarios.records.FrameRecord``)."""
+
+    name = "frame_keeper"
+
+    def __init__(self) -> None:
+        self.records: list[Any] = []
+
+    def on_frame(self, loop: Any, step: Any, record: Any) -> None:
+        self.records.append(record)
+
+    def finish(self, run_dir: Path) -> None:
+        return None
