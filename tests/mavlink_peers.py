@@ -171,29 +171,44 @@ def mavsdk_ground_station(port: int) -> MavsdkPeer:
 # ----------------------------------------------------------------------------- MAVProxy
 
 
+def udp_port_bound(port: int) -> bool:
+    """Whether something holds UDP ``port`` of 127.0.0.1 (our bind attempt fails)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return True
+        return False
+
+
 class MavproxyRouter:
-    """MAVProxy between a master link and output links, logging a ``.tlog``.
+    """MAVProxy routing a master link to output links, logging the master's ``.tlog``.
 
     Parameters
     ----------
-    master : str
-        MAVProxy ``--master`` (e.g. ``udpin:127.0.0.1:PORT``: the bridge sends there).
-    outputs : sequence of str
-        ``--out`` links (e.g. ``udpout:127.0.0.1:PORT`` of a listener).
+    master_port : int
+        MAVProxy listens there (``--master=udpin:127.0.0.1:PORT``; the bridge sends there).
+    output_ports : sequence of int
+        MAVProxy forwards to each (``--out=udpout:127.0.0.1:PORT``), and what comes back
+        from there goes to the master.
     tlog : Path
         Telemetry log MAVProxy writes (timestamped raw packets of the master link).
     commands : sequence of str
         MAVProxy commands run at start (``--cmd``), e.g. ``"signing key PASSPHRASE"``.
+
+    ``output`` holds what MAVProxy printed, once the ``with`` block has ended.
     """
 
-    def __init__(self, master: str, outputs: Sequence[str], tlog: Path,
+    def __init__(self, master_port: int, output_ports: Sequence[int], tlog: Path,
                  commands: Sequence[str] = ()) -> None:
         require_mavproxy()
+        self.master_port = master_port
         self.tlog = Path(tlog)
-        self.argv = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={master}",
-                     *(f"--out={o}" for o in outputs), f"--logfile={self.tlog}",
-                     "--non-interactive", "--nowait", "--mav20",
-                     f"--state-basedir={self.tlog.parent}", "--default-modules=signing"]
+        self.argv = [sys.executable, "-m", "MAVProxy.mavproxy",
+                     f"--master=udpin:127.0.0.1:{master_port}",
+                     *(f"--out=udpout:127.0.0.1:{port}" for port in output_ports),
+                     f"--logfile={self.tlog}", f"--state-basedir={self.tlog.parent}",
+                     "--non-interactive", "--nowait", "--mav20", "--default-modules=signing"]
         if commands:
             self.argv.append(f"--cmd={'; '.join(commands)}")
         self.output = ""
@@ -201,14 +216,20 @@ class MavproxyRouter:
 
     def __enter__(self) -> MavproxyRouter:
         env = {**os.environ, "HOME": str(self.tlog.parent)}  # MAVProxy keeps state in ~
-        self._process = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL,
-                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                         text=True, cwd=self.tlog.parent, env=env)
-        wait_for(lambda: self.tlog.exists() or self._process.poll() is not None,
-                 "MAVProxy to open its telemetry log")
-        if self._process.poll() is not None:
+        process = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True, cwd=self.tlog.parent,
+                                   env=env)
+        self._process = process
+        try:
+            wait_for(lambda: process.poll() is not None or (
+                udp_port_bound(self.master_port) and self.tlog.exists()),
+                "MAVProxy to listen and open its telemetry log")
+            if process.poll() is not None:
+                self.__exit__()
+                raise AssertionError(f"MAVProxy exited at start:\n{self.output}")
+        except BaseException:
             self.__exit__()
-            raise AssertionError(f"MAVProxy exited at start:\n{self.output}")
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 
 from scenarios.runner import RunOptions, run
 
-from mavlink_peers import FrameKeeper, free_udp_port, mavsdk_autopilot
+from mavlink_peers import FrameKeeper, MavproxyRouter, free_udp_port, mavsdk_autopilot, read_tlog
 
 #: MAV_FRAME_BODY_NED (common.xml).
 MAV_FRAME_BODY_NED = 8
@@ -61,3 +61,36 @@ def test_mavsdk_autopilot_decodes_every_setpoint_and_the_heartbeat(tmp_path):
         assert heartbeat.fields["type"] == MAV_TYPE_ONBOARD_CONTROLLER
         assert heartbeat.fields["autopilot"] == MAV_AUTOPILOT_INVALID
         assert heartbeat.fields["mavlink_version"] == 3
+
+
+def drain(connection, timeout_s: float = 2.0) -> list:
+    """Every message a pymavlink connection receives until ``timeout_s`` of silence."""
+    messages = []
+    while (message := connection.recv_match(blocking=True, timeout=timeout_s)) is not None:
+        if message.get_type() != "BAD_DATA":
+            messages.append(message)
+    return messages
+
+
+def test_mavproxy_routes_the_run_to_a_listener_and_logs_it(tmp_path):
+    from pymavlink import mavutil
+
+    master, out = free_udp_port(), free_udp_port()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{out}")
+    try:
+        with MavproxyRouter(master, [out], tmp_path / "router.tlog") as router:
+            records, _ = fly(tmp_path, f"udpout:127.0.0.1:{master}")
+            heard = drain(listener)
+    finally:
+        listener.close()
+    logged = read_tlog(router.tlog)
+    for messages, where in ((heard, "listener"), (logged, "tlog")):
+        setpoints = [m for m in messages if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+        assert len(setpoints) == len(records), where
+        for message, record in zip(setpoints, records, strict=True):
+            assert message.time_boot_ms == round(1000 * record.time_s), where
+            assert (message.coordinate_frame, message.type_mask) == (MAV_FRAME_BODY_NED, 1479)
+            assert [message.vx, message.vy, message.vz, message.yaw_rate] == \
+                [f32(v) for v in record.setpoint], where
+        assert any(m.get_type() == "HEARTBEAT" and m.type == MAV_TYPE_ONBOARD_CONTROLLER
+                   for m in messages), where
