@@ -205,7 +205,9 @@ class NightPursuitEnv(gym.Env):
     No vectorised implementation: use
     ``gymnasium.make_vec("adtrack/NightPursuit-v0", num_envs, vectorization_mode="async",
     ...)``, which runs each env in its own process with its own PyBullet client (the
-    simulation is CPU bound; ``"sync"`` works too, in one process).
+    simulation is CPU bound; ``"sync"`` works too, in one process), or
+    :mod:`envs.vector` (picklable factories, one thread per worker, Stable-Baselines3's
+    ``SubprocVecEnv``).
 
     ## Version History
 
@@ -310,6 +312,31 @@ class NightPursuitEnv(gym.Env):
         truncated = not terminated and self._episode_steps >= self.loop.config.frames
         return self._observation(step), reward, bool(terminated), bool(truncated), \
             self._info(step)
+
+    def servo_action(self) -> np.ndarray:
+        """The built-in visual servo's latest command as a normalised action (a baseline).
+
+        The velocity setpoint (and, with ``agent_gimbal``, the gimbal rates) that
+        :mod:`envs.servo` computed from the tracked box on the last frame, divided by
+        the action scales and clipped to [-1, 1]: stepping with it flies what
+        ``adtrack run --controller ibvs`` flies (up to that clipping). Shape of the
+        action space, float32.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`reset`, or without a tracker (no servo then).
+        """
+        if self.loop.servo is None:
+            raise RuntimeError("servo_action() needs the visual servo, which needs a tracker "
+                               "(this env was made with tracker=None)")
+        if self.last_step is None:
+            raise RuntimeError("NightPursuitEnv.servo_action() called before reset()")
+        sp = self.last_step.setpoint
+        command = [sp.vx_forward, sp.vy_right, sp.vz_down, sp.yaw_rate]
+        if self.agent_gimbal:
+            command += list(self.last_step.gimbal_rates)
+        return np.clip(np.array(command) / self._scale, -1.0, 1.0).astype(np.float32)
 
     def render(self) -> np.ndarray | None:
         """The HUD frame (``render_mode="rgb_array"``): (H', W', 3) uint8 RGB, else None.

@@ -1,5 +1,5 @@
 """NightPursuit-v0: gymnasium's checker without warnings, seeding, episode ends, rendering,
-async vectorisation and registration."""
+async vectorisation, registration and the servo baseline action."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from gymnasium.utils.env_checker import check_env
 from test_envs_loop import straight_car_config
 
 import envs
+from envs.loop import PursuitLoop
 from envs.night_pursuit import NightPursuitEnv
 
 ID = envs.NIGHT_PURSUIT_ID
@@ -192,6 +193,34 @@ def test_registration_entry_point_and_module_prefixed_id():
                           timeout=120, check=False)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith("ok")
+
+
+def test_servo_action_flies_what_the_loop_controller_flies():
+    """Stepping with servo_action() reproduces PursuitLoop's own IBVS controller."""
+    cfg = straight_car_config()
+    with PursuitLoop(cfg, tracker="adtrack", controller="ibvs", resolution=SMALL) as loop:
+        loop.reset(seed=4)
+        expected = [loop.step() for _ in range(30)]
+    env = make(scenario=cfg)
+    try:
+        env.reset(seed=4)
+        got = []
+        for _ in range(30):
+            action = env.unwrapped.servo_action()
+            assert action in env.action_space
+            env.step(action)
+            got.append(env.unwrapped.last_step)
+    finally:
+        env.close()
+    # float32 actions: the setpoints agree to ~1e-7 relative (measured: positions to 4e-9 m)
+    positions = np.array([s.drone.position for s in got])
+    assert np.allclose(positions, [s.drone.position for s in expected], atol=1e-6)
+    assert got[-1].setpoint.vx_forward > 2.0  # the servo is chasing the car (measured 4.0)
+    assert positions[-1, 1] - positions[0, 1] > 0.4  # and the drone follows it north (0.49 m)
+    assert [s.servo_mode for s in got] == [s.servo_mode for s in expected]
+    assert np.allclose([s.track.box for s in got], [s.track.box for s in expected], atol=1e-3)
+    with pytest.raises(RuntimeError, match="tracker=None"):
+        NightPursuitEnv(cfg, tracker=None, resolution=SMALL).servo_action()
 
 
 def test_argument_errors():
