@@ -14,7 +14,12 @@ One :meth:`PursuitLoop.step` is one camera frame:
 
 :meth:`PursuitLoop.reset` returns frame 0, on which the tracker is initialised
 with the target's ground-truth visible box (the only use of ground truth outside
-the oracle and the scoring). The oracle servoes on the target's projected 3-D box
+the oracle and the scoring). Between steps an operator (e.g. a ground station over
+MAVLink, :mod:`envs.mavlink`) may restart the tracker on another region of the last
+frame (:meth:`PursuitLoop.retarget`) or stop it (:meth:`PursuitLoop.stop_tracking`:
+no tracker updates, status ``LOST``, so the servo holds and then searches).
+
+The oracle servoes on the target's projected 3-D box
 (:attr:`sim.groundtruth.GroundTruth.projected_box`, stable under partial occlusion),
 with status ``TRACKING`` while that box overlaps the image and ``LOST`` otherwise;
 the tracker, if any, still runs on every frame so that it can be scored on an
@@ -153,7 +158,8 @@ class LoopStep:
     truth : sim.groundtruth.GroundTruth
         Ground truth of the target (visible and projected boxes, visibility).
     track : adtrack.TrackResult or None
-        The tracker's result (its init result on frame 0); None without a tracker.
+        The tracker's result (its init result on frame 0); None without a tracker
+        and while it is stopped (:meth:`PursuitLoop.stop_tracking`).
     status : TrackStatus
         Loss-detector status (the oracle's visibility status without a tracker).
     iou : float
@@ -269,6 +275,7 @@ class PursuitLoop:
         self.servo = VisualServo(config.servo, self.intrinsics, period) \
             if controller is not None else None
         self.tracker: ADTrack | None = None
+        self._tracking = False
         self._setpoint = VelocitySetpoint()
         self._gimbal_rates = (0.0, 0.0)
         self.last: LoopStep | None = None
@@ -282,6 +289,11 @@ class PursuitLoop:
     def height(self) -> int:
         """Image height, pixels."""
         return self.intrinsics.height
+
+    @property
+    def tracking(self) -> bool:
+        """Whether the tracker runs (False without one and after :meth:`stop_tracking`)."""
+        return self._tracking
 
     def reset(self, seed: int | None = None) -> LoopStep:
         """Start an episode; return frame 0 with the tracker initialised on its truth.
@@ -312,6 +324,7 @@ class PursuitLoop:
         if self.tracker_name is not None:
             self.tracker = adtrack.create(self.tracker_name, **dict(self.config.tracker_overrides))
             track = self.tracker.init(frame.image, box)
+        self._tracking = self.tracker is not None
         tracker_ms = 1e3 * (time.thread_time() - start)
         start = time.thread_time()
         self._setpoint = VelocitySetpoint()
@@ -358,11 +371,13 @@ class PursuitLoop:
         truth = frame.truth
 
         start = time.thread_time()
-        track = None if self.tracker is None else self.tracker.update(frame.image)
+        track = self.tracker.update(frame.image) if self._tracking else None
         tracker_ms = 1e3 * (time.thread_time() - start)
 
         start = time.thread_time()
-        if track is not None:
+        if self.tracker_name is not None and not self._tracking:
+            status = TrackStatus.LOST
+        elif track is not None:
             status = self.loss.update(track.confidence,
                                       overlaps_image(track.box, self.width, self.height))
         else:
@@ -378,6 +393,60 @@ class PursuitLoop:
         iou = math.nan if track is None else self._iou(track.box, truth)
         self.last = self._record(frame, track, status, iou, command, tracker_ms, controller_ms)
         return self.last
+
+    def retarget(self, box: object) -> None:
+        """Restart the tracker on ``box`` of the last frame; the servo follows it from now.
+
+        The loss detector restarts (status ``TRACKING``) and, with the ``"ibvs"``
+        controller, the servo restarts with ``box`` as its reference size. The next
+        :meth:`step` tracks the region into the next frame.
+
+        Parameters
+        ----------
+        box : (x, y, w, h) float
+            0-based pixels of the last frame; finite, ``w, h > 0``, overlapping the image.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`reset`, or without a tracker.
+        ValueError
+            For a box that is not finite, has no area or lies outside the image.
+        """
+        if self.last is None:
+            raise RuntimeError("PursuitLoop.retarget() called before reset()")
+        if self.tracker_name is None:
+            raise RuntimeError("PursuitLoop.retarget() needs a tracker (tracker=None)")
+        region = np.asarray(box, dtype=np.float64)
+        if region.shape != (4,) or _finite_box(region) is None:
+            raise ValueError(f"retarget box must be a finite (x, y, w, h) with w, h > 0, "
+                             f"got {box!r}")
+        if not overlaps_image(region, self.width, self.height):
+            raise ValueError(f"retarget box {tuple(region.tolist())} lies outside the "
+                             f"{self.width}x{self.height} image")
+        tracker = adtrack.create(self.tracker_name, **dict(self.config.tracker_overrides))
+        tracker.init(self.last.image, region)
+        self.tracker = tracker
+        self._tracking = True
+        self.loss.reset()
+        if self.servo is not None and self.controller_name == "ibvs":
+            self.servo.reset(region)
+
+    def stop_tracking(self) -> None:
+        """Stop updating the tracker: from the next step the status is ``LOST`` and there
+        is no track, so the servo holds and then searches (:mod:`envs.servo`) until
+        :meth:`retarget` or :meth:`reset`.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`reset`, or without a tracker.
+        """
+        if self.last is None:
+            raise RuntimeError("PursuitLoop.stop_tracking() called before reset()")
+        if self.tracker_name is None:
+            raise RuntimeError("PursuitLoop.stop_tracking() needs a tracker (tracker=None)")
+        self._tracking = False
 
     def close(self) -> None:
         """Disconnect the simulator (idempotent)."""
@@ -402,8 +471,7 @@ class PursuitLoop:
             status = self._oracle_status(truth)
             box = _finite_box(truth.projected_box) if status != TrackStatus.LOST else None
         else:
-            assert track is not None  # "ibvs" always has a tracker
-            box = None if status == TrackStatus.LOST else np.asarray(track.box)
+            box = None if status == TrackStatus.LOST or track is None else np.asarray(track.box)
         gimbal = self.session.camera.gimbal
         drone = self.world.drone.state()
         return ServoInput(box=box, status=status, gimbal_pitch_rad=gimbal.pitch_rad,

@@ -1,131 +1,622 @@
-"""MAVLink output of the pursuit's velocity setpoints, for a real or SITL autopilot.
+"""MAVLink 2 bridge of a closed-loop run: setpoints and camera tracking out, track commands in.
 
-Every camera frame's :class:`sim.control.VelocitySetpoint` is sent as
-``SET_POSITION_TARGET_LOCAL_NED`` with ``coordinate_frame = MAV_FRAME_BODY_NED`` (8) and
-``type_mask = 1479`` (:data:`sim.control.MAVLINK_TYPE_MASK`: position, acceleration and yaw
-ignored; velocity and yaw rate used). The setpoint's axes are already those of the message:
-``vx`` forward, ``vy`` right, ``vz`` down (m/s) in the body-yaw frame, ``yaw_rate`` in rad/s,
-positive clockwise seen from above. A ``HEARTBEAT`` (``MAV_TYPE_ONBOARD_CONTROLLER``) goes out
-at 1 Hz of simulated time so the autopilot sees a live companion.
+:class:`MavlinkBridge` is a run observer (:class:`scenarios.runner.RunObserver`):
+after every camera frame it sends, from system :attr:`BridgeConfig.system_id` and
+component :attr:`BridgeConfig.component_id`,
 
-The message ids are below 256, so pymavlink's default MAVLink 1 framing works; set
-``MAVLINK20=1`` in the environment before the first pymavlink import for MAVLink 2.
+``HEARTBEAT``
+    every second, type ``MAV_TYPE_ONBOARD_CONTROLLER`` (component 191, the default) or
+    ``MAV_TYPE_CAMERA`` (components 100-105), autopilot ``MAV_AUTOPILOT_INVALID``;
+``SET_POSITION_TARGET_LOCAL_NED``
+    every frame, to the autopilot (:attr:`BridgeConfig.target_system` /
+    ``target_component``), ``coordinate_frame = MAV_FRAME_BODY_NED`` (8), ``type_mask =
+    1479`` (:data:`sim.control.MAVLINK_TYPE_MASK`: velocity and yaw rate used, the rest
+    ignored), ``vx, vy, vz`` = the setpoint's forward, right, down speeds (m/s, all three
+    always given), ``yaw_rate`` (rad/s, positive clockwise from above);
+``CAMERA_TRACKING_IMAGE_STATUS``
+    every frame: the track box as image fractions (rectangle and centre point, clipped
+    to 0..1, radius = half the larger side / image width), NaN when lost or stopped;
+    status flags from :class:`envs.loss.TrackStatus` (see :data:`TRACKING_FLAGS`), mode
+    rectangle or point (as the track was last started), ``target_data = IN_STATUS``;
+``CAMERA_TRACKING_GEO_STATUS``
+    when the target's position can be estimated (:mod:`envs.mavlink_camera`: the ray
+    through the box centre on the plane at the target's centre height), as lat/lon
+    around :attr:`BridgeConfig.home_lat_deg` / ``home_lon_deg``; unknown fields NaN.
+
+and it answers, as a MAVLink camera, ``COMMAND_LONG`` / ``COMMAND_INT`` addressed to it
+(or broadcast): ``MAV_CMD_REQUEST_MESSAGE`` for ``CAMERA_INFORMATION`` (tracking
+capability flags), ``CAMERA_SETTINGS``, ``STORAGE_INFORMATION`` (no storage),
+``CAMERA_CAPTURE_STATUS`` (idle) and ``CAMERA_TRACKING_IMAGE_STATUS``, the legacy
+``MAV_CMD_REQUEST_CAMERA_INFORMATION`` / ``_CAMERA_SETTINGS`` / ``_STORAGE_INFORMATION``
+/ ``_CAMERA_CAPTURE_STATUS``, ``MAV_CMD_CAMERA_TRACK_RECTANGLE`` and ``_TRACK_POINT``
+(restart the tracker on that region of the last frame, :meth:`envs.loop.PursuitLoop.retarget`)
+and ``MAV_CMD_CAMERA_STOP_TRACKING`` (:meth:`envs.loop.PursuitLoop.stop_tracking`),
+each with a ``COMMAND_ACK``: ``ACCEPTED``; ``DENIED`` for a bad region (NaN, outside
+0..1, corners swapped, too small) with ``result_param2`` = the offending parameter
+number and a ``STATUSTEXT`` giving the reason; ``FAILED`` when the loop has no
+tracker; ``UNSUPPORTED`` for other commands and messages.
+
+Time and rates
+--------------
+Every rate is per *simulated* second: one setpoint and one tracking status per camera
+frame, a heartbeat per simulated second, ``time_boot_ms`` = simulated time since the
+reset. Without pacing the run goes as fast as the simulation can, so the wall-clock
+rates are those times the simulation speed. With :attr:`BridgeConfig.realtime`
+(``adtrack run --realtime``) each frame waits until its simulated time has elapsed in
+wall time (serving incoming messages meanwhile), so an autopilot or SITL sees real
+rates (ArduPilot stops after 3 s without a setpoint, PX4 needs more than 2 Hz); frames
+that finish later than one frame period behind are counted as ``late_frames``.
+
+Robustness
+----------
+Nothing the network does stops the run: sends never block (:mod:`envs.mavlink_link`),
+socket errors, malformed bytes, unknown messages and rejected (unsigned or badly
+signed, :mod:`envs.mavlink_signing`) frames are logged once per kind with
+:mod:`logging` and counted in :meth:`MavlinkBridge.summary`, the ``mavlink`` block of
+``metrics.json``.
+
+MAVLink 2 only: the bridge encodes with pymavlink's MAVLink 2 dialect module
+(``pymavlink.dialects.v20.ardupilotmega``), so it cannot send MAVLink 1 frames; importing
+this module also sets ``MAVLINK20=1`` before pymavlink is imported, so that every other
+pymavlink user of the process (``mavutil`` connections) speaks MAVLink 2, and switches
+``pymavlink.mavutil`` to MAVLink 2 if it was imported earlier as MAVLink 1 (its
+connections opened before then start in MAVLink 1 and switch on the first MAVLink 2
+frame they receive).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+import math
+import os
+import sys
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from pymavlink import mavutil
+os.environ["MAVLINK20"] = "1"
+_mavutil = sys.modules.get("pymavlink.mavutil")
+if _mavutil is not None and _mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+    # Imported earlier without MAVLINK20: its later connections speak MAVLink 2 too.
+    _mavutil.set_dialect(_mavutil.current_dialect)
 
-from envs._fields import from_mapping
-from sim import validation as check
-from sim.control import MAVLINK_TYPE_MASK, VelocitySetpoint
+import numpy as np  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-#: Connection-string schemes accepted (pymavlink's network endpoints).
-SCHEMES = ("udpout:", "udpin:", "udp:", "tcp:", "tcpin:")
+from envs._fields import from_mapping  # noqa: E402
+from envs.loss import TrackStatus  # noqa: E402
+from envs.mavlink_camera import (  # noqa: E402
+    GeoOrigin,
+    RegionError,
+    describe_camera,
+    ground_point,
+    horizontal_accuracy,
+    normalised_box,
+    point_region,
+    rectangle_region,
+)
+from envs.mavlink_link import Link, check_binding, parse_url  # noqa: E402
+from envs.mavlink_signing import enable_signing, key_from_file, key_from_passphrase  # noqa: E402
+from sim import validation as check  # noqa: E402
+from sim.control import MAVLINK_TYPE_MASK  # noqa: E402
+from sim.targets import GROUND_KINDS  # noqa: E402
 
-#: Seconds of simulated time between heartbeats.
+if TYPE_CHECKING:
+    from envs.loop import LoopStep, PursuitLoop
+    from scenarios.records import FrameRecord
+
+log = logging.getLogger(__name__)
+
+#: Simulated seconds between heartbeats.
 HEARTBEAT_PERIOD_S = 1.0
+#: Component ids that announce themselves as ``MAV_TYPE_CAMERA`` (MAV_COMP_ID_CAMERA..6).
+CAMERA_COMPONENTS = range(mavlink.MAV_COMP_ID_CAMERA, mavlink.MAV_COMP_ID_CAMERA6 + 1)
+#: ``CAMERA_TRACKING_STATUS_FLAGS`` per loss status; a stopped tracker is ``IDLE``.
+TRACKING_FLAGS = {
+    TrackStatus.TRACKING: mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE,
+    TrackStatus.UNCERTAIN: mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE,
+    # LOST: the tracker still runs and may re-acquire, the box is not trusted (NaN).
+    TrackStatus.LOST: mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
+    | mavlink.CAMERA_TRACKING_STATUS_FLAGS_COASTING,
+}
+#: CAMERA_INFORMATION capability flags.
+CAMERA_FLAGS = (mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_POINT
+                | mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_RECTANGLE
+                | mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_GEO_STATUS)
+#: Legacy request commands and the message each one asks for.
+LEGACY_REQUESTS = {
+    mavlink.MAV_CMD_REQUEST_CAMERA_INFORMATION: mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION,
+    mavlink.MAV_CMD_REQUEST_CAMERA_SETTINGS: mavlink.MAVLINK_MSG_ID_CAMERA_SETTINGS,
+    mavlink.MAV_CMD_REQUEST_STORAGE_INFORMATION: mavlink.MAVLINK_MSG_ID_STORAGE_INFORMATION,
+    mavlink.MAV_CMD_REQUEST_CAMERA_CAPTURE_STATUS: mavlink.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS,
+}
+#: Reason pymavlink gives a frame whose signature is missing or wrong.
+INVALID_SIGNATURE = "Invalid signature"
 
 
 @dataclass(frozen=True)
 class BridgeConfig:
-    """Settings of the MAVLink bridge (a scenario's ``mavlink`` mapping).
+    """Settings of the MAVLink bridge (a scenario's ``mavlink`` mapping; docs/mavlink.md).
 
     Attributes
     ----------
     url : str or None
-        pymavlink connection string (one of :data:`SCHEMES`), e.g.
-        ``"udpout:127.0.0.1:14550"``; None: no bridge.
+        Connection string, ``udpout:HOST:PORT``, ``udpin:HOST:PORT`` (``udp:``),
+        ``tcp:HOST:PORT`` or ``tcpin:HOST:PORT`` (:mod:`envs.mavlink_link`); None: no bridge.
     system_id : int
-        Our MAVLink system id, 1..255 (default 1: the vehicle's own system).
+        Our system id, 1..255 (default 1: the vehicle's own system).
     component_id : int
-        Our component id, 1..255 (default 191, ``MAV_COMP_ID_ONBOARD_COMPUTER``).
+        Our component id, 1..255 (default 191, ``MAV_COMP_ID_ONBOARD_COMPUTER``;
+        100-105 announce a camera).
+    target_system, target_component : int
+        The autopilot the setpoints address, 1..255 (default 1, 1).
+    realtime : bool
+        Pace the run to wall time (module docstring).
+    allow_remote : bool
+        Allow ``udpin`` / ``tcpin`` on a non-loopback address.
+    signing_key_file : str or None
+        File with the 32-byte signing key (raw or 64 hex digits).
+    signing_passphrase : str or None
+        Passphrase whose sha256 is the key (MAVProxy's ``signing setup``). At most one
+        of the two; either turns signing on (:mod:`envs.mavlink_signing`).
+    geo_status : bool
+        Send CAMERA_TRACKING_GEO_STATUS when the target position can be estimated.
+    geo_height_m : float or None
+        Height above the ground of the tracked point, metres; None: half the box
+        height of the scenario's target class for ground targets, and no geo status
+        for flying targets (their height is unknown).
+    home_lat_deg, home_lon_deg, home_alt_m : float
+        Geographic position of the world origin (:class:`envs.mavlink_camera.GeoOrigin`;
+        default ArduPilot SITL's home).
     """
 
     url: str | None = None
     system_id: int = 1
-    component_id: int = 191
+    component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+    target_system: int = 1
+    target_component: int = 1
+    realtime: bool = False
+    allow_remote: bool = False
+    signing_key_file: str | None = None
+    signing_passphrase: str | None = None
+    geo_status: bool = True
+    geo_height_m: float | None = None
+    home_lat_deg: float = GeoOrigin.lat_deg
+    home_lon_deg: float = GeoOrigin.lon_deg
+    home_alt_m: float = GeoOrigin.alt_m
 
     def __post_init__(self) -> None:
-        if self.url is not None and (not isinstance(self.url, str)
-                                     or not self.url.startswith(SCHEMES)):
-            raise ValueError(f"BridgeConfig.url must start with one of {SCHEMES}, "
-                             f"got {self.url!r}")
-        for name in ("system_id", "component_id"):
-            value = check.integer("BridgeConfig", name, getattr(self, name), low=1)
+        owner = "BridgeConfig"
+        if self.url is not None:
+            try:
+                endpoint = parse_url(self.url)
+            except ValueError as error:
+                raise ValueError(f"{owner}.url: {error}") from None
+        for name in ("system_id", "component_id", "target_system", "target_component"):
+            value = check.integer(owner, name, getattr(self, name), low=1)
             if value > 255:
-                raise ValueError(f"BridgeConfig.{name} must be in 1..255, got {value}")
+                raise ValueError(f"{owner}.{name} must be in 1..255, got {value}")
+        for name in ("realtime", "allow_remote", "geo_status"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{owner}.{name} must be true or false, "
+                                 f"got {getattr(self, name)!r}")
+        if self.url is not None:
+            check_binding(endpoint, self.allow_remote)
+        if self.signing_key_file is not None and self.signing_passphrase is not None:
+            raise ValueError(f"{owner}: give signing_key_file or signing_passphrase, not both")
+        self.signing_key()  # reads and checks the key file / passphrase
+        if self.geo_height_m is not None:
+            check.number(owner, "geo_height_m", self.geo_height_m)
+        self.origin()
 
     @classmethod
     def from_mapping(cls, values: dict[str, object]) -> BridgeConfig:
         """Build from a scenario's ``mavlink`` mapping (unknown keys raise, naming them)."""
         return from_mapping(cls, values)
 
+    @property
+    def is_camera(self) -> bool:
+        """Whether the component id is a camera's (100-105): heartbeat ``MAV_TYPE_CAMERA``."""
+        return self.component_id in CAMERA_COMPONENTS
 
-class MavlinkSetpointSender:
-    """Send velocity setpoints and heartbeats to a MAVLink endpoint.
+    def signing_key(self) -> bytes | None:
+        """The 32-byte signing key, or None when signing is off."""
+        if self.signing_key_file is not None:
+            return key_from_file(self.signing_key_file)
+        if self.signing_passphrase is not None:
+            return key_from_passphrase(self.signing_passphrase)
+        return None
+
+    def origin(self) -> GeoOrigin:
+        """Geographic position of the world origin."""
+        return GeoOrigin(self.home_lat_deg, self.home_lon_deg, self.home_alt_m)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings, JSON-ready, the passphrase masked."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if out["signing_passphrase"] is not None:
+            out["signing_passphrase"] = "***"
+        return out
+
+
+def _counted(counter: Counter[str], span_sim_s: float, span_wall_s: float) -> dict[str, Any]:
+    def rate(count: int, span: float) -> float | None:
+        return round(count / span, 3) if span > 0 else None
+
+    return {name: {"count": n, "per_sim_s": rate(n, span_sim_s),
+                   "per_wall_s": rate(n, span_wall_s)} for name, n in sorted(counter.items())}
+
+
+def _message_id(frame: bytes | bytearray) -> int | None:
+    """Message id in a raw MAVLink 2 (or 1) frame header, None when too short."""
+    if len(frame) >= 10 and frame[0] == mavlink.PROTOCOL_MARKER_V2:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    if len(frame) >= 6 and frame[0] == mavlink.PROTOCOL_MARKER_V1:
+        return frame[5]
+    return None
+
+
+def _message_name(msg_id: int | None) -> str:
+    if msg_id is None:
+        return "UNKNOWN"
+    message = mavlink.mavlink_map.get(msg_id)
+    return message.msgname if message is not None else f"UNKNOWN_{msg_id}"
+
+
+def _enum_name(enum: str, value: int) -> str:
+    entry = mavlink.enums[enum].get(value)
+    return entry.name if entry is not None else f"{enum}_{value}"
+
+
+class MavlinkBridge:
+    """The MAVLink bridge of a run (module docstring); a :class:`scenarios.runner.RunObserver`.
 
     Parameters
     ----------
-    url : str
-        pymavlink connection string, e.g. ``"udpout:127.0.0.1:14550"``.
-    target_system, target_component : int
-        Addressed autopilot (1, 1 for a single vehicle).
-    source_system, source_component : int
-        Our own ids (defaults: 255, 191 = ``MAV_COMP_ID_ONBOARD_COMPUTER``).
+    config : BridgeConfig
+        With a ``url``.
 
     Raises
     ------
     ValueError
-        If ``url`` is not a network connection string of :data:`SCHEMES`.
+        When ``config.url`` is None.
+    OSError
+        When the socket cannot be opened (e.g. a ``udpin`` port already taken).
     """
 
-    def __init__(
-        self,
-        url: str,
-        target_system: int = 1,
-        target_component: int = 1,
-        source_system: int = 255,
-        source_component: int = 191,
-    ) -> None:
-        if not isinstance(url, str) or not url.startswith(SCHEMES):
-            raise ValueError(f"MAVLink url must start with one of {SCHEMES}, got {url!r}")
-        self.url = url
-        self.target = (int(target_system), int(target_component))
-        self._connection = mavutil.mavlink_connection(
-            url, source_system=source_system, source_component=source_component
-        )
-        self._next_heartbeat_s = 0.0
-        self.sent = 0
+    name = "mavlink"
 
-    def send(self, setpoint: VelocitySetpoint, time_s: float) -> None:
-        """Send ``setpoint`` stamped with ``time_s`` (seconds since the run started)."""
-        if time_s >= self._next_heartbeat_s:
-            self._connection.mav.heartbeat_send(
-                mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavutil.mavlink.MAV_STATE_ACTIVE,
-            )
-            self._next_heartbeat_s = time_s + HEARTBEAT_PERIOD_S
-        self._connection.mav.set_position_target_local_ned_send(
-            round(time_s * 1000.0) & 0xFFFFFFFF,
-            *self.target,
-            mavutil.mavlink.MAV_FRAME_BODY_NED,
-            MAVLINK_TYPE_MASK,
-            0.0, 0.0, 0.0,
-            setpoint.vx_forward, setpoint.vy_right, setpoint.vz_down,
-            0.0, 0.0, 0.0,
-            0.0, setpoint.yaw_rate,
-        )
-        self.sent += 1
+    def __init__(self, config: BridgeConfig) -> None:
+        if not isinstance(config, BridgeConfig):
+            raise TypeError(f"config must be a BridgeConfig, got {type(config).__name__}")
+        if config.url is None:
+            raise ValueError("MavlinkBridge needs BridgeConfig.url (e.g. udpout:127.0.0.1:14550)")
+        self.config = config
+        self.link = Link(parse_url(config.url), config.allow_remote)
+        self.mav = mavlink.MAVLink(self.link, srcSystem=config.system_id,
+                                   srcComponent=config.component_id)
+        self.mav.robust_parsing = True
+        key = config.signing_key()
+        if key is not None:
+            enable_signing(self.mav, key)
+        self.origin = config.origin()
+        self.sent: Counter[str] = Counter()
+        self.received: Counter[str] = Counter()
+        self.rejected: Counter[str] = Counter()
+        self.rejected_unsigned = 0
+        self.rejected_bad_signature = 0
+        self.malformed = 0
+        self.ignored = 0
+        self.late_frames = 0
+        self.commands: defaultdict[str, Counter[str]] = defaultdict(Counter)
+        self.peers: dict[tuple[int, int], str] = {}
+        self.tracking_mode = mavlink.CAMERA_TRACKING_MODE_RECTANGLE
+        self._logged: set[str] = set()
+        self._loop: PursuitLoop | None = None
+        self._last: LoopStep | None = None
+        self._first: tuple[float, float] | None = None  # (sim time, wall time) of frame 1
+        self._last_wall = 0.0
+        self._frames = 0
+        self._period_s = 0.0
+        self._next_heartbeat_s = 0.0
+
+    # ------------------------------------------------------------------ observer protocol
+
+    def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord | None = None
+                 ) -> None:
+        """Send this frame's messages and serve incoming ones (pacing first if realtime)."""
+        self._loop = loop
+        self._last = step
+        self._frames += 1
+        self._period_s = loop.config.frame_period_s
+        if self._first is None:
+            self._first = (step.time_s, time.monotonic())
+            if loop.config.frame_period_s > 0.1:
+                log.warning("MAVLink setpoints go out once per camera frame, %.1f Hz here: "
+                            "below the 10 Hz autopilots expect", 1.0 / loop.config.frame_period_s)
+        if self.config.realtime:
+            self._pace(step.time_s, loop.config.frame_period_s)
+        if step.time_s >= self._next_heartbeat_s:
+            self._send(self._heartbeat())
+            self._next_heartbeat_s = step.time_s + HEARTBEAT_PERIOD_S - 1e-9
+        self._send(self._setpoint(step))
+        self._send(self._image_status(step))
+        geo = self._geo_status(loop, step)
+        if geo is not None:
+            self._send(geo)
+        self.serve()
+        self._last_wall = time.monotonic()
+
+    def finish(self, run_dir: Path | None = None) -> dict[str, Any]:
+        """Serve what is still queued; return :meth:`summary` (metrics.json ``mavlink``)."""
+        self.serve()
+        return self.summary()
 
     def close(self) -> None:
-        """Close the connection."""
-        self._connection.close()
+        """Close the socket (idempotent)."""
+        self.link.close()
 
-    def __enter__(self) -> MavlinkSetpointSender:
+    def __enter__(self) -> MavlinkBridge:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    # ------------------------------------------------------------------ timing
+
+    def _pace(self, time_s: float, period_s: float) -> None:
+        assert self._first is not None
+        due = self._first[1] + (time_s - self._first[0])
+        now = time.monotonic()
+        if now > due + period_s:
+            self.late_frames += 1
+            self._log_once("late", "MAVLink realtime: the simulation runs slower than real "
+                           "time (frame at %.2f s is %.0f ms late)", time_s, 1e3 * (now - due))
+        while (remaining := due - time.monotonic()) > 0:
+            self.serve(timeout_s=remaining)
+
+    # ------------------------------------------------------------------ sending
+
+    def _send(self, message: Any) -> None:
+        self.sent[message.get_type()] += 1
+        self.mav.send(message)
+
+    def _time_ms(self) -> int:
+        return 0 if self._last is None else round(self._last.time_s * 1000.0) & 0xFFFFFFFF
+
+    def _heartbeat(self) -> Any:
+        kind = mavlink.MAV_TYPE_CAMERA if self.config.is_camera else \
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+        return self.mav.heartbeat_encode(kind, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                         mavlink.MAV_STATE_ACTIVE)
+
+    def _setpoint(self, step: LoopStep) -> Any:
+        sp = step.setpoint
+        return self.mav.set_position_target_local_ned_encode(
+            self._time_ms(), self.config.target_system, self.config.target_component,
+            mavlink.MAV_FRAME_BODY_NED, MAVLINK_TYPE_MASK, 0.0, 0.0, 0.0,
+            sp.vx_forward, sp.vy_right, sp.vz_down, 0.0, 0.0, 0.0, 0.0, sp.yaw_rate)
+
+    def _image_status(self, step: LoopStep) -> Any:
+        nan = math.nan
+        if step.track is None and self._loop is not None and self._loop.tracker_name is not None:
+            return self.mav.camera_tracking_image_status_encode(
+                mavlink.CAMERA_TRACKING_STATUS_FLAGS_IDLE, mavlink.CAMERA_TRACKING_MODE_NONE,
+                mavlink.CAMERA_TRACKING_TARGET_DATA_IN_STATUS, nan, nan, nan, nan, nan, nan, nan)
+        flags = TRACKING_FLAGS[step.status]
+        box = None if step.status == TrackStatus.LOST or step.track is None else step.track.box
+        if box is None:
+            values = (nan,) * 7
+        else:
+            width, height = step.image.shape[1], step.image.shape[0]
+            left, top, right, bottom = normalised_box(box, width, height)
+            radius = 0.5 * max(box[2], box[3]) / width
+            values = (0.5 * (left + right), 0.5 * (top + bottom), radius, left, top, right,
+                      bottom)
+        return self.mav.camera_tracking_image_status_encode(
+            flags, self.tracking_mode, mavlink.CAMERA_TRACKING_TARGET_DATA_IN_STATUS, *values)
+
+    def _geo_height(self, loop: PursuitLoop) -> float | None:
+        if not self.config.geo_status:
+            return None
+        if self.config.geo_height_m is not None:
+            return self.config.geo_height_m
+        target = loop.world.targets[0]
+        return float(target.half_extents[2]) if target.kind in GROUND_KINDS else None
+
+    def _geo_status(self, loop: PursuitLoop, step: LoopStep) -> Any | None:
+        height = self._geo_height(loop)
+        if height is None or step.track is None or step.status == TrackStatus.LOST:
+            return None
+        pose = loop.session.camera.pose_in(loop.world)
+        point = ground_point(np.asarray(step.track.box), pose, loop.intrinsics, height)
+        if point is None:
+            return None
+        lat, lon, alt = self.origin.to_geo(point)
+        nan = math.nan
+        flags = TRACKING_FLAGS[step.status]
+        return self.mav.camera_tracking_geo_status_encode(
+            flags, round(lat * 1e7), round(lon * 1e7), alt,
+            horizontal_accuracy(point, pose, max(height, 0.5)), max(height, 0.5),
+            nan, nan, nan, nan, float(np.linalg.norm(point - pose.position)), nan, nan)
+
+    def _camera_information(self) -> Any:
+        assert self._loop is not None
+        info = describe_camera(self._loop.intrinsics, f"night camera ({self._loop.tracker_name})")
+        return self.mav.camera_information_encode(
+            self._time_ms(), list(info.vendor.encode().ljust(32, b"\0")[:32]),
+            list(info.model.encode().ljust(32, b"\0")[:32]), 0, info.focal_length_mm,
+            info.sensor_width_mm, info.sensor_height_mm, info.width, info.height, 0,
+            CAMERA_FLAGS, 0, b"")
+
+    def _reply_message(self, msg_id: int) -> Any | None:
+        """The message a request asks for, or None when we do not provide it."""
+        t = self._time_ms()
+        if msg_id == mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION:
+            return self._camera_information()
+        if msg_id == mavlink.MAVLINK_MSG_ID_CAMERA_SETTINGS:
+            return self.mav.camera_settings_encode(t, mavlink.CAMERA_MODE_VIDEO, math.nan,
+                                                   math.nan)
+        if msg_id == mavlink.MAVLINK_MSG_ID_STORAGE_INFORMATION:
+            return self.mav.storage_information_encode(
+                t, 0, 0, mavlink.STORAGE_STATUS_NOT_SUPPORTED, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if msg_id == mavlink.MAVLINK_MSG_ID_CAMERA_CAPTURE_STATUS:
+            return self.mav.camera_capture_status_encode(t, 0, 0, 0.0, 0, 0.0)
+        if msg_id == mavlink.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS and \
+                self._last is not None:
+            return self._image_status(self._last)
+        return None
+
+    # ------------------------------------------------------------------ receiving
+
+    def serve(self, timeout_s: float = 0.0) -> None:
+        """Read and handle what arrived, waiting at most ``timeout_s`` for the first data."""
+        for chunk in self.link.read(timeout_s):
+            for message in self.mav.parse_buffer(chunk) or ():
+                self._handle(message)
+
+    def _log_once(self, key: str, text: str, *args: object) -> None:
+        if key not in self._logged:
+            self._logged.add(key)
+            log.warning(text + " (further ones counted, not logged)", *args)
+
+    def _handle(self, message: Any) -> None:
+        kind = message.get_type()
+        if kind == "BAD_DATA":
+            self._bad_data(message)
+            return
+        self.received[kind] += 1
+        if kind.startswith("UNKNOWN_"):
+            self._log_once(kind, "MAVLink: ignored unknown message id %s", kind[8:])
+            return
+        source = (message.get_srcSystem(), message.get_srcComponent())
+        if kind == "HEARTBEAT":
+            self.peers[source] = _enum_name("MAV_TYPE", message.type)
+        elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+            if message.target_system not in (0, self.config.system_id) or \
+                    message.target_component not in (0, self.config.component_id):
+                self.ignored += 1
+                return
+            params = (message.param1, message.param2, message.param3, message.param4)
+            self._command(message.command, params, source)
+
+    def _bad_data(self, message: Any) -> None:
+        if message.reason == INVALID_SIGNATURE:
+            name = _message_name(_message_id(message.data))
+            self.rejected[name] += 1
+            signed = len(message.data) > 2 and message.data[2] & mavlink.MAVLINK_IFLAG_SIGNED
+            if signed:
+                self.rejected_bad_signature += 1
+            else:
+                self.rejected_unsigned += 1
+            self._log_once("signature", "MAVLink signing: rejected %s %s",
+                           "wrongly signed" if signed else "unsigned", name)
+        else:
+            self.malformed += 1
+            self._log_once("malformed", "MAVLink: dropped malformed bytes (%s)", message.reason)
+
+    # ------------------------------------------------------------------ commands
+
+    def _ack(self, command: int, result: int, source: tuple[int, int], param: int = 0,
+             reason: str | None = None) -> None:
+        self.commands[_enum_name("MAV_CMD", command)][_enum_name("MAV_RESULT", result)] += 1
+        self._send(self.mav.command_ack_encode(command, result, 0, param, *source))
+        if reason is not None:
+            log.info("MAVLink %s: %s (%s)", _enum_name("MAV_CMD", command),
+                     _enum_name("MAV_RESULT", result), reason)
+            self._send(self.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING,
+                                                  reason.encode()[:50]))
+
+    def _command(self, command: int, params: tuple[float, ...],
+                 source: tuple[int, int]) -> None:
+        accepted = mavlink.MAV_RESULT_ACCEPTED
+        if command == mavlink.MAV_CMD_REQUEST_MESSAGE or command in LEGACY_REQUESTS:
+            if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+                msg_id = int(params[0]) if math.isfinite(params[0]) else -1
+                wanted = True
+            else:
+                msg_id = LEGACY_REQUESTS[command]
+                flag = params[1] if command == mavlink.MAV_CMD_REQUEST_STORAGE_INFORMATION \
+                    else params[0]
+                wanted = flag != 0
+            reply = self._reply_message(msg_id)
+            if reply is None:
+                self._ack(command, mavlink.MAV_RESULT_UNSUPPORTED, source, 1,
+                          f"message {_message_name(msg_id)} is not provided")
+                return
+            self._ack(command, accepted, source)
+            if wanted:
+                self._send(reply)
+        elif command in (mavlink.MAV_CMD_CAMERA_TRACK_RECTANGLE,
+                         mavlink.MAV_CMD_CAMERA_TRACK_POINT):
+            self._track(command, params, source)
+        elif command == mavlink.MAV_CMD_CAMERA_STOP_TRACKING:
+            if self._loop is None or self._loop.tracker_name is None:
+                self._ack(command, mavlink.MAV_RESULT_FAILED, source, 0, "no tracker in this run")
+                return
+            self._loop.stop_tracking()
+            self.tracking_mode = mavlink.CAMERA_TRACKING_MODE_NONE
+            self._ack(command, accepted, source)
+        else:
+            self._ack(command, mavlink.MAV_RESULT_UNSUPPORTED, source)
+
+    def _track(self, command: int, params: tuple[float, ...], source: tuple[int, int]) -> None:
+        loop = self._loop
+        if loop is None or loop.tracker_name is None:
+            self._ack(command, mavlink.MAV_RESULT_FAILED, source, 0, "no tracker in this run")
+            return
+        rectangle = command == mavlink.MAV_CMD_CAMERA_TRACK_RECTANGLE
+        try:
+            box = (rectangle_region if rectangle else point_region)(params, loop.width,
+                                                                    loop.height)
+            loop.retarget(box)
+        except RegionError as error:
+            self._ack(command, mavlink.MAV_RESULT_DENIED, source, error.param, str(error))
+            return
+        except ValueError as error:  # the tracker refused the region
+            self._ack(command, mavlink.MAV_RESULT_FAILED, source, 0, str(error))
+            return
+        self.tracking_mode = mavlink.CAMERA_TRACKING_MODE_RECTANGLE if rectangle else \
+            mavlink.CAMERA_TRACKING_MODE_POINT
+        log.info("MAVLink: tracker restarted on %s px", np.round(box, 1).tolist())
+        self._ack(command, mavlink.MAV_RESULT_ACCEPTED, source)
+
+    # ------------------------------------------------------------------ summary
+
+    def summary(self) -> dict[str, Any]:
+        """Message counts and rates, rejections and errors (the ``mavlink`` metrics block).
+
+        Rates divide the counts by the time the frames covered: ``frames x frame period``
+        simulated seconds (``per_sim_s``) and the wall time from the first to the last
+        frame scaled by ``frames / (frames - 1)`` (``per_wall_s``). ``sent`` counts the
+        messages handed to the link; those it could not deliver are in ``dropped``.
+        """
+        span_sim = self._frames * self._period_s
+        span_wall = 0.0
+        if self._first is not None and self._frames > 1:
+            span_wall = (self._last_wall - self._first[1]) * self._frames / (self._frames - 1)
+        signing = self.mav.signing
+        return {
+            "config": self.config.to_dict(),
+            "heartbeat_type": "MAV_TYPE_CAMERA" if self.config.is_camera
+            else "MAV_TYPE_ONBOARD_CONTROLLER",
+            "frames": self._frames, "span_sim_s": round(span_sim, 6),
+            "span_wall_s": round(span_wall, 3),
+            "sent": _counted(self.sent, span_sim, span_wall),
+            "received": _counted(self.received, span_sim, span_wall),
+            "rejected": dict(sorted(self.rejected.items())),
+            "rejected_unsigned": self.rejected_unsigned,
+            "rejected_bad_signature": self.rejected_bad_signature,
+            "signing": {"enabled": signing.secret_key is not None,
+                        "good_signatures": signing.goodsig_count},
+            "malformed": self.malformed,
+            "ignored_commands": self.ignored,
+            "commands": {name: dict(results) for name, results in sorted(self.commands.items())},
+            "send_errors": dict(sorted(self.link.errors.items())),
+            "dropped": dict(sorted(self.link.dropped.items())),
+            "late_frames": self.late_frames,
+            "peers": [{"system": s, "component": c, "type": t}
+                      for (s, c), t in sorted(self.peers.items())],
+        }

@@ -35,8 +35,8 @@ import platform
 import shutil
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -145,8 +145,14 @@ class RunOptions:
     progress : bool
         Show a tqdm progress bar.
     mavlink : str or None
-        pymavlink connection string (e.g. ``udpout:127.0.0.1:14550``): every frame's
-        setpoint is also sent as SET_POSITION_TARGET_LOCAL_NED (:mod:`envs.mavlink`).
+        MAVLink connection string (e.g. ``udpout:127.0.0.1:14550``) of the bridge
+        (:class:`envs.mavlink.MavlinkBridge`: setpoints, camera tracking status, track
+        commands); overrides the scenario's ``mavlink.url``. See docs/mavlink.md.
+    realtime : bool
+        Pace the run to wall time (``mavlink.realtime``; only with a bridge).
+    mavlink_options : mapping
+        Further :class:`envs.mavlink.BridgeConfig` fields over the scenario's
+        ``mavlink`` mapping (e.g. ``{"component_id": 100}``).
     """
 
     scenario: str = DEFAULT_SCENARIO
@@ -159,6 +165,8 @@ class RunOptions:
     duration_s: float | None = None
     progress: bool = True
     mavlink: str | None = None
+    realtime: bool = False
+    mavlink_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -184,6 +192,21 @@ def configured_scenario(options: RunOptions) -> Scenario:
         data["duration_s"] = options.duration_s
     source = f"{base.source}{OVERRIDDEN}"
     return scenario_from_mapping(data, name=base.name, source=source)
+
+
+def bridge_settings(scenario: Scenario, options: RunOptions) -> dict[str, Any] | None:
+    """The MAVLink bridge's :class:`envs.mavlink.BridgeConfig` fields, or None for no bridge.
+
+    The scenario's ``mavlink`` mapping, then ``options.mavlink_options``, then
+    ``options.mavlink`` (the URL) and ``options.realtime`` on top.
+    """
+    values = dict(scenario.mavlink)
+    values.update(options.mavlink_options)
+    if options.mavlink is not None:
+        values["url"] = options.mavlink
+    if options.realtime:
+        values["realtime"] = True
+    return values if values.get("url") is not None else None
 
 
 def default_run_dir(scenario: Scenario, controller: str) -> Path:
@@ -223,33 +246,44 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
     title = f"{scenario.name}  {scenario.tracker.preset}  {options.controller}  " \
             f"seed {scenario.seed}"
     period = 1.0 / scenario.camera.fps
-    with staged_directory(destination) as (tmp, final):
-        loop = PursuitLoop(scenario, tracker=scenario.tracker.preset,
-                           controller=options.controller, resolution=resolution)
-        try:
-            records, loop_wall, video_ms = _drive(loop, scenario, tmp, title, options,
-                                                  observers)
-        finally:
-            loop.close()
-        metrics = summarise(records, period, scenario.success, loop_wall,
-                            {"video": video_ms} if options.video else None)
-        for observer in observers:
-            block = observer.finish(tmp)
-            if block is not None:
-                metrics[observer.name] = block
-        metrics["run"] = {
-            "scenario": scenario.name, "description": scenario.description,
-            "scenario_file": scenario.source.removesuffix(OVERRIDDEN),
-            "tracker": scenario.tracker.preset, "controller": options.controller,
-            "seed": scenario.seed, "resolution": list(resolution),
-            "camera_hz": scenario.camera.fps, "video": options.video,
-            "mavlink": options.mavlink,
-            "python": platform.python_version(), "numpy": np.__version__,
-        }
-        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
-        (tmp / "scenario.yaml").write_text(
-            f"# {scenario.name}: as run by adtrack run\n"
-            + yaml.safe_dump(scenario.to_dict(), sort_keys=False), encoding="utf-8")
+    settings = bridge_settings(scenario, options)
+    if options.realtime and settings is None:
+        raise ValueError("realtime pacing is for a MAVLink peer: give a MAVLink url "
+                         "(--mavlink URL or the scenario's mavlink.url)")
+    with contextlib.ExitStack() as stack:
+        if settings is not None:
+            from envs.mavlink import BridgeConfig, MavlinkBridge
+
+            bridge = MavlinkBridge(BridgeConfig.from_mapping(settings))
+            observers = (*observers, stack.enter_context(bridge))
+        with staged_directory(destination) as (tmp, final):
+            loop = PursuitLoop(scenario, tracker=scenario.tracker.preset,
+                               controller=options.controller, resolution=resolution)
+            try:
+                records, loop_wall, video_ms = _drive(loop, scenario, tmp, title, options,
+                                                      observers)
+            finally:
+                loop.close()
+            metrics = summarise(records, period, scenario.success, loop_wall,
+                                {"video": video_ms} if options.video else None)
+            for observer in observers:
+                block = observer.finish(tmp)
+                if block is not None:
+                    metrics[observer.name] = block
+            metrics["run"] = {
+                "scenario": scenario.name, "description": scenario.description,
+                "scenario_file": scenario.source.removesuffix(OVERRIDDEN),
+                "tracker": scenario.tracker.preset, "controller": options.controller,
+                "seed": scenario.seed, "resolution": list(resolution),
+                "camera_hz": scenario.camera.fps, "video": options.video,
+                "mavlink": None if settings is None else settings["url"],
+                "python": platform.python_version(), "numpy": np.__version__,
+            }
+            (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n",
+                                              encoding="utf-8")
+            (tmp / "scenario.yaml").write_text(
+                f"# {scenario.name}: as run by adtrack run\n"
+                + yaml.safe_dump(scenario.to_dict(), sort_keys=False), encoding="utf-8")
     return RunResult(final[0], metrics)
 
 
@@ -267,18 +301,11 @@ def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options
             if options.video else None
         bar = stack.enter_context(tqdm(total=scenario.frames, unit="frame", mininterval=0.5,
                                        desc=scenario.name, disable=not options.progress))
-        sender = None
-        if options.mavlink is not None:
-            from envs.mavlink import MavlinkSetpointSender
-
-            sender = stack.enter_context(MavlinkSetpointSender(options.mavlink))
         loop.reset(seed=scenario.seed)
         for _ in range(scenario.frames):
             t0 = time.perf_counter()
             step = loop.step()
             loop_wall += time.perf_counter() - t0
-            if sender is not None:
-                sender.send(step.setpoint, step.time_s)
             record = record_of(step)
             records.append(record)
             for observer in observers:
@@ -311,6 +338,13 @@ def _resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _mavlink_option(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"MAVLink option must be KEY=VALUE, got {text!r}")
+    return key.strip(), yaml.safe_load(value)
+
+
 def _seed(text: str) -> int:
     value = int(text)
     if value < 0:
@@ -323,7 +357,8 @@ def _run_command(args: argparse.Namespace) -> int:
                          controller=args.controller, seed=args.seed,
                          out=None if args.out is None else Path(args.out), video=args.video,
                          resolution=args.resolution, duration_s=args.duration,
-                         progress=not args.quiet, mavlink=args.mavlink)
+                         progress=not args.quiet, mavlink=args.mavlink, realtime=args.realtime,
+                         mavlink_options=dict(args.mavlink_option))
     result = run(options)
     m = result.metrics
     first = "never" if m["first_loss_s"] is None else f"{m['first_loss_s']:.2f} s"
@@ -379,8 +414,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="simulated duration (default: the scenario's)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--mavlink", metavar="URL", default=None,
-                        help="also send each setpoint as MAVLink SET_POSITION_TARGET_LOCAL_NED "
-                             "(BODY_NED, type_mask 1479), e.g. udpout:127.0.0.1:14550")
+                        help="MAVLink 2 bridge (docs/mavlink.md): setpoints as "
+                             "SET_POSITION_TARGET_LOCAL_NED (BODY_NED, type_mask 1479), camera "
+                             "tracking status, track commands; udpout:HOST:PORT, "
+                             "udpin:HOST:PORT, tcp:HOST:PORT or tcpin:HOST:PORT")
+    parser.add_argument("--realtime", action="store_true",
+                        help="pace the run to wall time so that a MAVLink peer sees real "
+                             "rates (needs a MAVLink url)")
+    parser.add_argument("--mavlink-option", metavar="KEY=VALUE", type=_mavlink_option,
+                        action="append", default=[],
+                        help="a MAVLink bridge setting (envs.mavlink.BridgeConfig field, "
+                             "YAML value), e.g. component_id=100, signing_key_file=key.bin; "
+                             "repeatable")
     parser.set_defaults(func=_run_command)
 
 

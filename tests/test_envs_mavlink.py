@@ -1,74 +1,169 @@
-"""MAVLink setpoint output, received on loopback by an independent pymavlink endpoint."""
+"""The MAVLink bridge in a closed-loop run, decoded by an independent pymavlink parser.
+
+A raw UDP socket on 127.0.0.1 receives every datagram the run sends; each one is checked
+for MAVLink 2 framing and decoded with pymavlink's own MAVLink 2 dialect module, then
+compared with the run's frames.csv (setpoints, track boxes) and the protocol's constants.
+"""
 
 from __future__ import annotations
 
+import csv
+import math
 import socket
 
+import numpy as np
 import pytest
-from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
 
-from envs.mavlink import MavlinkSetpointSender
-from sim.control import VelocitySetpoint
+from envs.mavlink import BridgeConfig
+from scenarios.runner import RunOptions, run
 
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+FRAMES = 6
+WIDTH, HEIGHT = 160, 120
 
 
-def test_setpoint_arrives_as_body_ned_velocity_and_yaw_rate():
-    port = free_udp_port()
-    receiver = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+def udp_receiver() -> tuple[socket.socket, int]:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(2.0)
+    return sock, sock.getsockname()[1]
+
+
+def drain(sock: socket.socket) -> list[bytes]:
+    sock.settimeout(0.3)
+    datagrams = []
     try:
-        with MavlinkSetpointSender(f"udpout:127.0.0.1:{port}", target_system=1) as sender:
-            sender.send(VelocitySetpoint(1.5, -0.5, 0.25, 0.3), time_s=2.0)
-            heartbeat = receiver.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
-            message = receiver.recv_match(
-                type="SET_POSITION_TARGET_LOCAL_NED", blocking=True, timeout=5
-            )
-    finally:
-        receiver.close()
-    assert heartbeat is not None and heartbeat.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
-    assert message is not None
-    assert message.coordinate_frame == mavutil.mavlink.MAV_FRAME_BODY_NED == 8
-    # 1479 = ignore x, y, z (1+2+4), ax, ay, az (64+128+256) and yaw (1024).
-    assert message.type_mask == 1 + 2 + 4 + 64 + 128 + 256 + 1024
-    assert (message.vx, message.vy, message.vz) == pytest.approx((1.5, -0.5, 0.25))
-    assert message.yaw_rate == pytest.approx(0.3)
-    assert message.time_boot_ms == 2000 and message.target_system == 1
+        while True:
+            datagrams.append(sock.recv(65536))
+    except TimeoutError:
+        return datagrams
 
 
-@pytest.mark.parametrize("url", ["/dev/ttyUSB0", "http://x", "", None])
-def test_bad_url_is_named(url):
-    with pytest.raises(ValueError, match="MAVLink url"):
-        MavlinkSetpointSender(url)
-
-
-def test_run_streams_every_frame_setpoint(tmp_path):
-    """`adtrack run --mavlink`: one message per camera frame, equal to the CSV's setpoint."""
-    import csv
-
-    from scenarios.runner import RunOptions, run
-
-    port = free_udp_port()
-    receiver = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+@pytest.fixture(scope="module")
+def streamed_run(tmp_path_factory):
+    """A 6-frame run streaming to a raw socket: (metrics, frames.csv rows, decoded messages)."""
+    sock, port = udp_receiver()
     try:
-        result = run(RunOptions(scenario="urban_night_car", duration_s=4 / 25.0,
-                                resolution=(160, 120), video=False, progress=False,
-                                out=tmp_path / "run", mavlink=f"udpout:127.0.0.1:{port}"))
-        messages = []
-        while (m := receiver.recv_match(type="SET_POSITION_TARGET_LOCAL_NED", blocking=True,
-                                        timeout=2)) is not None:
-            messages.append(m)
+        result = run(RunOptions(scenario="urban_night_car", duration_s=FRAMES / 25.0,
+                                resolution=(WIDTH, HEIGHT), video=False, progress=False,
+                                out=tmp_path_factory.mktemp("run") / "run",
+                                mavlink=f"udpout:127.0.0.1:{port}"))
+        datagrams = drain(sock)
     finally:
-        receiver.close()
+        sock.close()
+    parser = mavlink2.MAVLink(None)
+    messages = []
+    for datagram in datagrams:
+        assert datagram[0] == 0xFD  # MAVLink 2 start-of-frame, never 0xFE (MAVLink 1)
+        decoded = parser.parse_buffer(datagram)
+        assert decoded is not None and len(decoded) == 1
+        messages.append(decoded[0])
     with (result.directory / "frames.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert len(messages) == len(rows) == result.metrics["frames"]
-    for message, row in zip(messages, rows, strict=True):
+    return result.metrics, rows, messages
+
+
+def of_type(messages, kind):
+    return [m for m in messages if m.get_type() == kind]
+
+
+def test_every_frame_sends_a_body_ned_velocity_setpoint(streamed_run):
+    metrics, rows, messages = streamed_run
+    setpoints = of_type(messages, "SET_POSITION_TARGET_LOCAL_NED")
+    assert len(setpoints) == len(rows) == metrics["frames"] == FRAMES
+    for message, row in zip(setpoints, rows, strict=True):
+        assert (message.get_srcSystem(), message.get_srcComponent()) == (1, 191)
+        assert (message.target_system, message.target_component) == (1, 1)
+        assert message.coordinate_frame == mavlink2.MAV_FRAME_BODY_NED == 8
+        # 1479 = ignore x, y, z (1+2+4), ax, ay, az (64+128+256) and yaw (1024).
+        assert message.type_mask == 1 + 2 + 4 + 64 + 128 + 256 + 1024
         assert message.vx == pytest.approx(float(row["sp_forward_mps"]), abs=1e-5)
         assert message.vy == pytest.approx(float(row["sp_right_mps"]), abs=1e-5)
         assert message.vz == pytest.approx(float(row["sp_down_mps"]), abs=1e-5)
         assert message.yaw_rate == pytest.approx(float(row["sp_yaw_rate_rad_s"]), abs=1e-5)
-        assert abs(message.time_boot_ms - 1000 * float(row["time_s"])) <= 1  # CSV rounds time_s
+        assert abs(message.time_boot_ms - 1000 * float(row["time_s"])) <= 1
+
+
+def test_heartbeat_once_per_simulated_second_as_onboard_controller(streamed_run):
+    metrics, _, messages = streamed_run
+    heartbeats = of_type(messages, "HEARTBEAT")
+    assert len(heartbeats) == 1  # 6 frames span 0.24 s: one heartbeat, with the first frame
+    assert messages[0].get_type() == "HEARTBEAT"
+    assert heartbeats[0].type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
+    assert heartbeats[0].autopilot == mavlink2.MAV_AUTOPILOT_INVALID
+    sent = metrics["mavlink"]["sent"]
+    assert sent["HEARTBEAT"]["count"] == 1
+    assert sent["SET_POSITION_TARGET_LOCAL_NED"]["count"] == FRAMES
+    assert sent["SET_POSITION_TARGET_LOCAL_NED"]["per_sim_s"] == pytest.approx(25.0)
+    assert metrics["mavlink"]["send_errors"] == {} and metrics["run"]["mavlink"].startswith(
+        "udpout:127.0.0.1:")
+
+
+def test_tracking_image_status_is_the_normalised_track_box(streamed_run):
+    _, rows, messages = streamed_run
+    statuses = of_type(messages, "CAMERA_TRACKING_IMAGE_STATUS")
+    assert len(statuses) == FRAMES
+    for message, row in zip(statuses, rows, strict=True):
+        assert row["status"] == "tracking"
+        x, y, w, h = (float(row[f"track_{k}"]) for k in "xywh")
+        assert message.tracking_status == mavlink2.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
+        assert message.tracking_mode == mavlink2.CAMERA_TRACKING_MODE_RECTANGLE
+        assert message.target_data == mavlink2.CAMERA_TRACKING_TARGET_DATA_IN_STATUS
+        expected = (x / WIDTH, y / HEIGHT, (x + w) / WIDTH, (y + h) / HEIGHT)
+        got = (message.rec_top_x, message.rec_top_y, message.rec_bottom_x, message.rec_bottom_y)
+        assert got == pytest.approx(expected, abs=1e-4)
+        assert (message.point_x, message.point_y) == pytest.approx(
+            ((x + w / 2) / WIDTH, (y + h / 2) / HEIGHT), abs=1e-4)
+        assert message.radius == pytest.approx(max(w, h) / 2 / WIDTH, abs=1e-4)
+
+
+def test_geo_status_accompanies_tracked_frames(streamed_run):
+    _, _, messages = streamed_run
+    geo = of_type(messages, "CAMERA_TRACKING_GEO_STATUS")
+    assert len(geo) == FRAMES
+    for message in geo:
+        # Within 200 m of ArduPilot SITL's home (the default origin), on the ground.
+        assert abs(message.lat / 1e7 - -35.363261) < 0.002
+        assert abs(message.lon / 1e7 - 149.165230) < 0.002
+        assert 584.0 < message.alt < 586.0
+        assert 5.0 < message.dist < 50.0
+        assert math.isnan(message.vel_n) and math.isnan(message.hdg)
+
+
+@pytest.mark.parametrize("url", ["/dev/ttyUSB0", "http://x", "", "udpout:127.0.0.1",
+                                 "udpout:127.0.0.1:0", "tcp:host:99999", 5])
+def test_bad_url_is_named(url):
+    with pytest.raises(ValueError, match=r"BridgeConfig\.url"):
+        BridgeConfig(url=url)
+
+
+@pytest.mark.parametrize(("values", "match"), [
+    ({"system_id": 0}, "system_id"), ({"component_id": 256}, "component_id"),
+    ({"target_system": 1.5}, "target_system"), ({"realtime": "yes"}, "realtime"),
+    ({"colour": 1}, "unknown BridgeConfig key"), ({"home_lat_deg": 95.0}, "lat_deg"),
+    ({"signing_passphrase": "a", "signing_key_file": "k"}, "not both"),
+])
+def test_bad_settings_are_named(values, match):
+    with pytest.raises(ValueError, match=match):
+        BridgeConfig.from_mapping({"url": "udpout:127.0.0.1:14550", **values})
+
+
+@pytest.mark.parametrize("url", ["udpin:0.0.0.0:14550", "tcpin:0.0.0.0:5760", "udpin::14550"])
+def test_listening_is_loopback_only_unless_allowed(url):
+    with pytest.raises(ValueError, match="allow_remote"):
+        BridgeConfig(url=url)
+    assert BridgeConfig(url=url, allow_remote=True).allow_remote
+    assert BridgeConfig(url="udpin:127.0.0.1:14550").url  # loopback needs no permission
+    assert BridgeConfig(url="udpin:localhost:14550").url
+
+
+def test_geo_conversion_hand_case():
+    from envs.mavlink_camera import GeoOrigin
+
+    origin = GeoOrigin(lat_deg=0.0, lon_deg=10.0, alt_m=100.0)
+    # 1 km north on a 6378.1 km sphere: 1000 / 6378100 rad of latitude; 2 m up.
+    lat, lon, alt = origin.to_geo(np.array([0.0, 1000.0, 2.0]))
+    assert lat == pytest.approx(np.degrees(1000.0 / 6378100.0), rel=1e-6)
+    assert lon == pytest.approx(10.0, abs=1e-9) and alt == pytest.approx(102.0)
+    lat, lon, _ = origin.to_geo(np.array([1000.0, 0.0, 0.0]))  # east along the equator
+    assert lon - 10.0 == pytest.approx(np.degrees(1000.0 / 6378100.0), rel=1e-6)
