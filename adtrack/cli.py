@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "adtrack.commands",
     "adtrack.eval.cli",
     "scenarios.runner",
+    "scenarios.sweep",
     "sim.export",
 )
 
