@@ -476,6 +476,17 @@ class MavlinkBridge:
         for chunk in self.link.read(timeout_s):
             for message in self.mav.parse_buffer(chunk) or ():
                 self._handle(message)
+            if self.link.datagrams and self.mav.buf_len() > 0:
+                self._drop_partial_frame()
+
+    def _drop_partial_frame(self) -> None:
+        """Forget a frame cut short at the end of a datagram (UDP never continues one)."""
+        self.malformed += 1
+        self._log_once("malformed", "MAVLink: dropped malformed bytes (%s)",
+                       "frame truncated at the end of a datagram")
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
 
     def _log_once(self, key: str, text: str, *args: object) -> None:
         if key not in self._logged:

@@ -74,7 +74,11 @@ def normalised_box(box: np.ndarray, width: int, height: int) -> tuple[float, flo
 
 
 class RegionError(ValueError):
-    """A track command's region is unusable; ``param`` is the offending parameter (1-based)."""
+    """A track command's region is unusable; ``param`` is the offending parameter (1-based).
+
+    The message starts with ``paramN`` and fits a STATUSTEXT (50 characters) for short
+    values.
+    """
 
     def __init__(self, message: str, param: int) -> None:
         super().__init__(message)
@@ -83,10 +87,9 @@ class RegionError(ValueError):
 
 def _fraction(name: str, index: int, value: float) -> float:
     if not math.isfinite(value):
-        raise RegionError(f"{name} (param{index}) is not a number: {value}", index)
+        raise RegionError(f"param{index} {name} is {value}, not a number", index)
     if not 0.0 <= value <= 1.0:
-        raise RegionError(f"{name} (param{index}) = {value:g} is outside the image (0..1)",
-                          index)
+        raise RegionError(f"param{index} {name} {value:g} outside 0..1", index)
     return value
 
 
@@ -107,11 +110,11 @@ def rectangle_region(params: tuple[float, ...], width: int, height: int) -> np.n
     bottom = _fraction("bottom-right y", 4, params[3])
     w, h = (right - left) * width, (bottom - top) * height
     if w < MIN_REGION_PX:
-        raise RegionError(f"rectangle width {w:.1f} px (x {left:g}..{right:g}) is below "
-                          f"{MIN_REGION_PX:g} px", 3)
+        raise RegionError(f"param3 width {w:.1f} px < {MIN_REGION_PX:g} px "
+                          f"(x {left:g}..{right:g})", 3)
     if h < MIN_REGION_PX:
-        raise RegionError(f"rectangle height {h:.1f} px (y {top:g}..{bottom:g}) is below "
-                          f"{MIN_REGION_PX:g} px", 4)
+        raise RegionError(f"param4 height {h:.1f} px < {MIN_REGION_PX:g} px "
+                          f"(y {top:g}..{bottom:g})", 4)
     return np.array([left * width, top * height, w, h])
 
 
@@ -134,8 +137,8 @@ def point_region(params: tuple[float, ...], width: int, height: int) -> np.ndarr
     left, top = max(0.0, u - radius), max(0.0, v - radius)
     right, bottom = min(float(width), u + radius), min(float(height), v + radius)
     if min(right - left, bottom - top) < MIN_REGION_PX:
-        raise RegionError(f"point radius {params[2]:g} gives a {right - left:.1f} x "
-                          f"{bottom - top:.1f} px region, below {MIN_REGION_PX:g} px", 3)
+        raise RegionError(f"param3 radius {params[2]:g}: {right - left:.1f} x "
+                          f"{bottom - top:.1f} px < {MIN_REGION_PX:g} px", 3)
     return np.array([left, top, right - left, bottom - top])
 
 

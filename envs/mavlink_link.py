@@ -182,15 +182,16 @@ class Link:
         if endpoint.scheme == "tcp":
             self._connect()
 
+    @property
+    def datagrams(self) -> bool:
+        """Whether :meth:`read` returns whole datagrams (UDP) rather than stream chunks."""
+        return self.endpoint.scheme in ("udpout", "udpin")
+
     # -- sockets to watch
 
     def _sockets(self) -> list[socket.socket]:
         out = [s for s in (self._udp, self._listener, self._connecting) if s is not None]
         return out + list(self._streams)
-
-    def fileno_list(self) -> list[int]:
-        """File descriptors to wait on for incoming data (for :func:`select.select`)."""
-        return [s.fileno() for s in self._sockets()]
 
     # -- sending
 
