@@ -512,6 +512,8 @@ class MavlinkBridge:
                 return
             params = (message.param1, message.param2, message.param3, message.param4)
             self._command(message.command, params, source)
+        elif self.received[kind] == 1:
+            log.info("MAVLink: received %s from %s/%s (counted, not acted upon)", kind, *source)
 
     def _bad_data(self, message: Any) -> None:
         if message.reason == INVALID_SIGNATURE:

@@ -202,6 +202,15 @@ class Link:
         else:
             self._write_tcp(bytes(frame))
 
+    def _drop(self, cause: str) -> None:
+        if not self.dropped[cause]:
+            why = {"no_peer": "no peer to send to yet", "full": "send buffer full",
+                   "error": "socket error"}[cause]
+            level = logging.INFO if cause == "no_peer" else logging.WARNING
+            log.log(level, "MAVLink %s:%s:%s: frame dropped (%s; further drops counted, not "
+                    "logged)", self.endpoint.scheme, self.endpoint.host, self.endpoint.port, why)
+        self.dropped[cause] += 1
+
     def _count_error(self, error: OSError, action: str) -> None:
         name = _errno_name(error)
         if not self.errors[name]:
@@ -215,7 +224,7 @@ class Link:
         targets: list[tuple[str, int] | None] = [None] if self.endpoint.scheme == "udpout" \
             else list(self._peers)
         if not targets:
-            self.dropped["no_peer"] += 1
+            self._drop("no_peer")
             return
         for target in targets:
             try:
@@ -224,20 +233,20 @@ class Link:
                 else:
                     self._udp.sendto(frame, target)
             except BlockingIOError:
-                self.dropped["full"] += 1
+                self._drop("full")
             except OSError as error:
                 self._count_error(error, "send")
-                self.dropped["error"] += 1
+                self._drop("error")
 
     def _write_tcp(self, frame: bytes) -> None:
         if self.endpoint.scheme == "tcp" and not self._streams:
             self._connect()
         if not self._streams:
-            self.dropped["no_peer"] += 1
+            self._drop("no_peer")
             return
         for stream, queue in list(self._streams.items()):
             if len(queue) + len(frame) > TCP_QUEUE_BYTES:
-                self.dropped["full"] += 1
+                self._drop("full")
                 continue
             queue += frame
             self._flush(stream)
@@ -252,7 +261,7 @@ class Link:
             return
         except OSError as error:
             self._count_error(error, "send")
-            self.dropped["error"] += 1
+            self._drop("error")
             self._drop_stream(stream)
             return
         del queue[:sent]

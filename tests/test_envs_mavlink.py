@@ -167,3 +167,43 @@ def test_geo_conversion_hand_case():
     assert lon == pytest.approx(10.0, abs=1e-9) and alt == pytest.approx(102.0)
     lat, lon, _ = origin.to_geo(np.array([1000.0, 0.0, 0.0]))  # east along the equator
     assert lon - 10.0 == pytest.approx(np.degrees(1000.0 / 6378100.0), rel=1e-6)
+
+
+def test_command_line_options_reach_the_bridge(tmp_path, capsys):
+    """`adtrack run --mavlink URL --realtime --mavlink-option component_id=100`."""
+    import json
+
+    from adtrack.cli import main
+
+    sock, port = udp_receiver()
+    try:
+        code = main(["run", "urban_night_car", "--mavlink", f"udpout:127.0.0.1:{port}",
+                     "--realtime", "--mavlink-option", "component_id=100", "--duration", "0.08",
+                     "--resolution", "160x120", "--no-video", "--quiet",
+                     "--out", str(tmp_path / "run")])
+        datagrams = drain(sock)
+    finally:
+        sock.close()
+    assert code == 0, capsys.readouterr().err
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    block = metrics["mavlink"]
+    assert block["config"]["component_id"] == 100 and block["config"]["realtime"] is True
+    assert block["heartbeat_type"] == "MAV_TYPE_CAMERA" and block["frames"] == 2
+    parser = mavlink2.MAVLink(None)
+    heartbeat = parser.parse_buffer(datagrams[0])[0]
+    assert heartbeat.get_type() == "HEARTBEAT" and heartbeat.type == mavlink2.MAV_TYPE_CAMERA
+    assert heartbeat.get_srcComponent() == 100
+
+
+def test_command_line_errors_are_named(tmp_path, capsys):
+    from adtrack.cli import main
+
+    out = str(tmp_path / "run")
+    assert main(["run", "--realtime", "--out", out, "--no-video", "--quiet"]) == 2
+    assert "realtime pacing is for a MAVLink peer" in capsys.readouterr().err
+    assert main(["run", "--mavlink", "udpin:0.0.0.0:14550", "--out", out, "--quiet"]) == 2
+    assert "allow_remote" in capsys.readouterr().err
+    assert main(["run", "--mavlink", "udpout:127.0.0.1:14550", "--mavlink-option", "sysid=3",
+                 "--out", out, "--quiet"]) == 2
+    assert "unknown BridgeConfig key(s) ['sysid']" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
