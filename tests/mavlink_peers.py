@@ -275,3 +275,112 @@ class FrameKeeper:
 
     def finish(self, run_dir: Path) -> None:
         return None
+
+
+# ----------------------------------------------------------------------------- ArduCopter SITL
+
+
+def tcp_port_free(port: int) -> bool:
+    """Whether TCP ``port`` of 127.0.0.1 can be bound now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+class ArducopterSitl:
+    """An ArduCopter SITL process (``$ARDUCOPTER_BIN``), flown to a GUIDED hover over MAVLink.
+
+    SITL serves MAVLink on TCP ``5760 + 10 I`` (SERIAL0) and ``5762 + 10 I`` (SERIAL1) of
+    127.0.0.1 for instance ``I``; the first instance whose ports are free is used.
+    ``$ARDUCOPTER_DEFAULTS`` may name a parameter file (ArduPilot's
+    ``Tools/autotest/default_params/copter.parm``) given as ``--defaults``.
+
+    Attributes
+    ----------
+    bridge_port : int
+        SERIAL0 port, for the bridge (``tcp:127.0.0.1:PORT``).
+    control : pymavlink connection
+        On SERIAL1: arms, takes off, reads ATTITUDE and LOCAL_POSITION_NED.
+    """
+
+    def __init__(self, binary: str, workdir: Path) -> None:
+        self.binary = binary
+        self.workdir = Path(workdir)
+        instance = next(i for i in range(20)
+                        if tcp_port_free(5760 + 10 * i) and tcp_port_free(5762 + 10 * i))
+        self.bridge_port = 5760 + 10 * instance
+        self.argv = [binary, "--model", "+", "--speedup", "1", "-I", str(instance), "-w",
+                     "--home", "-35.363261,149.165230,584,0"]
+        defaults = os.environ.get("ARDUCOPTER_DEFAULTS")
+        if defaults:
+            self.argv += ["--defaults", defaults]
+        self.control: Any = None
+        self._control_port = 5762 + 10 * instance
+        self._process: subprocess.Popen[bytes] | None = None
+
+    def __enter__(self) -> ArducopterSitl:
+        from pymavlink import mavutil
+
+        log = (self.workdir / "sitl.log").open("wb")
+        self._process = subprocess.Popen(self.argv, cwd=self.workdir, stdin=subprocess.DEVNULL,
+                                         stdout=log, stderr=subprocess.STDOUT)
+        log.close()
+        try:
+            wait_for(lambda: not tcp_port_free(self._control_port), "SITL to listen", 30)
+            self.control = mavutil.mavlink_connection(
+                f"tcp:127.0.0.1:{self._control_port}", source_system=255, source_component=190)
+            assert self.control.wait_heartbeat(timeout=30) is not None, "no SITL heartbeat"
+            for message_id in (30, 32):  # ATTITUDE, LOCAL_POSITION_NED at 20 Hz
+                self.control.mav.command_long_send(
+                    1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                    message_id, 50_000, 0, 0, 0, 0, 0)
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.control is not None:
+            self.control.close()
+            self.control = None
+        process, self._process = self._process, None
+        if process is not None:
+            process.terminate()
+            try:
+                process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=5)
+
+    def command(self, command: int, *params: float, timeout_s: float = 3.0) -> bool:
+        """Send COMMAND_LONG to the autopilot; whether it was ACKed as accepted."""
+        from pymavlink import mavutil
+
+        padded = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.control.mav.command_long_send(1, 1, command, 0, *padded)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            ack = self.control.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if ack is not None and ack.command == command:
+                return ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        return False
+
+    def take_off(self, altitude_m: float = 10.0, timeout_s: float = 90.0) -> None:
+        """GUIDED, arm (retrying while SITL's EKF settles), take off, wait for the height."""
+        from pymavlink import mavutil
+
+        mav = mavutil.mavlink
+        guided = self.control.mode_mapping()["GUIDED"]
+        wait_for(lambda: self.command(mav.MAV_CMD_DO_SET_MODE,
+                                      mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, guided),
+                 "SITL to accept GUIDED", timeout_s)
+        wait_for(lambda: self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                 "SITL to arm (pre-arm checks)", timeout_s)
+        assert self.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude_m), \
+            "SITL refused the take-off"
+        wait_for(lambda: (m := self.control.recv_match(type="LOCAL_POSITION_NED",
+                                                       blocking=True, timeout=1))
+                 and -m.z > 0.9 * altitude_m, f"SITL to climb to {altitude_m} m", timeout_s)
