@@ -204,6 +204,9 @@ class BridgeConfig:
                                  f"got {getattr(self, name)!r}")
         if self.url is not None:
             check_binding(endpoint, self.allow_remote)
+        for name in ("signing_key_file", "signing_passphrase"):
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), str):
+                raise ValueError(f"{owner}.{name} must be a string, got {getattr(self, name)!r}")
         if self.signing_key_file is not None and self.signing_passphrase is not None:
             raise ValueError(f"{owner}: give signing_key_file or signing_passphrase, not both")
         self.signing_key()  # reads and checks the key file / passphrase
@@ -401,7 +404,7 @@ class MavlinkBridge:
 
     def _image_status(self, step: LoopStep) -> Any:
         nan = math.nan
-        if step.track is None and self._loop is not None and self._loop.tracker_name is not None:
+        if step.track is None:  # stopped (or no tracker at all)
             return self.mav.camera_tracking_image_status_encode(
                 mavlink.CAMERA_TRACKING_STATUS_FLAGS_IDLE, mavlink.CAMERA_TRACKING_MODE_NONE,
                 mavlink.CAMERA_TRACKING_TARGET_DATA_IN_STATUS, nan, nan, nan, nan, nan, nan, nan)

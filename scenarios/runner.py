@@ -7,7 +7,8 @@ scenario's duration (one step per camera frame: frame -> tracker -> loss status
 ``metrics.json``
     See :func:`scenarios.metrics.summarise` (lock fraction, first loss, IoU, DP, AUC, loss-detection
     precision/recall, camera FPS, per-stage milliseconds, success criteria) plus a
-    ``run`` block (scenario, tracker, controller, seed, resolution, versions).
+    ``run`` block (scenario, tracker, controller, seed, resolution, versions) and, with a
+    MAVLink bridge (``--mavlink``, docs/mavlink.md), its ``mavlink`` message summary.
 ``frames.csv``
     One row per camera frame, columns :data:`scenarios.records.CSV_COLUMNS` (time, ground-truth box,
     track box, confidence, status, IoU, drone pose and velocity, gimbal angles,
