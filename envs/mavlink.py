@@ -29,12 +29,14 @@ capability flags), ``CAMERA_SETTINGS``, ``STORAGE_INFORMATION`` (no storage),
 ``CAMERA_CAPTURE_STATUS`` (idle) and ``CAMERA_TRACKING_IMAGE_STATUS``, the legacy
 ``MAV_CMD_REQUEST_CAMERA_INFORMATION`` / ``_CAMERA_SETTINGS`` / ``_STORAGE_INFORMATION``
 / ``_CAMERA_CAPTURE_STATUS``, ``MAV_CMD_CAMERA_TRACK_RECTANGLE`` and ``_TRACK_POINT``
-(restart the tracker on that region of the last frame, :meth:`envs.loop.PursuitLoop.retarget`)
+(restart the tracker on that region of the last frame,
+:meth:`envs.loop.PursuitLoop.retarget`)
 and ``MAV_CMD_CAMERA_STOP_TRACKING`` (:meth:`envs.loop.PursuitLoop.stop_tracking`),
 each with a ``COMMAND_ACK``: ``ACCEPTED``; ``DENIED`` for a bad region (NaN, outside
 0..1, corners swapped, too small) with ``result_param2`` = the offending parameter
 number and a ``STATUSTEXT`` giving the reason; ``FAILED`` when the loop has no
-tracker; ``UNSUPPORTED`` for other commands and messages.
+tracker; ``UNSUPPORTED`` for other commands and messages. A ``PING`` request is answered
+(ping protocol); other messages are counted.
 
 Time and rates
 --------------
@@ -508,6 +510,8 @@ class MavlinkBridge:
         source = (message.get_srcSystem(), message.get_srcComponent())
         if kind == "HEARTBEAT":
             self.peers[source] = _enum_name("MAV_TYPE", message.type)
+        elif kind == "PING" and message.target_system == 0:  # a request: answer it
+            self._send(self.mav.ping_encode(message.time_usec, message.seq, *source))
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if message.target_system not in (0, self.config.system_id) or \
                     message.target_component not in (0, self.config.component_id):

@@ -148,6 +148,11 @@ def test_discovery_requests_are_answered_or_unsupported(camera):
     assert acks(replies) == [(request, mavlink2.MAV_RESULT_UNSUPPORTED, 1)]
     replies = ask(bridge, peer, port, mavlink2.MAV_CMD_DO_SET_MODE, 1)
     assert acks(replies) == [(mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_RESULT_UNSUPPORTED, 0)]
+    peer.send(peer.mav.ping_encode(123456, 7, 0, 0), port)  # a ping request
+    bridge.serve(timeout_s=0.5)
+    (pong,) = of_type(peer.receive(), "PING")
+    assert (pong.time_usec, pong.seq, pong.target_system, pong.target_component) == \
+        (123456, 7, *PEER)
     # Addressed to another component (the autopilot): not ours, no answer, counted.
     assert acks(ask(bridge, peer, port, request, 259, target=(1, 1))) == []
     summary = bridge.summary()
