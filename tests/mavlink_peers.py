@@ -277,6 +277,53 @@ class FrameKeeper:
         return None
 
 
+class BackgroundRun:
+    """``scenarios.runner.run(options)`` in a thread, for a peer that talks to it meanwhile.
+
+    The run's frame records grow in :attr:`keeper` as it goes; leaving the ``with``
+    block waits for the run's end (at most ``timeout_s``) and re-raises its error.
+    :attr:`result` is the ``RunResult`` afterwards.
+    """
+
+    def __init__(self, options: Any, timeout_s: float = 120.0) -> None:
+        self.options = options
+        self.timeout_s = timeout_s
+        self.keeper = FrameKeeper()
+        self.result: Any = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="adtrack-run", daemon=True)
+
+    def _run(self) -> None:
+        from scenarios.runner import run
+
+        try:
+            self.result = run(self.options, observers=[self.keeper])
+        except BaseException as error:  # handed to the test thread in __exit__
+            self._error = error
+
+    def frames(self) -> int:
+        """Frames made so far."""
+        return len(self.keeper.records)
+
+    def wait_frames(self, count: int, timeout_s: float = PEER_TIMEOUT_S) -> None:
+        """Wait until ``count`` frames are made (failing early if the run ended)."""
+        wait_for(lambda: self.frames() >= count or not self._thread.is_alive(),
+                 f"frame {count} of the run", timeout_s)
+        assert self.frames() >= count, f"the run ended after {self.frames()} frames " \
+                                       f"(waiting for {count}); error: {self._error!r}"
+
+    def __enter__(self) -> BackgroundRun:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._thread.join(self.timeout_s)
+        if self._thread.is_alive():
+            raise AssertionError(f"the run did not end within {self.timeout_s:.0f} s")
+        if self._error is not None and exc[0] is None:
+            raise self._error
+
+
 # ----------------------------------------------------------------------------- ArduCopter SITL
 
 
