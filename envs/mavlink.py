@@ -322,6 +322,7 @@ class MavlinkBridge:
         self._loop: PursuitLoop | None = None
         self._last: LoopStep | None = None
         self._first: tuple[float, float] | None = None  # (sim time, wall time) of frame 1
+        self._anchor = (0.0, 0.0)  # realtime pacing: (sim time, wall time) it counts from
         self._last_wall = 0.0
         self._frames = 0
         self._period_s = 0.0
@@ -337,7 +338,7 @@ class MavlinkBridge:
         self._frames += 1
         self._period_s = loop.config.frame_period_s
         if self._first is None:
-            self._first = (step.time_s, time.monotonic())
+            self._first = self._anchor = (step.time_s, time.monotonic())
             if loop.config.frame_period_s > 0.1:
                 log.warning("MAVLink setpoints go out once per camera frame, %.1f Hz here: "
                             "below the 10 Hz autopilots expect", 1.0 / loop.config.frame_period_s)
@@ -372,13 +373,15 @@ class MavlinkBridge:
     # ------------------------------------------------------------------ timing
 
     def _pace(self, time_s: float, period_s: float) -> None:
-        assert self._first is not None
-        due = self._first[1] + (time_s - self._first[0])
+        """Wait until ``time_s`` is due in wall time; a late frame restarts the clock there
+        (no burst of frames to catch up)."""
+        due = self._anchor[1] + (time_s - self._anchor[0])
         now = time.monotonic()
         if now > due + period_s:
             self.late_frames += 1
             self._log_once("late", "MAVLink realtime: the simulation runs slower than real "
                            "time (frame at %.2f s is %.0f ms late)", time_s, 1e3 * (now - due))
+            self._anchor = (time_s, now)
         while (remaining := due - time.monotonic()) > 0:
             self.serve(timeout_s=remaining)
 

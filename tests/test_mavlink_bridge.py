@@ -420,11 +420,15 @@ def test_realtime_paces_frames_to_wall_time(fresh):
     with MavlinkBridge(BridgeConfig(url=f"udpout:127.0.0.1:{peer.port}", realtime=True)) as b:
         steps = [fresh.step() for _ in range(4)]
         start = time.monotonic()
-        for step in steps:  # already simulated: the bridge must wait for each one's time
+        for step in steps[:3]:  # already simulated: the bridge must wait for each one's time
             b.on_frame(fresh, step)
         elapsed = time.monotonic() - start
+        assert b.late_frames == 0
+        time.sleep(0.2)  # the simulation stalls for five frame periods: the next one is late
+        b.on_frame(fresh, steps[3])
+        assert b.summary()["late_frames"] == 1
     peer.close()
-    assert elapsed >= steps[-1].time_s - steps[0].time_s - 1e-3
+    assert elapsed >= steps[2].time_s - steps[0].time_s - 1e-3
 
 
 # --------------------------------------------------------------------------- loop commands
