@@ -368,12 +368,31 @@ def _one_thread_environment() -> Iterator[None]:
                 os.environ[name] = value
 
 
+#: True while a local pool worker runs a task (Ctrl-C then stops the run).
+_busy = False
+
+
 def _init_worker() -> None:
-    """Local workers leave Ctrl-C to the driver (which stops them) and use one OpenCV thread."""
+    """Local pool workers: one OpenCV thread; Ctrl-C stops a run, an idle worker ignores it."""
     import cv2
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, _interrupt_if_busy)
     cv2.setNumThreads(1)
+
+
+def _interrupt_if_busy(signum: int, frame: object) -> None:
+    if _busy:
+        raise KeyboardInterrupt
+
+
+def _execute_in_pool(task: RunTask) -> RunOutcome:
+    """:func:`execute` in a pool worker (an interrupted run cleans up and returns nothing)."""
+    global _busy
+    _busy = True
+    try:
+        return execute(task)
+    finally:
+        _busy = False
 
 
 def _pool_outcomes(tasks: Sequence[RunTask], workers: int) -> Iterator[RunOutcome]:
@@ -394,7 +413,7 @@ def _pool_pass(queue: collections.deque[RunTask], workers: int) -> Iterator[RunO
         while queue or running:
             while queue and len(running) < workers:
                 task = queue.popleft()
-                running[pool.submit(execute, task)] = task
+                running[pool.submit(_execute_in_pool, task)] = task
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             died = []
             for future in done:
@@ -417,7 +436,8 @@ def _pool_pass(queue: collections.deque[RunTask], workers: int) -> Iterator[RunO
     finally:
         if running:  # interrupted: stop the runs in progress (they are repeated on resume)
             for child in set(multiprocessing.active_children()) - before:
-                child.terminate()
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(child.pid, signal.SIGINT)
         pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -525,9 +545,9 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None,
         raise ValueError(f"workers must be >= 1, got {workers}")
     if use_ray:
         _import_ray()  # fail before touching OUT when the extra is missing
-    out = Path(out)
-    with SweepStore(out) as store:
-        tasks, settings = plan(spec, scratch=None if use_ray else store.scratch)
+    store = SweepStore(Path(out))
+    tasks, settings = plan(spec, scratch=None if use_ray else store.scratch)
+    with store:
         store.prepare(settings)
         todo = [t for t in tasks if not _finished(store, t, retry_failed)]
         if not use_ray:
@@ -543,7 +563,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None,
         failed = sum(1 for t in tasks
                      if (r := store.finished(t.scenario, t.tracker, t.seed)) is not None
                      and r["status"] == FAILED)
-        report = write_report(out)
+        report = write_report(store.out)
     return SweepSummary(planned=len(tasks), earlier=len(tasks) - len(todo), ran=ran,
                         failed=failed, interrupted=interrupted, report=report)
 

@@ -174,6 +174,7 @@ class SweepStore:
                         f"file changed): use another --out, or rename the scenario file")
             merged["scenarios"] = scenarios
         atomic_write(self.out / SETTINGS_FILE, json.dumps(merged, indent=2) + "\n")
+        (self.out / RESULTS_DIR).mkdir(exist_ok=True)
         self._remove_leftovers()
 
     def _remove_leftovers(self) -> None:
