@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 import traceback
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -469,10 +469,11 @@ def _ray_outcomes(tasks: Sequence[RunTask], address: str | None) -> Iterator[Run
             raise SweepError(f"--ray {address}: cannot connect to Ray: {exc}") from exc
     elif not ray.is_initialized():
         raise SweepError("ray_address=None needs a Ray session initialised in this process")
-    remote = ray.remote(num_cpus=1, runtime_env={"env_vars": ONE_THREAD_ENV})(execute)
-    tasks_of = {remote.remote(task): task for task in tasks}
-    pending = list(tasks_of)
+    pending: list[Any] = []
     try:
+        remote = ray.remote(num_cpus=1, runtime_env={"env_vars": ONE_THREAD_ENV})(execute)
+        tasks_of = {remote.remote(task): task for task in tasks}
+        pending = list(tasks_of)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
@@ -529,8 +530,9 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None,
         Local workers: 1 runs in this process, N > 1 on a process pool (default: the
         CPUs available).
     ray_address : str or None
-        With ``use_ray``: the Ray address (see :func:`_ray_outcomes`); None uses the
-        Ray session already initialised in this process.
+        With ``use_ray``: the address for ``ray.init`` (``"local"``, ``"auto"``,
+        ``"host:port"``, ``"ray://host:port"``); None uses the Ray session already
+        initialised in this process (and leaves it running).
     use_ray : bool
         Run the runs as Ray tasks instead of local workers.
     progress : bool
@@ -573,8 +575,8 @@ def _finished(store: SweepStore, task: RunTask, retry_failed: bool) -> bool:
     return record is not None and not (retry_failed and record["status"] == FAILED)
 
 
-def _collect(store: SweepStore, outcomes: Iterable[RunOutcome], total: int, initial: int,
-             progress: bool) -> tuple[int, bool]:
+def _collect(store: SweepStore, outcomes: Generator[RunOutcome, None, None], total: int,
+             initial: int, progress: bool) -> tuple[int, bool]:
     """Save outcomes as they come, with a progress bar; returns (saved, interrupted)."""
     saved = failed = 0
     bar = tqdm(total=total, initial=initial, unit="run", desc="sweep", disable=not progress,
@@ -589,9 +591,7 @@ def _collect(store: SweepStore, outcomes: Iterable[RunOutcome], total: int, init
     except KeyboardInterrupt:
         return saved, True
     finally:
-        close = getattr(outcomes, "close", None)
-        if close is not None:
-            close()
+        outcomes.close()  # stops the runs in progress, if any
         bar.close()
     return saved, False
 
