@@ -26,6 +26,11 @@ from typing import Any, TypeVar
 
 import pytest
 
+# Importing the bridge sets MAVLINK20=1 and switches pymavlink.mavutil to MAVLink 2, so every
+# connection the tests open starts in MAVLink 2 (one that switches on its first MAVLink 2
+# frame instead gets a new parser and loses its signing setup).
+import envs.mavlink  # noqa: F401
+
 #: Upper bound of every wait for a peer, seconds.
 PEER_TIMEOUT_S = 15.0
 
@@ -192,27 +197,41 @@ class MavproxyRouter:
         MAVProxy forwards to each (``--out=udpout:127.0.0.1:PORT``), and what comes back
         from there goes to the master.
     tlog : Path
-        Telemetry log MAVProxy writes (timestamped raw packets of the master link).
+        Telemetry log MAVProxy writes (timestamped raw packets of the master link),
+        flushed as it goes.
     commands : sequence of str
         MAVProxy commands run at start (``--cmd``), e.g. ``"signing key PASSPHRASE"``.
+    ready : str or None
+        Text MAVProxy prints once ``commands`` took effect (e.g. ``"Setup signing key"``);
+        entering the ``with`` block waits for it.
 
-    ``output`` holds what MAVProxy printed, once the ``with`` block has ended.
+    :attr:`output` is what MAVProxy printed so far.
     """
 
     def __init__(self, master_port: int, output_ports: Sequence[int], tlog: Path,
-                 commands: Sequence[str] = ()) -> None:
+                 commands: Sequence[str] = (), ready: str | None = None) -> None:
         require_mavproxy()
         self.master_port = master_port
         self.tlog = Path(tlog)
+        self.ready = ready
         self.argv = [sys.executable, "-m", "MAVProxy.mavproxy",
                      f"--master=udpin:127.0.0.1:{master_port}",
                      *(f"--out=udpout:127.0.0.1:{port}" for port in output_ports),
                      f"--logfile={self.tlog}", f"--state-basedir={self.tlog.parent}",
-                     "--non-interactive", "--nowait", "--mav20", "--default-modules=signing"]
-        if commands:
-            self.argv.append(f"--cmd={'; '.join(commands)}")
-        self.output = ""
+                     "--non-interactive", "--nowait", "--mav20", "--default-modules=signing",
+                     f"--cmd={'; '.join(['set flushlogs 1', *commands])}"]
+        self._lines: list[str] = []
         self._process: subprocess.Popen[str] | None = None
+        self._reader: threading.Thread | None = None
+
+    @property
+    def output(self) -> str:
+        return "".join(self._lines)
+
+    def _started(self, process: subprocess.Popen[str]) -> bool:
+        return process.poll() is not None or (
+            udp_port_bound(self.master_port) and self.tlog.exists()
+            and (self.ready is None or self.ready in self.output))
 
     def __enter__(self) -> MavproxyRouter:
         env = {**os.environ, "HOME": str(self.tlog.parent)}  # MAVProxy keeps state in ~
@@ -220,12 +239,14 @@ class MavproxyRouter:
                                    stderr=subprocess.STDOUT, text=True, cwd=self.tlog.parent,
                                    env=env)
         self._process = process
+        assert process.stdout is not None
+        self._reader = threading.Thread(target=self._lines.extend, args=(process.stdout,),
+                                        daemon=True)
+        self._reader.start()
         try:
-            wait_for(lambda: process.poll() is not None or (
-                udp_port_bound(self.master_port) and self.tlog.exists()),
-                "MAVProxy to listen and open its telemetry log")
+            wait_for(lambda: self._started(process),
+                     f"MAVProxy to listen, open its log and print {self.ready!r}")
             if process.poll() is not None:
-                self.__exit__()
                 raise AssertionError(f"MAVProxy exited at start:\n{self.output}")
         except BaseException:
             self.__exit__()
@@ -238,17 +259,24 @@ class MavproxyRouter:
             return
         process.terminate()
         try:
-            self.output, _ = process.communicate(timeout=5)
+            process.wait(timeout=5)
         except subprocess.TimeoutExpired:
             process.kill()
-            self.output, _ = process.communicate(timeout=5)
+            process.wait(timeout=5)
+        if self._reader is not None:
+            self._reader.join(timeout=5)
 
 
-def read_tlog(path: Path) -> list[Any]:
-    """Every message of a ``.tlog`` (pymavlink's log reader), in order."""
+def read_tlog(path: Path, key: bytes | None = None) -> list[Any]:
+    """Every message of a ``.tlog`` (pymavlink's log reader), in order.
+
+    With a signing ``key`` only the frames whose signature verifies are returned.
+    """
     from pymavlink import mavutil
 
     log = mavutil.mavlink_connection(str(path))
+    if key is not None:
+        log.setup_signing(key, sign_outgoing=False)
     try:
         messages = []
         while (message := log.recv_match()) is not None:
