@@ -443,6 +443,17 @@ class ArducopterSitl:
                 return ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
         return False
 
+    def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> None:
+        """PARAM_SET one parameter and wait for the autopilot's PARAM_VALUE echoing it."""
+        from pymavlink import mavutil
+
+        self.control.mav.param_set_send(1, 1, name.encode(), value,
+                                        mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        wait_for(lambda: (m := self.control.recv_match(type="PARAM_VALUE", blocking=True,
+                                                       timeout=0.5))
+                 and m.param_id == name and abs(m.param_value - value) < 1e-3,
+                 f"SITL to set {name} = {value}", timeout_s)
+
     def take_off(self, altitude_m: float = 10.0, timeout_s: float = 90.0) -> None:
         """GUIDED, arm (retrying while SITL's EKF settles), take off, wait for the height."""
         from pymavlink import mavutil
