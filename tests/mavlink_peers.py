@@ -204,12 +204,17 @@ class MavproxyRouter:
     ready : str or None
         Text MAVProxy prints once ``commands`` took effect (e.g. ``"Setup signing key"``);
         entering the ``with`` block waits for it.
+    source : (int, int)
+        MAVProxy's own system and component ids (its defaults 255, 230). Frames it signs
+        on behalf of an output (``mavfwd_signing``) are re-packed with these ids, so the
+        replies go to them.
 
     :attr:`output` is what MAVProxy printed so far.
     """
 
     def __init__(self, master_port: int, output_ports: Sequence[int], tlog: Path,
-                 commands: Sequence[str] = (), ready: str | None = None) -> None:
+                 commands: Sequence[str] = (), ready: str | None = None,
+                 source: tuple[int, int] = (255, 230)) -> None:
         require_mavproxy()
         self.master_port = master_port
         self.tlog = Path(tlog)
@@ -218,6 +223,7 @@ class MavproxyRouter:
                      f"--master=udpin:127.0.0.1:{master_port}",
                      *(f"--out=udpout:127.0.0.1:{port}" for port in output_ports),
                      f"--logfile={self.tlog}", f"--state-basedir={self.tlog.parent}",
+                     f"--source-system={source[0]}", f"--source-component={source[1]}",
                      "--non-interactive", "--nowait", "--mav20", "--default-modules=signing",
                      f"--cmd={'; '.join(['set flushlogs 1', *commands])}"]
         self._lines: list[str] = []

@@ -19,8 +19,8 @@ from scenarios.runner import RunOptions
 from mavlink_peers import BackgroundRun, free_udp_port, mavsdk_ground_station, wait_for
 
 WIDTH, HEIGHT = 160, 120
-#: MAV_COMP_ID_CAMERA.
-CAMERA = 100
+#: MAV_COMP_ID_CAMERA; MAV_TYPE_CAMERA.
+CAMERA, MAV_TYPE_CAMERA = 100, 30
 #: CAMERA_CAP_FLAGS HAS_TRACKING_POINT, HAS_TRACKING_RECTANGLE (common.xml).
 HAS_TRACKING_POINT, HAS_TRACKING_RECTANGLE = 512, 1024
 #: CAMERA_TRACKING_STATUS_FLAGS_IDLE; CAMERA_TRACKING_MODE NONE, POINT, RECTANGLE.
@@ -90,7 +90,9 @@ def test_mavsdk_camera_discovers_the_camera_and_commands_the_tracker(tmp_path):
                            "a POINT tracking status after track_point")
         flight.wait_frames(after_point + 5)
         information = gcs.messages("CAMERA_INFORMATION")[0].fields
+        heartbeats = [m for m in gcs.messages("HEARTBEAT") if m.component_id == CAMERA]
 
+    assert heartbeats and {m.fields["type"] for m in heartbeats} == {MAV_TYPE_CAMERA}
     # What MAVSDK read in CAMERA_INFORMATION.
     assert (info.vendor_name, info.horizontal_resolution_px, info.vertical_resolution_px) \
         == ("adtrack", WIDTH, HEIGHT)

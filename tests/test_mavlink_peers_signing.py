@@ -16,13 +16,22 @@ from pymavlink import mavutil
 
 from scenarios.runner import RunOptions, run
 
-from mavlink_peers import BackgroundRun, MavproxyRouter, free_udp_port, read_tlog, wait_for
+from mavlink_peers import (
+    BackgroundRun,
+    MavproxyRouter,
+    free_udp_port,
+    mavsdk_ground_station,
+    read_tlog,
+    wait_for,
+)
 
 PASSPHRASE = "adtrack-peer-test"  # MAVProxy takes one word
 KEY = hashlib.sha256(PASSPHRASE.encode()).digest()
 #: MAVLink 2 incompat flag of a signed frame.
 IFLAG_SIGNED = 0x01
 BRIDGE = (1, 191)
+#: MAVSDK's ids as a ground station (system 245, MAV_COMP_ID_MISSIONPLANNER).
+MAVSDK_GCS = (245, 190)
 
 
 def strict_mavproxy(master: int, out: int, tlog, passphrase: str) -> MavproxyRouter:
@@ -128,3 +137,34 @@ def test_strict_bridge_acts_on_signed_commands_only(tmp_path):
     assert summary["rejected_unsigned"] >= 1 and summary["rejected"]["COMMAND_LONG"] >= 1
     assert summary["received"]["COMMAND_LONG"]["count"] == 1
     assert summary["signing"]["good_signatures"] >= 2  # MAVProxy's heartbeats and our stop
+
+
+def test_mavsdk_commands_a_signed_camera_through_a_signing_mavproxy(tmp_path):
+    """MAVSDK does not sign; MAVProxy holding the key signs what it forwards to the bridge
+    (its default ``mavfwd_signing``), so MAVSDK's Camera plugin finds and commands the
+    strict bridge, while the bridge's signed frames verify at MAVProxy.
+
+    MAVProxy re-packs the frames it signs with its own ids, so it takes MAVSDK's ground
+    station ids (245, 190) for the bridge's ACKs to reach MAVSDK.
+    """
+    from mavsdk.plugins.camera import Camera, CameraResult
+
+    master, out = free_udp_port(), free_udp_port()
+    options = RunOptions(scenario="urban_night_car", duration_s=4.0, resolution=(160, 120),
+                         video=False, progress=False, out=tmp_path / "run",
+                         mavlink=f"udpout:127.0.0.1:{master}", realtime=True,
+                         mavlink_options={"signing_passphrase": PASSPHRASE, "component_id": 100})
+    router = MavproxyRouter(master, [out], tmp_path / "router.tlog",
+                            ["set allow_unsigned 0", f"signing key {PASSPHRASE}"],
+                            ready="Setup signing key", source=MAVSDK_GCS)
+    with mavsdk_ground_station(out) as gcs, router, BackgroundRun(options) as flight:
+        camera = Camera(gcs.camera_system())
+        wait_for(lambda: camera.camera_list().cameras, "MAVSDK to list the signed camera")
+        assert camera.track_stop(100) == CameraResult.SUCCESS
+        flight.wait_frames(flight.frames() + 3)
+    summary = flight.result.metrics["mavlink"]
+    assert summary["commands"]["MAV_CMD_CAMERA_STOP_TRACKING"] == {"MAV_RESULT_ACCEPTED": 1}
+    assert summary["commands"]["MAV_CMD_REQUEST_MESSAGE"]["MAV_RESULT_ACCEPTED"] >= 1
+    assert summary["rejected_unsigned"] == summary["rejected_bad_signature"] == 0
+    assert summary["signing"]["good_signatures"] == sum(
+        entry["count"] for entry in summary["received"].values())
