@@ -28,3 +28,25 @@ drone:
   height_m: 10
 success:
   min_lock_fraction: 0.5
+# Regression: both trackers flag the occlusion, but neither regains lock after it (the
+# filters drift onto the deck; no re-detection), so recovery is not bounded yet
+# (add occlusion.max_recovery_s when a tracker re-acquires; docs/regression.md).
+regression:  # baseline: python -m scenarios.regression --baseline bridge_occlusion
+  resolution: [160, 120]
+  duration_s: 9
+  seeds: [0]
+  expect:
+    - tracker: adtrack
+      outcome: holds
+      min_lock_fraction: 0.63  # measured 0.680 (seed 0); margin 0.05
+      max_longest_loss_s: 3.3  # measured 2.800 s (seed 0); margin 0.5 s
+      occlusion:
+        min_hidden_s: 0.5
+        flagged: true  # measured flagged at 6.32 s
+    - tracker: bacf
+      outcome: holds
+      min_lock_fraction: 0.64  # measured 0.693 (seed 0); margin 0.05
+      max_longest_loss_s: 3.3  # measured 2.720 s (seed 0); margin 0.5 s
+      occlusion:
+        min_hidden_s: 0.5
+        flagged: true  # measured flagged at 6.36 s

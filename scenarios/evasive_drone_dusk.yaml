@@ -19,3 +19,16 @@ drone:
   height_m: 2
 success:
   min_lock_fraction: 0.4
+# Regression: BACF loses the drone for over 2 s (10-12 s in), ADTrack for under 1 s.
+regression:  # baseline: python -m scenarios.regression --baseline evasive_drone_dusk
+  resolution: [320, 240]
+  duration_s: 12
+  seeds: [0]
+  expect:
+    - tracker: adtrack
+      outcome: holds
+      min_lock_fraction: 0.17  # measured 0.223 (seed 0); margin 0.05
+      max_longest_loss_s: 1.3  # measured 0.760 s (seed 0); margin 0.5 s
+    - tracker: bacf
+      outcome: fails
+      min_longest_loss_s: 1.7  # measured 2.240 s (seed 0); margin 0.5 s

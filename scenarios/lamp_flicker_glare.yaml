@@ -41,3 +41,16 @@ drone:
   height_m: 10
 success:
   min_lock_fraction: 0.4
+regression:  # baseline: python -m scenarios.regression --baseline lamp_flicker_glare
+  resolution: [320, 240]
+  duration_s: 6
+  seeds: [0]
+  expect:
+    - tracker: adtrack
+      outcome: holds
+      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
+      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
+    - tracker: bacf
+      outcome: holds
+      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
+      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s

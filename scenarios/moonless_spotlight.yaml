@@ -19,3 +19,18 @@ drone:
   height_m: 10
 success:
   min_lock_fraction: 0.4
+# Regression: both trackers lose the car for more than 3 s; the bounds guard the
+# measured level.
+regression:  # baseline: python -m scenarios.regression --baseline moonless_spotlight
+  resolution: [160, 120]
+  duration_s: 8
+  seeds: [0]
+  expect:
+    - tracker: adtrack
+      outcome: holds
+      min_lock_fraction: 0.5  # measured 0.555 (seed 0); margin 0.05
+      max_longest_loss_s: 3.7  # measured 3.160 s (seed 0); margin 0.5 s
+    - tracker: bacf
+      outcome: holds
+      min_lock_fraction: 0.49  # measured 0.540 (seed 0); margin 0.05
+      max_longest_loss_s: 3.9  # measured 3.400 s (seed 0); margin 0.5 s

@@ -394,6 +394,69 @@ class SuccessSection:
                                                 "(null: no limit).", unit="s", low=0.0)
 
 
+#: Outcomes a regression expectation can describe.
+OUTCOMES = ("holds", "fails")
+
+
+@dataclass(frozen=True)
+class OcclusionSection:
+    """What a tracker must do when the target is hidden (a loss with hidden frames)."""
+
+    min_hidden_s: float = _key(0.5, "A ground-truth loss is an occlusion when the target has "
+                                    "no visible pixel for at least this long in it; the run "
+                                    "must have at least one.", unit="s", low=0.0,
+                               low_open=True)
+    flagged: bool = _key(True, "Status uncertain or lost on at least one frame of every "
+                               "occlusion.")
+    max_recovery_s: float | None = _key(None, "Lock (IoU >= 0.3) regained within this long "
+                                              "after the target is visible again, in every "
+                                              "occlusion (null: not checked).", unit="s",
+                                        low=0.0)
+
+
+@dataclass(frozen=True)
+class ExpectationSection:
+    """Expected outcome of one tracker in the regression runs (null bounds are not checked)."""
+
+    tracker: str = _required("Tracker preset the expectation is about.",
+                             choices=tuple(adtrack.PRESETS))
+    outcome: str = _key("holds", "holds: the tracker keeps the target (bounds min_lock_fraction, "
+                                 "max_longest_loss_s, occlusion); fails: a weaker tracker is "
+                                 "expected to lose it (bounds max_lock_fraction, "
+                                 "min_longest_loss_s).", choices=OUTCOMES)
+    min_lock_fraction: float | None = _key(None, "Least fraction of frames with IoU >= 0.3.",
+                                           low=0.0, high=1.0)
+    max_longest_loss_s: float | None = _key(None, "Longest allowed ground-truth loss (IoU < 0.1 "
+                                                  "for >= 0.5 s).", unit="s", low=0.0)
+    occlusion: OcclusionSection | None = field(default=None, metadata=_meta_of(
+        "Occlusion checks (null: none)."))
+    max_lock_fraction: float | None = _key(None, "Most fraction of frames with IoU >= 0.3.",
+                                           low=0.0, high=1.0)
+    min_longest_loss_s: float | None = _key(None, "Least duration of the longest ground-truth "
+                                                  "loss.", unit="s", low=0.0)
+
+    #: Bounds each outcome may use.
+    BOUNDS: ClassVar[dict[str, tuple[str, ...]]] = {
+        "holds": ("min_lock_fraction", "max_longest_loss_s", "occlusion"),
+        "fails": ("max_lock_fraction", "min_longest_loss_s"),
+    }
+
+
+@dataclass(frozen=True)
+class RegressionSection:
+    """Runs of the regression suite (pytest -m regression, see docs/regression.md)."""
+
+    resolution: tuple[int, int] = _key((160, 120), "Camera (width, height) of the suite's runs.",
+                                       unit="px", low=16, high=4096)
+    duration_s: float = _key(10.0, "Simulated duration of the suite's runs.", unit="s", low=0.0,
+                             high=3600.0, low_open=True)
+    seeds: tuple[int, ...] = _key((0,), "Episode seeds; every expectation is run with each.",
+                                  low=0, min_items=1)
+    expect: tuple[ExpectationSection, ...] = _key((), "One expected outcome per tracker (closed "
+                                                      "loop, IBVS controller); empty: the "
+                                                      "scenario is not in the suite.")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario.
@@ -426,6 +489,9 @@ class Scenario:
         "docs/envs.md)."))
     success: SuccessSection = field(default_factory=SuccessSection,
                                    metadata=_meta_of("Success criteria."))
+    regression: RegressionSection = field(default_factory=RegressionSection,
+                                         metadata=_meta_of("Regression-suite runs and "
+                                                           "expected outcomes."))
     mavlink: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
         "MAVLink bridge settings passed to envs.mavlink.BridgeConfig.from_mapping (see "
         "docs/mavlink.md); empty or url null: no bridge (adtrack run --mavlink URL sets url)."))
@@ -866,7 +932,30 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
     scenario.tracker_config()
     _check_controller(scenario)
     _check_mavlink(scenario)
+    _check_regression(scenario)
     return scenario
+
+
+def _check_regression(scenario: Scenario) -> None:
+    """One expectation per tracker, each with at least one bound, all of its outcome."""
+    seen: set[str] = set()
+    fail = _Reader(scenario.source).fail
+    for i, expectation in enumerate(scenario.regression.expect):
+        path = f"regression.expect[{i}]"
+        if expectation.tracker in seen:
+            fail(f"{path}.tracker", f"a second expectation for {expectation.tracker!r}",
+                 "one expectation per tracker")
+        seen.add(expectation.tracker)
+        allowed = ExpectationSection.BOUNDS[expectation.outcome]
+        given = [name for bounds in ExpectationSection.BOUNDS.values() for name in bounds
+                 if getattr(expectation, name) is not None]
+        if not given:
+            fail(path, "no bound given", f"for outcome {expectation.outcome!r}: "
+                 f"{', '.join(allowed)}")
+        for name in given:
+            if name not in allowed:
+                fail(f"{path}.{name}", f"not a bound of outcome {expectation.outcome!r}",
+                     ", ".join(allowed))
 
 
 def _check_controller(scenario: Scenario) -> None:

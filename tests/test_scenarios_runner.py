@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from adtrack.cli import build_parser
-from scenarios.metrics import summarise
+from scenarios.metrics import LossEpisode, loss_episodes, summarise
 from scenarios.records import CSV_COLUMNS, STAGES, FrameRecord, csv_row, pair_iou
 from scenarios.runner import RunOptions, configured_scenario, default_run_dir, staged_directory
 from scenarios.schema import ScenarioError, SuccessSection
@@ -57,6 +57,14 @@ def test_summarise_hand_computed() -> None:
     assert m["mean_iou"] == pytest.approx((1 + 1 / 3 + 1 / 3 + 1) / 10)
     # IoU < 0.1 on frames 3..8 (0.6 s >= 0.5 s): lost from t = 0.3 s.
     assert m["first_loss_s"] == pytest.approx(0.3)
+    # One loss, frames 3..8 (0.6 s): flagged on its first frame (uncertain), hidden on
+    # frame 8, the target visible again and locked on frame 9.
+    assert m["longest_loss_s"] == pytest.approx(0.6)
+    (episode,) = m["loss_episodes"]
+    assert episode == pytest.approx({
+        "start_frame": 3, "start_s": 0.3, "duration_s": 0.6, "hidden_s": 0.1,
+        "flagged_at_s": 0.3, "visible_at_s": 0.9, "recovered_at_s": 0.9, "flagged": True,
+        "recovery_s": 0.0})
     assert m["visible_fraction"] == pytest.approx(0.9)
     # Status lost on frames 5..8, all truly lost; truly lost 3..8.
     assert m["loss_detection"]["precision"] == pytest.approx(1.0)
@@ -82,11 +90,52 @@ def test_summarise_never_lost() -> None:
     m = summarise([record(k, box, box) for k in range(4)], 0.04,
                   SuccessSection(max_first_loss_s=1.0), loop_wall_s=0.1)
     assert m["first_loss_s"] is None and m["lock_fraction"] == 1.0
+    assert m["longest_loss_s"] == 0.0 and m["loss_episodes"] == []
     assert m["crashed_at_s"] is None
     assert m["loss_detection"]["precision"] is None and m["loss_detection"]["recall"] is None
     assert m["success"]["passed"] is True
     with pytest.raises(ValueError, match="at least one"):
         summarise([], 0.04, SuccessSection(), 1.0)
+
+
+def test_loss_episodes_hand_computed() -> None:
+    """20 frames at 10 Hz (a loss needs 5 frames of IoU < 0.1).
+
+    0-1 locked; 2-7 IoU 0 (uncertain from 4, no truth on 5-6); 8 IoU 1/3; 9-11 IoU 0
+    (too short); 12 locked; 13-19 IoU 0, status tracking, to the end.
+    """
+    box = (0.0, 0.0, 10.0, 10.0)
+    shifted = (5.0, 0.0, 10.0, 10.0)
+    far = (100.0, 100.0, 10.0, 10.0)
+    records = [record(0, box, box), record(1, box, box), record(2, box, far),
+               record(3, box, far)]
+    records += [record(4, box, far, status="uncertain"), record(5, NAN4, far, status="lost"),
+                record(6, NAN4, far, status="lost"), record(7, box, far, status="lost"),
+                record(8, box, shifted)]
+    records += [record(k, box, far) for k in (9, 10, 11)] + [record(12, box, box)]
+    records += [record(k, box, far) for k in range(13, 20)]
+    first, second = loss_episodes(records, 0.1)
+    assert first.start_frame == 2 and first.start_s == pytest.approx(0.2)
+    assert first.duration_s == pytest.approx(0.6) and first.hidden_s == pytest.approx(0.2)
+    assert first.flagged and first.flagged_at_s == pytest.approx(0.4)
+    # Visible again on frame 7 (after the hidden 5-6), lock (IoU 1/3 >= 0.3) on frame 8.
+    assert first.visible_at_s == pytest.approx(0.7)
+    assert first.recovered_at_s == pytest.approx(0.8)
+    assert first.recovery_s == pytest.approx(0.1)
+    assert second.start_frame == 13 and second.duration_s == pytest.approx(0.7)
+    assert second.hidden_s == 0.0 and not second.flagged and second.flagged_at_s is None
+    assert second.visible_at_s == pytest.approx(1.3)
+    assert second.recovered_at_s is None and second.recovery_s is None
+    m = summarise(records, 0.1, SuccessSection(), loop_wall_s=1.0)
+    assert m["longest_loss_s"] == pytest.approx(0.7)
+    assert [e["start_frame"] for e in m["loss_episodes"]] == [2, 13]
+    # Still hidden at the end: never visible again, never recovered.
+    hidden_end = records[:13] + [record(k, NAN4, far, status="lost") for k in range(13, 20)]
+    last = loss_episodes(hidden_end, 0.1)[-1]
+    assert last == LossEpisode(start_frame=13, start_s=last.start_s, duration_s=last.duration_s,
+                               hidden_s=last.hidden_s, flagged_at_s=last.start_s,
+                               visible_at_s=None, recovered_at_s=None)
+    assert last.hidden_s == pytest.approx(0.7) and last.recovery_s is None
 
 
 def test_csv_row_round_trips(tmp_path: Path) -> None:
