@@ -44,6 +44,7 @@ from scenarios.schema import (
     ExpectationSection,
     OcclusionSection,
     Scenario,
+    ScenarioError,
     load_scenario,
     scenario_names,
 )
@@ -424,7 +425,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="List the regression cases, or (--baseline) run them and print the "
                     "thresholds they propose (docs/regression.md).")
     parser.add_argument("scenarios", nargs="*", metavar="SCENARIO",
-                        help="built-in scenario names (default: all)")
+                        help="built-in scenario names or .yaml paths (default: every built-in)")
     parser.add_argument("--baseline", action="store_true",
                         help="run the cases; print each regression section with proposed "
                              "thresholds and the baseline table")
@@ -432,18 +433,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="keep the run directories here (default: a temporary directory)")
     args = parser.parse_args(argv)
     known = scenario_names()
-    unknown = [n for n in args.scenarios if n not in known]
+    unknown = [n for n in args.scenarios if n not in known and Path(n).suffix not in
+               (".yaml", ".yml")]
     if unknown:
         parser.error(f"unknown scenario(s) {', '.join(unknown)}; built-in: {', '.join(known)}")
     names = args.scenarios or known
-    if not args.baseline:
-        _list(names)
-        return 0
-    if args.out is not None:
-        baseline(names, Path(args.out))
-        return 0
-    with tempfile.TemporaryDirectory(prefix="adtrack-baseline-") as tmp:
-        baseline(names, Path(tmp))
+    try:
+        if not args.baseline:
+            _list(names)
+        elif args.out is not None:
+            baseline(names, Path(args.out))
+        else:
+            with tempfile.TemporaryDirectory(prefix="adtrack-baseline-") as tmp:
+                baseline(names, Path(tmp))
+    except (FileNotFoundError, ScenarioError) as exc:
+        parser.error(str(exc))
     return 0
 
 

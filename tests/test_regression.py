@@ -328,3 +328,18 @@ def test_failing_expectation_reports_and_saves_artifacts(tmp_path: Path) -> None
         assert f"loss{start:05d}_frame{frame:05d}_t{t:.2f}s.png" in names
     image = cv2.imread(str(pngs[0]))
     assert image.shape == (480, 640, 3)  # 160 px wide, scaled by 4 (scenarios.video)
+
+
+def test_command_lists_the_cases(capsys: pytest.CaptureFixture[str]) -> None:
+    assert regression.main([]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == [c.id for c in CASES]
+    bridge = next(line for line in lines if line.startswith("bridge_occlusion-adtrack-seed0"))
+    section = load_scenario("bridge_occlusion").regression
+    width, height = section.resolution
+    assert f"{width}x{height} {section.duration_s:g} s" in bridge
+    assert "occlusion (hidden >= 0.5 s) flagged" in bridge
+    for bad in (["nope"], ["/nonexistent/x.yaml"]):
+        with pytest.raises(SystemExit):
+            regression.main(bad)
+    assert "unknown scenario(s) nope" in capsys.readouterr().err
