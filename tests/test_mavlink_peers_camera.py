@@ -40,6 +40,13 @@ def status_box(message) -> np.ndarray:
                                                "rec_bottom_y")))
 
 
+def recent_status(gcs, accept, what: str):
+    """Wait until one of the five newest CAMERA_TRACKING_IMAGE_STATUS decoded by MAVSDK
+    satisfies ``accept``; return it."""
+    return wait_for(lambda: next((m for m in gcs.messages("CAMERA_TRACKING_IMAGE_STATUS")[-5:]
+                                  if accept(m)), None), what)
+
+
 def test_mavsdk_camera_discovers_the_camera_and_commands_the_tracker(tmp_path):
     from mavsdk.plugins.camera import Camera, CameraResult
 
@@ -53,8 +60,7 @@ def test_mavsdk_camera_discovers_the_camera_and_commands_the_tracker(tmp_path):
         info = wait_for(lambda: next((c for c in camera.camera_list().cameras
                                       if c.component_id == CAMERA), None),
                         "MAVSDK to list camera component 100 (CAMERA_INFORMATION)")
-        statuses = lambda: gcs.messages("CAMERA_TRACKING_IMAGE_STATUS")  # noqa: E731
-        car = status_box(wait_for(statuses, "a tracking status")[-1])
+        car = status_box(recent_status(gcs, lambda m: True, "a tracking status"))
         assert np.isfinite(car).all(), "the run starts tracking the car"
 
         # A rectangle in the other half of the image from the car: no overlap with it.
@@ -65,18 +71,16 @@ def test_mavsdk_camera_discovers_the_camera_and_commands_the_tracker(tmp_path):
         before_rectangle = flight.frames()
         assert camera.track_rectangle(CAMERA, *rectangle) == CameraResult.SUCCESS
         after_rectangle = flight.frames()
-        on_region = wait_for(lambda: next((m for m in statuses()[-5:]
-                                           if iou(status_box(m), region) > 0.5), None),
-                             "a tracking status on the commanded rectangle")
+        on_region = recent_status(gcs, lambda m: iou(status_box(m), region) > 0.5,
+                                  "a tracking status on the commanded rectangle")
         assert on_region.fields["tracking_mode"] == MODE_RECTANGLE
 
         flight.wait_frames(after_rectangle + 5)
         before_stop = flight.frames()
         assert camera.track_stop(CAMERA) == CameraResult.SUCCESS
         after_stop = flight.frames()
-        idle = wait_for(lambda: next((m for m in statuses()[-5:]
-                                      if m.fields["tracking_status"] == STATUS_IDLE), None),
-                        "an IDLE tracking status after track_stop")
+        idle = recent_status(gcs, lambda m: m.fields["tracking_status"] == STATUS_IDLE,
+                             "an IDLE tracking status after track_stop")
         assert idle.fields["tracking_mode"] == MODE_NONE and idle.fields["point_x"] is None
 
         flight.wait_frames(after_stop + 5)
@@ -85,9 +89,8 @@ def test_mavsdk_camera_discovers_the_camera_and_commands_the_tracker(tmp_path):
         assert camera.track_point(CAMERA, 0.5, 0.5, 0.1) == CameraResult.SUCCESS
         after_point = flight.frames()
         square = np.array([64.0, 44.0, 32.0, 32.0])
-        pointed = wait_for(lambda: next((m for m in statuses()[-5:]
-                                         if m.fields["tracking_mode"] == MODE_POINT), None),
-                           "a POINT tracking status after track_point")
+        pointed = recent_status(gcs, lambda m: m.fields["tracking_mode"] == MODE_POINT,
+                                "a POINT tracking status after track_point")
         flight.wait_frames(after_point + 5)
         information = gcs.messages("CAMERA_INFORMATION")[0].fields
         heartbeats = [m for m in gcs.messages("HEARTBEAT") if m.component_id == CAMERA]
