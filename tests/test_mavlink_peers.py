@@ -26,22 +26,24 @@ MAV_FRAME_BODY_NED = 8
 VELOCITY_YAW_RATE_MASK = 1 + 2 + 4 + 64 + 128 + 256 + 1024
 #: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE (common.xml).
 MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE = 18, 8, 4
-#: CAMERA_TRACKING_STATUS_FLAGS IDLE, ACTIVE, COASTING; CAMERA_TRACKING_MODE NONE, POINT,
-#: RECTANGLE; CAMERA_TRACKING_TARGET_DATA_IN_STATUS (common.xml).
-STATUS_IDLE, STATUS_ACTIVE, STATUS_COASTING = 0, 1, 8
-TRACKING_MODE_NONE, TRACKING_MODE_POINT, TRACKING_MODE_RECTANGLE = 0, 1, 2
+#: CAMERA_TRACKING_STATUS_FLAGS ACTIVE, COASTING; CAMERA_TRACKING_MODE_RECTANGLE;
+#: CAMERA_TRACKING_TARGET_DATA_IN_STATUS (common.xml).
+STATUS_ACTIVE, STATUS_COASTING = 1, 8
+TRACKING_MODE_RECTANGLE = 2
 TARGET_DATA_IN_STATUS = 4
 #: The bridge's default home: latitude, longitude (degrees), altitude (m AMSL) of the
 #: world origin (ArduPilot SITL's home).
 HOME = (-35.363261, 149.165230, 584.0)
 
 
-def fly(tmp_path, url: str, duration_s: float = 1.0) -> tuple[list, dict]:
+def fly(tmp_path, url: str, duration_s: float = 1.0,
+        realtime: bool = False) -> tuple[list, dict]:
     """A short 160x120 run streaming to ``url``; its frame records and metrics."""
     keeper = FrameKeeper()
     result = run(RunOptions(scenario="urban_night_car", duration_s=duration_s,
                             resolution=(160, 120), video=False, progress=False,
-                            out=tmp_path / "run", mavlink=url), observers=[keeper])
+                            out=tmp_path / "run", mavlink=url, realtime=realtime),
+                 observers=[keeper])
     return keeper.records, result.metrics
 
 
@@ -69,7 +71,9 @@ def test_mavsdk_autopilot_decodes_setpoints_heartbeats_and_tracking_status(tmp_p
     """MAVSDK (system 1, component 1, as an autopilot) decodes the run with libmav."""
     port = free_udp_port()
     with mavsdk_autopilot(port) as autopilot:
-        records, metrics = fly(tmp_path, f"udpout:127.0.0.1:{port}", duration_s=2.0)
+        # Real time: MAVSDK's 1 Hz heartbeat reaches the bridge while it serves the link.
+        records, metrics = fly(tmp_path, f"udpout:127.0.0.1:{port}", duration_s=2.0,
+                               realtime=True)
         setpoints = autopilot.wait_messages("SET_POSITION_TARGET_LOCAL_NED", len(records))
         statuses = autopilot.wait_messages("CAMERA_TRACKING_IMAGE_STATUS", len(records))
         heartbeats = autopilot.wait_messages("HEARTBEAT", 2)
