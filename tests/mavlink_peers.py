@@ -176,16 +176,6 @@ def mavsdk_ground_station(port: int) -> MavsdkPeer:
 # ----------------------------------------------------------------------------- MAVProxy
 
 
-def udp_port_bound(port: int) -> bool:
-    """Whether something holds UDP ``port`` of 127.0.0.1 (our bind attempt fails)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return True
-        return False
-
-
 class MavproxyRouter:
     """MAVProxy routing a master link to output links, logging the master's ``.tlog``.
 
@@ -216,7 +206,6 @@ class MavproxyRouter:
                  commands: Sequence[str] = (), ready: str | None = None,
                  source: tuple[int, int] = (255, 230)) -> None:
         require_mavproxy()
-        self.master_port = master_port
         self.tlog = Path(tlog)
         self.ready = ready
         self.argv = [sys.executable, "-m", "MAVProxy.mavproxy",
@@ -235,12 +224,14 @@ class MavproxyRouter:
         return "".join(self._lines)
 
     def _started(self, process: subprocess.Popen[str]) -> bool:
+        # MAVProxy opens its telemetry log after binding the master port.
+        output = self.output
         return process.poll() is not None or (
-            udp_port_bound(self.master_port) and self.tlog.exists()
-            and (self.ready is None or self.ready in self.output))
+            "Telemetry log:" in output and (self.ready is None or self.ready in output))
 
     def __enter__(self) -> MavproxyRouter:
-        env = {**os.environ, "HOME": str(self.tlog.parent)}  # MAVProxy keeps state in ~
+        # MAVProxy keeps state in ~; its prints are read as they come.
+        env = {**os.environ, "HOME": str(self.tlog.parent), "PYTHONUNBUFFERED": "1"}
         process = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, cwd=self.tlog.parent,
                                    env=env)
