@@ -365,17 +365,18 @@ def tcp_port_free(port: int) -> bool:
 class ArducopterSitl:
     """An ArduCopter SITL process (``$ARDUCOPTER_BIN``), flown to a GUIDED hover over MAVLink.
 
-    SITL serves MAVLink on TCP ``5760 + 10 I`` (SERIAL0) and ``5762 + 10 I`` (SERIAL1) of
-    127.0.0.1 for instance ``I``; the first instance whose ports are free is used.
+    SITL serves MAVLink on TCP ``5760 + 10 I`` (SERIAL0, which it waits for before
+    booting) and ``5762 + 10 I`` (SERIAL1) of 127.0.0.1 for instance ``I``; the first
+    instance whose ports are free is used.
     ``$ARDUCOPTER_DEFAULTS`` may name a parameter file (ArduPilot's
     ``Tools/autotest/default_params/copter.parm``) given as ``--defaults``.
 
     Attributes
     ----------
     bridge_port : int
-        SERIAL0 port, for the bridge (``tcp:127.0.0.1:PORT``).
+        SERIAL1 port, for the bridge (``tcp:127.0.0.1:PORT``).
     control : pymavlink connection
-        On SERIAL1: arms, takes off, reads ATTITUDE and LOCAL_POSITION_NED.
+        On SERIAL0: arms, takes off, reads ATTITUDE and LOCAL_POSITION_NED.
     """
 
     def __init__(self, binary: str, workdir: Path) -> None:
@@ -383,14 +384,14 @@ class ArducopterSitl:
         self.workdir = Path(workdir)
         instance = next(i for i in range(20)
                         if tcp_port_free(5760 + 10 * i) and tcp_port_free(5762 + 10 * i))
-        self.bridge_port = 5760 + 10 * instance
+        self.bridge_port = 5762 + 10 * instance
         self.argv = [binary, "--model", "+", "--speedup", "1", "-I", str(instance), "-w",
                      "--home", "-35.363261,149.165230,584,0"]
         defaults = os.environ.get("ARDUCOPTER_DEFAULTS")
         if defaults:
             self.argv += ["--defaults", defaults]
         self.control: Any = None
-        self._control_port = 5762 + 10 * instance
+        self._control_port = 5760 + 10 * instance
         self._process: subprocess.Popen[bytes] | None = None
 
     def __enter__(self) -> ArducopterSitl:
@@ -401,9 +402,9 @@ class ArducopterSitl:
                                          stdout=log, stderr=subprocess.STDOUT)
         log.close()
         try:
-            wait_for(lambda: not tcp_port_free(self._control_port), "SITL to listen", 30)
-            self.control = mavutil.mavlink_connection(
-                f"tcp:127.0.0.1:{self._control_port}", source_system=255, source_component=190)
+            self.control = mavutil.mavlink_connection(  # retried once a second while SITL starts
+                f"tcp:127.0.0.1:{self._control_port}", source_system=255, source_component=190,
+                retries=30)
             assert self.control.wait_heartbeat(timeout=30) is not None, "no SITL heartbeat"
             for message_id in (30, 32):  # ATTITUDE, LOCAL_POSITION_NED at 20 Hz
                 self.control.mav.command_long_send(

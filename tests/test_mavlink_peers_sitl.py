@@ -2,8 +2,8 @@
 
 ``ARDUCOPTER_BIN`` names an ArduCopter SITL binary (``build/sitl/bin/arducopter`` of an
 ArduPilot checkout; ``ARDUCOPTER_DEFAULTS`` optionally its ``copter.parm``). The copter
-is armed and lifted to 10 m in GUIDED over its second serial port; then a real-time run
-sends its setpoints on the first one, and the copter's velocity (LOCAL_POSITION_NED,
+is armed and lifted to 10 m in GUIDED over its first serial port; then a real-time run
+sends its setpoints on the second one, and the copter's velocity (LOCAL_POSITION_NED,
 turned into the body-yaw frame with ATTITUDE's yaw) and yaw rate follow them.
 """
 
