@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.evaluation import evaluate_policy
@@ -138,8 +137,7 @@ def evaluate(make_policy: Callable[[VecEnv], Any], env_kwargs: dict[str, Any], s
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
-    limit_threads()
-    torch.set_num_threads(1)
+    limit_threads()  # this process too: torch (PPO's updates) and OpenCV on one thread
     env_kwargs = {"scenario": args.loop_config, "tracker": args.tracker,
                   "include_image": args.image}
     out: Path = args.out
