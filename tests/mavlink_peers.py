@@ -287,10 +287,10 @@ def read_tlog(path: Path, key: bytes | None = None) -> list[Any]:
 # ----------------------------------------------------------------------------- runs
 
 
-class FrameKeeper:
+class RecordKeeper:
     """A run observer keeping every frame's record (``scenarios.records.FrameRecord``)."""
 
-    name = "frame_keeper"
+    name = "record_keeper"
 
     def __init__(self) -> None:
         self.records: list[Any] = []
@@ -313,7 +313,7 @@ class BackgroundRun:
     def __init__(self, options: Any, timeout_s: float = 120.0) -> None:
         self.options = options
         self.timeout_s = timeout_s
-        self.keeper = FrameKeeper()
+        self.keeper = RecordKeeper()
         self.result: Any = None
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="adtrack-run", daemon=True)

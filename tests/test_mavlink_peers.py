@@ -15,7 +15,7 @@ from pymavlink import mavextra
 
 from scenarios.runner import RunOptions, run
 
-from mavlink_peers import FrameKeeper, MavproxyRouter, free_udp_port, mavsdk_autopilot, read_tlog
+from mavlink_peers import MavproxyRouter, RecordKeeper, free_udp_port, mavsdk_autopilot, read_tlog
 
 #: First byte of a MAVLink 2 frame.
 MAVLINK2_MAGIC = 0xFD
@@ -39,7 +39,7 @@ HOME = (-35.363261, 149.165230, 584.0)
 def fly(tmp_path, url: str, duration_s: float = 1.0,
         realtime: bool = False) -> tuple[list, dict]:
     """A short 160x120 run streaming to ``url``; its frame records and metrics."""
-    keeper = FrameKeeper()
+    keeper = RecordKeeper()
     result = run(RunOptions(scenario="urban_night_car", duration_s=duration_s,
                             resolution=(160, 120), video=False, progress=False,
                             out=tmp_path / "run", mavlink=url, realtime=realtime),
