@@ -598,6 +598,10 @@ class Scenario:
         """The scenario as a plain mapping that :func:`scenario_from_mapping` reads back."""
         return _dump(self)
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickle as the document (read-only mappings can't be pickled; validated on load)."""
+        return _unpickle, (self.to_dict(), self.name, self.source)
+
     # -- helpers
 
     def _with_overrides(self, path: str, build: Any, overrides: Mapping[str, Any]) -> Any:
@@ -956,6 +960,10 @@ def _check_regression(scenario: Scenario) -> None:
             if name not in allowed:
                 fail(f"{path}.{name}", f"not a bound of outcome {expectation.outcome!r}",
                      ", ".join(allowed))
+
+
+def _unpickle(data: dict[str, Any], name: str, source: str) -> Scenario:
+    return scenario_from_mapping(data, name=name, source=source)
 
 
 def _check_controller(scenario: Scenario) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -280,3 +281,13 @@ def test_every_schema_key_is_documented() -> None:
     for f in dataclasses.fields(Scenario):
         if not f.metadata.get("internal"):
             assert f"| `{f.name}` |" in reference
+
+
+def test_scenarios_pickle_for_worker_processes() -> None:
+    # Process pools (sweeps, vectorised envs) send scenarios to workers by pickling.
+    for name in ("urban_night_car", "bridge_occlusion"):
+        scenario = load_scenario(name)
+        again = pickle.loads(pickle.dumps(scenario))
+        assert again == scenario
+        assert (again.name, again.source) == (scenario.name, scenario.source)
+        assert again.world_config() == scenario.world_config()
