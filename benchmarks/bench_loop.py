@@ -38,11 +38,7 @@ import numpy as np  # noqa: E402
 
 from envs.loop import STAGES, PursuitLoop  # noqa: E402
 from scenarios.schema import load_scenario  # noqa: E402
-
-
-def _resolution(text: str) -> tuple[int, int]:
-    w, h = (int(v) for v in text.lower().split("x"))
-    return w, h
+from sim.validation import image_size  # noqa: E402
 
 
 def run(scenario_name: str, resolution: tuple[int, int], tracker: str | None,
@@ -87,7 +83,7 @@ def main() -> None:
     cv2.setNumThreads(1)
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="urban_night_car")
-    parser.add_argument("--resolution", type=_resolution, default=(320, 240), metavar="WxH")
+    parser.add_argument("--resolution", type=image_size, default=(320, 240), metavar="WxH")
     parser.add_argument("--tracker", default="adtrack",
                         help="tracker preset, or 'none' (then the oracle controller)")
     parser.add_argument("--controller", default="ibvs", choices=("ibvs", "oracle"))

@@ -29,8 +29,8 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from scenarios.runner import _resolution  # noqa: E402
 from scenarios.sweep import SweepSpec, parse_seeds, parse_trackers, run_sweep  # noqa: E402
+from sim.validation import image_size  # noqa: E402
 
 #: Metrics that measure time (left out when comparing the backends' results).
 TIMING = ("camera_fps", "realtime_factor", "stage_ms")
@@ -69,7 +69,7 @@ def main() -> None:
     parser.add_argument("--scenarios", nargs="+", default=["urban_night_car", "bridge_occlusion"])
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-3"))
     parser.add_argument("--trackers", type=parse_trackers, default=("adtrack",))
-    parser.add_argument("--resolution", type=_resolution, default=(160, 120))
+    parser.add_argument("--resolution", type=image_size, default=(160, 120))
     parser.add_argument("--duration", type=float, default=2.0)
     parser.add_argument("--no-ray", action="store_true", help="skip the Ray figure")
     args = parser.parse_args()

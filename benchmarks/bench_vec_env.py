@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from envs.vector import limit_threads, night_pursuit_vec_env
-from scenarios.runner import _resolution as resolution_type
+from sim.validation import image_size
 
 
 def cpu_seconds(pids: list[int]) -> float:
@@ -63,7 +63,7 @@ def measure(num_envs: int, processes: bool, steps: int, warmup: int,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="urban_night_car")
-    parser.add_argument("--resolution", type=resolution_type, default=None, metavar="WxH",
+    parser.add_argument("--resolution", type=image_size, default=None, metavar="WxH",
                         help="camera resolution (default: the scenario's)")
     parser.add_argument("--envs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--steps", type=int, default=200, help="timed vector steps")

@@ -44,7 +44,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from envs.loop import LoopConfig
 from envs.vector import limit_threads, night_pursuit_vec_env
 from scenarios.runner import RunOptions, configured_scenario
-from scenarios.runner import _resolution as resolution_type
+from sim.validation import image_size
 
 #: Offset of the evaluation seeds from the training seed (episodes never trained on).
 EVAL_SEED_OFFSET = 10_000
@@ -85,7 +85,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"),
                         help="output folder (default runs/ppo)")
     parser.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    parser.add_argument("--resolution", type=resolution_type, default=(160, 120),
+    parser.add_argument("--resolution", type=image_size, default=(160, 120),
                         metavar="WxH", help="camera resolution (default 160x120)")
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                         help="episode length (default: the scenario's)")

@@ -28,7 +28,7 @@ import numpy as np
 from envs.loss import frames_for
 from scenarios.metrics import LOSS_IOU, LOSS_MIN_S
 from scenarios.records import FrameRecord
-from scenarios.runner import _overlay
+from scenarios.runner import overlay_of
 from scenarios.video import compose
 
 if TYPE_CHECKING:
@@ -131,7 +131,7 @@ class FrameKeeper:
                     continue
                 path = directory / (f"loss{clip.start_frame:05d}_frame{kept.record.frame:05d}"
                                     f"_t{kept.record.time_s:.2f}s.png")
-                overlay = _overlay(kept.record, kept.camera_fps)
+                overlay = overlay_of(kept.record, kept.camera_fps)
                 canvas = compose(kept.image, overlay, kept.response,
                                  f"{title}  loss at frame {clip.start_frame}")
                 if not cv2.imwrite(str(path), canvas):

@@ -50,6 +50,7 @@ from scenarios import DEFAULT_SCENARIO
 from scenarios.metrics import LOCK_IOU, summarise
 from scenarios.records import CSV_COLUMNS, FrameRecord, csv_row, record_of
 from scenarios.video import Overlay, RunVideo
+from sim.validation import image_size
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
@@ -215,7 +216,7 @@ def default_run_dir(scenario: Scenario, controller: str) -> Path:
     return RUNS_DIR / f"{scenario.name}-{scenario.tracker.preset}-{controller}-seed{scenario.seed}"
 
 
-def _overlay(record: FrameRecord, fps: float) -> Overlay:
+def overlay_of(record: FrameRecord, fps: float) -> Overlay:
     return Overlay(time_s=record.time_s, frame=record.frame, truth_box=record.truth_box,
                    track_box=record.track_box, confidence=record.confidence,
                    status=record.status, iou=record.iou, height_m=record.position[2],
@@ -315,7 +316,7 @@ def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options
             if video is not None:
                 t1 = time.perf_counter()
                 response = None if step.track is None else step.track.response
-                video.write(step.image, _overlay(record, len(records) / loop_wall), response)
+                video.write(step.image, overlay_of(record, len(records) / loop_wall), response)
                 video_wall += time.perf_counter() - t1
             if len(records) % 25 == 0:
                 locked = sum(np.nan_to_num(r.iou) >= LOCK_IOU for r in records)
@@ -328,15 +329,6 @@ def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options
 
 
 # ----------------------------------------------------------------------------- command line
-
-
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"resolution must be WxH, e.g. 320x240, "
-                                         f"got {text!r}") from None
-    return w, h
 
 
 def _mavlink_option(text: str) -> tuple[str, Any]:
@@ -409,7 +401,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "is appended")
     parser.add_argument("--video", action=argparse.BooleanOptionalAction, default=True,
                         help="write video.mp4 with overlays (default: on)")
-    parser.add_argument("--resolution", type=_resolution, default=None, metavar="WxH",
+    parser.add_argument("--resolution", type=image_size, default=None, metavar="WxH",
                         help="camera resolution (default: the scenario's, 320x240)")
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                         help="simulated duration (default: the scenario's)")

@@ -43,8 +43,9 @@ from tqdm import tqdm
 
 import adtrack
 from adtrack.enhancer import luminance
-from scenarios.runner import CONTROLLERS, _resolution
+from scenarios.runner import CONTROLLERS
 from scenarios.sweep_store import FAILED, OK, SweepStore
+from sim.validation import image_size
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
@@ -679,7 +680,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                               f"{', '.join(sorted(adtrack.PRESETS))})")
     parser.add_argument("--controller", choices=CONTROLLERS, default="ibvs",
                         help="ibvs (servo on the tracked box) or oracle (on the ground truth)")
-    parser.add_argument("--resolution", type=_resolution, default=None, metavar="WxH",
+    parser.add_argument("--resolution", type=image_size, default=None, metavar="WxH",
                         help="camera resolution of every run (default: each scenario's)")
     parser.add_argument("--duration", type=_argument(_positive_float), default=None,
                         metavar="SECONDS", help="simulated seconds of every run (default: "

@@ -64,6 +64,7 @@ import cv2
 import numpy as np
 
 from adtrack.eval.datasets import UAV123_ATTRIBUTES
+from sim.validation import image_size
 
 if TYPE_CHECKING:
     from sim.camera import CameraConfig
@@ -511,14 +512,6 @@ def benchmark_specs(sequences: int, frames: int, seed: int, width: int = 320,
     return specs
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must be WxH, e.g. 320x240, got {text!r}") from None
-    return w, h
-
-
 def run_export(args: argparse.Namespace) -> int:
     """``adtrack export``."""
     from sim.presets import PRESET_NAMES
@@ -578,7 +571,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("--out", required=True, metavar="DIR", help="dataset root folder")
     export.add_argument("--target", choices=("car", "pedestrian", "drone"), default=None,
                         help="target kind for a world preset (default: the preset's car)")
-    export.add_argument("--size", type=_size, default=(320, 240), metavar="WxH",
+    export.add_argument("--size", type=image_size, default=(320, 240), metavar="WxH",
                         help="frame size (default 320x240)")
     export.add_argument("--sequence-name", default=None, help="folder name of the sequence")
     export.add_argument("--overwrite", action="store_true", help="replace an existing folder")
@@ -592,7 +585,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench.add_argument("--sequences", type=int, default=24, help="number of sequences (24)")
     bench.add_argument("--frames", type=int, default=150, help="frames per sequence (150)")
     bench.add_argument("--seed", type=int, default=0, help="first seed (sequence i uses seed+i)")
-    bench.add_argument("--size", type=_size, default=(320, 240), metavar="WxH",
+    bench.add_argument("--size", type=image_size, default=(320, 240), metavar="WxH",
                        help="frame size (default 320x240)")
     bench.add_argument("--overwrite", action="store_true", help="replace existing sequences")
     bench.set_defaults(func=run_benchmark)

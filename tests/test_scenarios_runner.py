@@ -233,11 +233,12 @@ def test_cli_defaults_and_choices(capsys: pytest.CaptureFixture[str]) -> None:
                               "oracle", "--seed", "3", "--no-video", "--resolution", "640x480"])
     assert (args.tracker, args.controller, args.seed, args.video, args.resolution) == (
         "bacf", "oracle", 3, False, (640, 480))
-    for bad in (["run", "--resolution", "640"], ["run", "--seed", "-1"],
-                ["run", "--controller", "pid"]):
+    for bad in (["run", "--resolution", "640"], ["run", "--resolution", "0x240"],
+                ["run", "--seed", "-1"], ["run", "--controller", "pid"]):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
-    assert "WxH" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "WxH" in err and "'640'" in err and "at least 1x1 pixels, got '0x240'" in err
 
 
 def test_scenarios_command_lists_names(capsys: pytest.CaptureFixture[str]) -> None:
