@@ -211,6 +211,21 @@ def bridge_settings(scenario: Scenario, options: RunOptions) -> dict[str, Any] |
     return values if values.get("url") is not None else None
 
 
+def scenario_record(scenario: Scenario) -> str:
+    """The run directory's ``scenario.yaml``: the scenario as run, minus any signing secret.
+
+    A ``mavlink.signing_passphrase`` is not copied (run directories get shared); the file
+    says so, and the run repeats with the passphrase given again
+    (``--mavlink-option signing_passphrase=...``) or with a ``signing_key_file``.
+    """
+    data = scenario.to_dict()
+    header = f"# {scenario.name}: as run by adtrack run\n"
+    if data["mavlink"].pop("signing_passphrase", None) is not None:
+        header += ("# mavlink.signing_passphrase removed: give it again with "
+                   "--mavlink-option signing_passphrase=...\n")
+    return header + yaml.safe_dump(data, sort_keys=False)
+
+
 def default_run_dir(scenario: Scenario, controller: str) -> Path:
     """``runs/<scenario>-<tracker>-<controller>-seed<N>``."""
     return RUNS_DIR / f"{scenario.name}-{scenario.tracker.preset}-{controller}-seed{scenario.seed}"
@@ -283,9 +298,7 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
             }
             (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n",
                                               encoding="utf-8")
-            (tmp / "scenario.yaml").write_text(
-                f"# {scenario.name}: as run by adtrack run\n"
-                + yaml.safe_dump(scenario.to_dict(), sort_keys=False), encoding="utf-8")
+            (tmp / "scenario.yaml").write_text(scenario_record(scenario), encoding="utf-8")
     return RunResult(final[0], metrics)
 
 
@@ -423,4 +436,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 __all__ = ["RunObserver", "RunOptions", "RunResult", "configured_scenario", "default_run_dir",
-           "register", "run", "staged_directory"]
+           "register", "run", "scenario_record", "staged_directory"]

@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from adtrack.cli import build_parser
 from scenarios.metrics import LossEpisode, loss_episodes, summarise
@@ -311,3 +312,19 @@ def test_docs_name_every_output_column_and_metric() -> None:
     metrics = summarise([record(0, box, box)], 0.04, SuccessSection(), 0.1, {"video": 1.0})
     for key in [*metrics, *metrics["stage_ms"], *metrics["loss_detection"]]:
         assert f"`{key}`" in docs, key
+
+
+def test_scenario_record_drops_the_signing_passphrase(tmp_path: Path) -> None:
+    from scenarios.runner import scenario_record
+    from scenarios.schema import load_scenario, scenario_from_mapping
+
+    plain = load_scenario("urban_night_car")
+    assert scenario_from_mapping(yaml.safe_load(scenario_record(plain))).to_dict() \
+        == plain.to_dict()
+    data = plain.to_dict()
+    data["mavlink"] = {"url": "udpout:127.0.0.1:14550", "signing_passphrase": "hunter2"}
+    secret = scenario_from_mapping(data, name="signed")
+    text = scenario_record(secret)
+    assert "hunter2" not in text and "signing_passphrase removed" in text
+    again = scenario_from_mapping(yaml.safe_load(text))
+    assert dict(again.mavlink) == {"url": "udpout:127.0.0.1:14550"}
