@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.vector import limit_threads, night_pursuit_vec_env
+from adtrack.workers import limit_threads
+from envs.vector import night_pursuit_vec_env
 from sim.validation import image_size
 
 

@@ -15,54 +15,21 @@ processes as in one process (``tests/test_rl.py`` checks it).
 
 from __future__ import annotations
 
-import contextlib
-import os
 import pickle
-import sys
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import cv2
 import gymnasium
 
+from adtrack.workers import limit_threads, one_thread_children
 from envs import NIGHT_PURSUIT_ID
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
-#: Environment variables that size the BLAS/OpenMP thread pools of a process at start.
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 #: Start methods a worker process may be created with (each imports the env afresh).
 START_METHODS = ("spawn", "forkserver")
-
-
-def limit_threads() -> None:
-    """One compute thread in this process: OpenCV, torch (if imported) and later children.
-
-    BLAS pools are sized when numpy loads, so for a worker the variables must already
-    be set when it starts (:func:`night_pursuit_vec_env` does that).
-    """
-    os.environ.update(dict.fromkeys(THREAD_VARIABLES, "1"))
-    cv2.setNumThreads(1)
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        torch.set_num_threads(1)
-
-
-@contextlib.contextmanager
-def one_thread_children() -> Iterator[None]:
-    """Set :data:`THREAD_VARIABLES` to 1 while processes are started; restore them after."""
-    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
-    os.environ.update(dict.fromkeys(THREAD_VARIABLES, "1"))
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 @dataclass(frozen=True)

@@ -41,8 +41,9 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv
 
+from adtrack.workers import limit_threads
 from envs.loop import LoopConfig
-from envs.vector import limit_threads, night_pursuit_vec_env
+from envs.vector import night_pursuit_vec_env
 from scenarios.runner import RunOptions, configured_scenario
 from sim.validation import image_size
 

@@ -43,6 +43,7 @@ from tqdm import tqdm
 
 import adtrack
 from adtrack.enhancer import luminance
+from adtrack.workers import ONE_THREAD_ENV, one_thread_children
 from scenarios.runner import CONTROLLERS
 from scenarios.sweep_store import FAILED, OK, SweepStore
 from sim.validation import image_size
@@ -53,8 +54,6 @@ if TYPE_CHECKING:
 
 #: Most seeds one ``--seeds`` value may give.
 MAX_SEEDS = 100_000
-#: Environment of local workers: one thread for OpenMP/BLAS (OpenCV is set in the worker).
-ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: How to install the optional Ray extra.
 RAY_INSTALL = "pip install 'adtrack-testbed[ray]' (Ray 2.60: pip install 'ray[default]==2.60.0')"
 
@@ -354,21 +353,6 @@ def _serial_outcomes(tasks: Sequence[RunTask]) -> Iterator[RunOutcome]:
         yield execute(task)
 
 
-@contextlib.contextmanager
-def _one_thread_environment() -> Iterator[None]:
-    """Set :data:`ONE_THREAD_ENV` while local workers are spawned (they inherit it)."""
-    saved = {name: os.environ.get(name) for name in ONE_THREAD_ENV}
-    os.environ.update(ONE_THREAD_ENV)
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
-
-
 #: True while a local pool worker runs a task (Ctrl-C then stops the run).
 _busy = False
 
@@ -399,7 +383,7 @@ def _execute_in_pool(task: RunTask) -> RunOutcome:
 def _pool_outcomes(tasks: Sequence[RunTask], workers: int) -> Iterator[RunOutcome]:
     """Runs on a pool of ``workers`` spawned processes (a new pool if a worker process dies)."""
     queue = collections.deque(tasks)
-    with _one_thread_environment():
+    with one_thread_children():
         while queue:
             yield from _pool_pass(queue, workers)
 

@@ -40,9 +40,9 @@ from tqdm import tqdm
 from adtrack.eval.darken import MODEL_VERSION, LowLightParams, darken_sequence
 from adtrack.eval.datasets import DatasetError, Problem, Sequence, discover, read_frame
 from adtrack.eval.trackers import resolve_tracker
+from adtrack.workers import one_thread_children
 
 RESULTS_DIR = "results"
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -309,21 +309,11 @@ def _executor(workers: int) -> Iterator[ProcessPoolExecutor | _Inline]:
         finally:
             cv2.setNumThreads(previous)
         return
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
-    try:
-        with ProcessPoolExecutor(
+    with one_thread_children(), ProcessPoolExecutor(
             max_workers=workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker,
-        ) as pool:
-            yield pool
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+            initializer=_init_worker) as pool:
+        yield pool
 
 
 @dataclass
