@@ -46,6 +46,7 @@ import yaml
 from tqdm import tqdm
 
 import adtrack
+from adtrack.files import current_umask
 from scenarios import DEFAULT_SCENARIO
 from scenarios.metrics import LOCK_IOU, summarise
 from scenarios.records import CSV_COLUMNS, FrameRecord, csv_row, record_of
@@ -99,9 +100,8 @@ def staged_directory(destination: Path) -> Iterator[tuple[Path, list[Path]]]:
     destination.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{destination.name}.partial-",
                                 dir=destination.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; a run directory is an ordinary one
+    # mkdtemp makes it private; a run directory is an ordinary one
+    tmp.chmod(0o777 & ~current_umask())
     final: list[Path] = []
     try:
         yield tmp, final

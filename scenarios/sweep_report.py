@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from scenarios.sweep_store import FAILED, OK, atomic_write, read_records, read_settings
+from adtrack.files import atomic_write
+from scenarios.sweep_store import FAILED, OK, read_records, read_settings
 
 #: Confidence level of the intervals.
 CONFIDENCE = 0.95

@@ -18,15 +18,14 @@ sweep are removed when the next sweep on ``OUT`` starts.
 
 from __future__ import annotations
 
-import contextlib
 import fcntl
 import json
-import os
 import shutil
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+from adtrack.files import atomic_write
 
 #: Record statuses of a finished run.
 OK, FAILED = "ok", "failed"
@@ -51,30 +50,6 @@ def result_name(scenario: str, tracker: str, seed: int) -> str:
 def run_dir_name(scenario: str, tracker: str, seed: int) -> Path:
     """Run directory of a run, relative to ``OUT``."""
     return Path(RUNS_DIR, scenario, tracker, f"seed{seed}")
-
-
-def atomic_write(path: Path, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` through a temporary file renamed into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(payload)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def read_records(out: Path) -> list[dict[str, Any]]:
@@ -219,5 +194,5 @@ class SweepStore:
         return saved
 
 
-__all__ = ["FAILED", "OK", "SweepStore", "SweepStoreError", "atomic_write", "read_records",
+__all__ = ["FAILED", "OK", "SweepStore", "SweepStoreError", "read_records",
            "read_settings", "result_name", "run_dir_name"]

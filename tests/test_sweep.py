@@ -23,9 +23,10 @@ import numpy as np
 import pytest
 
 from adtrack.cli import main
+from adtrack.files import atomic_write
 from scenarios.sweep import SceneProbe, SweepError, SweepSpec, parse_seeds, plan, run_sweep
 from scenarios.sweep_report import binned, estimate, summary_rows, write_report
-from scenarios.sweep_store import SweepStore, SweepStoreError, atomic_write
+from scenarios.sweep_store import SweepStore, SweepStoreError
 
 #: t quantiles (0.975) from a Student-t table: 3 and 2 degrees of freedom.
 T975_DF3, T975_DF2 = 3.182446, 4.302653

@@ -50,6 +50,7 @@ import cv2
 import numpy as np
 
 from adtrack.eval.datasets import Sequence, read_frame
+from adtrack.files import atomic_write
 
 #: Version of the model; part of the cache key so a changed model never reuses old frames.
 MODEL_VERSION = 1
@@ -249,12 +250,6 @@ def cache_key(params: LowLightParams, seed: int) -> str:
     return f"{preset_label(params)}-seed{int(seed)}-{digest}"
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def darken_sequence(
     sequence: Sequence, params: LowLightParams, seed: int, cache_dir: os.PathLike | str
 ) -> Sequence:
@@ -294,7 +289,7 @@ def darken_sequence(
             stale.unlink()
         known = None
     if known is None or len(known) < len(source):
-        _write_atomic(record, json.dumps({"frames": source}).encode())
+        atomic_write(record, json.dumps({"frames": source}), fsync=False)
     targets = tuple(folder / f"{i + 1:06d}.png" for i in range(len(sequence)))
     for i, (src, dst) in enumerate(zip(sequence.frames, targets, strict=True)):
         if dst.is_file():
@@ -305,7 +300,7 @@ def darken_sequence(
         )
         if not ok:
             raise OSError(f"could not encode night frame {dst}")
-        _write_atomic(dst, buf.tobytes())
+        atomic_write(dst, buf.tobytes(), fsync=False)
     return Sequence(
         sequence.name,
         targets,

@@ -32,6 +32,7 @@ from adtrack.eval.metrics import (
     average_scores,
     score_sequence,
 )
+from adtrack.files import atomic_write
 
 
 @dataclass(frozen=True)
@@ -461,9 +462,7 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     data = summary(results, sequences)
-    tmp = out / ".summary.json.tmp"
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, out / "summary.json")
+    atomic_write(out / "summary.json", json.dumps(data, indent=2) + "\n")
     written["summary"] = out / "summary.json"
     (out / "results.md").write_text(markdown_table(results, sequences, title, skipped))
     written["table"] = out / "results.md"

@@ -25,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import json
 import multiprocessing
-import os
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -40,6 +39,7 @@ from tqdm import tqdm
 from adtrack.eval.darken import MODEL_VERSION, LowLightParams, darken_sequence
 from adtrack.eval.datasets import DatasetError, Problem, Sequence, discover, read_frame
 from adtrack.eval.trackers import resolve_tracker
+from adtrack.files import atomic_write
 from adtrack.workers import one_thread_children
 
 RESULTS_DIR = "results"
@@ -166,13 +166,6 @@ def is_done(results_dir: Path, tracker: str, sequence: Sequence) -> bool:
     )
 
 
-def _replace_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_result(
     results_dir: Path, tracker: str, sequence: str, boxes: np.ndarray, seconds: np.ndarray
 ) -> None:
@@ -191,8 +184,8 @@ def write_result(
         raise ValueError(f"need (N, 4) boxes and (N,) seconds; got {boxes.shape}, {seconds.shape}")
     one_based = boxes + np.array([1.0, 1.0, 0.0, 0.0])
     box_path, time_path = result_paths(results_dir, tracker, sequence)
-    _replace_text(time_path, "".join(f"{s:.9f}\n" for s in seconds))
-    _replace_text(box_path, "".join(",".join(f"{v:.4f}" for v in row) + "\n" for row in one_based))
+    atomic_write(time_path, "".join(f"{s:.9f}\n" for s in seconds))
+    atomic_write(box_path, "".join(",".join(f"{v:.4f}" for v in row) + "\n" for row in one_based))
 
 
 # --------------------------------------------------------------------------- tracking
@@ -349,7 +342,7 @@ def _check_conditions(config: BenchConfig) -> None:
                 f"asks for {wanted}: choose another --out or delete {config.out / RESULTS_DIR}"
             )
     else:
-        _replace_text(record, json.dumps(wanted, indent=2) + "\n")
+        atomic_write(record, json.dumps(wanted, indent=2) + "\n")
 
 
 def load_sequences(config: BenchConfig) -> tuple[list[Sequence], list[Problem]]:
