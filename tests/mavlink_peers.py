@@ -56,6 +56,16 @@ def wait_for(probe: Callable[[], T | None], what: str, timeout_s: float = PEER_T
         time.sleep(0.02)
 
 
+def stop_process(process: subprocess.Popen, timeout_s: float = 5.0) -> None:
+    """Terminate ``process``; kill it if it has not exited after ``timeout_s``."""
+    process.terminate()
+    try:
+        process.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait(timeout=timeout_s)
+
+
 def require_mavsdk() -> Any:
     """The ``mavsdk`` module (>= 4), or skip naming the missing package."""
     mavsdk = pytest.importorskip(
@@ -254,12 +264,7 @@ class MavproxyRouter:
         process, self._process = self._process, None
         if process is None:
             return
-        process.terminate()
-        try:
-            process.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=5)
+        stop_process(process)
         if self._reader is not None:
             self._reader.join(timeout=5)
 
@@ -421,12 +426,7 @@ class ArducopterSitl:
             self.control = None
         process, self._process = self._process, None
         if process is not None:
-            process.terminate()
-            try:
-                process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(timeout=5)
+            stop_process(process)
 
     def command(self, command: int, *params: float, timeout_s: float = 3.0) -> bool:
         """Send COMMAND_LONG to the autopilot; whether it was ACKed as accepted."""
