@@ -63,6 +63,17 @@ class TrackerConfig:
         sample shifted to the chosen scale, new edge columns cut from the raw frame (see
         :func:`adtrack.scale.shift_scale_sample`); "resample" extracts a fresh sample at the
         new position and scale, as DSST does.
+    Re-detection (opt-in, not in the ADTrack code; :mod:`adtrack.redetect`)
+        ``redetect`` (False): after a loss, search the image with the frozen filters.
+        ``redetect_below`` (0.7): a frame whose peak-to-sidelobe ratio (PSR) is below this
+        fraction of the reference PSR (exponential mean over the reliable frames, time
+        constant ``redetect_memory`` = 20 frames) learns nothing.
+        ``redetect_after`` (3 frames): that many such frames in a row declare a loss.
+        ``redetect_accept`` (0.8): fraction of the reference PSR (frozen at the loss) a
+        searched window needs; ``>= redetect_below``.
+        ``redetect_confirm`` (2 frames): frames in a row it needs it to be re-acquired.
+        ``redetect_max_windows`` (8): windows searched per frame (>= 2; each ~4 ms with the
+        default geometry, plus one to refine the best).
     """
 
     search_area_scale: float = 5.0
@@ -108,11 +119,20 @@ class TrackerConfig:
     scale_model_max_area: float = 512.0
     scale_model_sample: ScaleModelSample = "shift"
 
+    redetect: bool = False
+    redetect_below: float = 0.7
+    redetect_after: int = 3
+    redetect_accept: float = 0.8
+    redetect_memory: int = 20
+    redetect_confirm: int = 2
+    redetect_max_windows: int = 8
+
     def __post_init__(self) -> None:
         positive = (
             "search_area_scale", "template_size", "cell_size", "output_sigma_factor",
             "hog_orientations", "admm_penalty", "admm_penalty_max", "scale_step", "enhancer_delta",
-            "scale_sigma_factor", "scale_model_max_area", "num_scales",
+            "scale_sigma_factor", "scale_model_max_area", "num_scales", "redetect_after",
+            "redetect_confirm", "redetect_max_windows", "redetect_memory",
         )
         for name in positive:
             value = getattr(self, name)
@@ -121,6 +141,7 @@ class TrackerConfig:
         non_negative = (
             "mask_sigmas", "response_weight", "coupling", "admm_lambda", "admm_lambda_target",
             "scale_lambda", "admm_iterations", "admm_iterations_target", "newton_iterations",
+            "redetect_below", "redetect_accept",
         )
         for name in non_negative:
             value = getattr(self, name)
@@ -131,7 +152,9 @@ class TrackerConfig:
             if not (isinstance(value, (int, float)) and 0 <= value <= 1):
                 raise ValueError(f"TrackerConfig.{name} must be in [0, 1], got {value!r}")
         for name in ("template_size", "cell_size", "num_scales", "admm_iterations",
-                     "admm_iterations_target", "newton_iterations", "hog_orientations"):
+                     "admm_iterations_target", "newton_iterations", "hog_orientations",
+                     "redetect_after", "redetect_confirm", "redetect_max_windows",
+                     "redetect_memory"):
             if not isinstance(getattr(self, name), int) or isinstance(getattr(self, name), bool):
                 raise TypeError(f"TrackerConfig.{name} must be an int, got {getattr(self, name)!r}")
         if self.template_size % self.cell_size:
@@ -156,6 +179,18 @@ class TrackerConfig:
             raise ValueError(
                 "TrackerConfig.scale_model_sample must be 'shift' or 'resample', "
                 f"got {self.scale_model_sample!r}"
+            )
+        if not isinstance(self.redetect, bool):
+            raise TypeError(f"TrackerConfig.redetect must be a bool, got {self.redetect!r}")
+        if self.redetect_accept < self.redetect_below:
+            raise ValueError(
+                f"TrackerConfig.redetect_accept ({self.redetect_accept!r}) must be >= "
+                f"redetect_below ({self.redetect_below!r})"
+            )
+        if self.redetect_max_windows < 2:
+            raise ValueError(
+                "TrackerConfig.redetect_max_windows must be >= 2, "
+                f"got {self.redetect_max_windows!r}"
             )
         lo, hi = self.mask_centre_fraction
         if not 0 <= lo < hi <= 1:

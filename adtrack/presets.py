@@ -9,6 +9,7 @@ preset             enhancer  mask + target-focused filter  response fusion  cons
 ``adtrack_ew``     yes       yes                          weighted (0.02)  no
 ``adtrack``        yes       yes                          weighted (0.02)  yes (200)
 ``adtrack_allday`` auto      yes                          weighted (0.02)  yes (200)
+``adtrack_rd``     yes       yes                          weighted (0.02)  yes (200)
 =================  ========  ===========================  ==============  ==========
 
 Table III of the paper names the columns "enhancer", "dual filters", "weighted
@@ -18,7 +19,9 @@ the filters during training.  ``adtrack_allday`` is the journal's dark/bright
 switch (``run_ADTrackplus`` of the authors' journal code): the sequence is
 enhanced only when its first frame is dark (log-average luminance < 0.148),
 the mask statistics come from a 0.75 x target box, and a bright sequence
-switches to the journal's second parameter set.
+switches to the journal's second parameter set.  ``adtrack_rd`` is ``adtrack`` with
+this project's opt-in re-detection after a loss (:mod:`adtrack.redetect`; not in
+the paper or its code).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ PRESETS: MappingProxyType[str, TrackerConfig] = MappingProxyType(
         "bacf": TrackerConfig(
             enhance="never", target_filter=False, coupling=0.0, response_weight=0.0
         ),
+        "adtrack_rd": TrackerConfig(redetect=True),
         "adtrack_allday": TrackerConfig(
             enhance="auto",
             coupling=180.0,

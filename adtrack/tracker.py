@@ -10,6 +10,10 @@ in the reference code's order (SPEC sections 1-6) and keeps the model:
    into the model spectra, the dual filters are retrained with ADMM, and the
    scale model is updated.
 
+With ``TrackerConfig.redetect`` (off in the faithful presets) a frame with a poor
+peak-to-sidelobe ratio skips step 3, and after a loss the frozen filters search
+the image for the target (:mod:`adtrack.redetect`).
+
 Conventions: frames are ``(H, W, 3)`` uint8 RGB or ``(H, W)`` uint8 gray;
 boxes are ``(x, y, w, h)`` 0-based float pixels; internal positions are the
 target centre ``(row, col)`` in 0-based pixels.
@@ -33,6 +37,7 @@ from adtrack.features import FeatureExtractor, is_colour_frame
 from adtrack.frames import matlab_round, sample_patch, validate_box, validate_frame
 from adtrack.geometry import Geometry, make_geometry
 from adtrack.mask import mask_to_cells, target_aware_mask
+from adtrack.redetect import Candidate, Redetector, Verdict
 from adtrack.scale import ScaleFilter, make_scale_space, sample_scales, shift_scale_sample
 
 #: Stages reported by :attr:`ADTrack.stage_seconds` (wall-clock seconds, summed over frames).
@@ -59,7 +64,8 @@ class TrackResult:
         (the LMCF criterion, Wang et al. CVPR 2017): about 1 while tracking well,
         falling towards 0 when the response loses its single sharp peak.  A value
         below about 0.3-0.4 for several frames indicates a likely loss.  1.0 on the
-        first frame.
+        first frame.  With ``TrackerConfig.redetect``, 0 on a searching frame whose
+        best window was not good enough (:mod:`adtrack.redetect`).
     response : (rows, cols) float32 ndarray or None
         The fused response map, shifted so zero displacement is at the centre.
     """
@@ -162,6 +168,7 @@ class ADTrack:
         xs = self._scale_sample(image)
         self._scale_filter.update(xs)
         self._apce_sum, self._apce_count = 0.0, 0
+        self._redetector = Redetector(cfg, self._pos, self._scale) if cfg.redetect else None
         self._initialised = True
         return TrackResult(box=self._box(), score=1.0, psr=0.0, apce=0.0, confidence=1.0)
 
@@ -179,6 +186,8 @@ class ADTrack:
             raise RuntimeError("ADTrack.update() called before init()")
         frame = validate_frame(frame, self._frame_shape)
         image = self._image(frame)
+        if self._redetector is not None and self._redetector.searching:
+            return self._search(image)
         geo, cfg = self._geo, self.config
 
         previous = self._pos
@@ -193,6 +202,11 @@ class ADTrack:
         self._velocity = self._pos - previous
         psr, apce = response_quality(response)
         self._tick("detection", start)
+        confidence = self._confidence(apce)
+        if self._redetector is not None:
+            verdict = self._redetector.judge(psr)
+            if verdict is not Verdict.RELIABLE:
+                return self._unlearnt(verdict, peak.value, psr, apce, confidence, response)
 
         start = time.perf_counter()
         xs = self._scale_sample(image)
@@ -226,17 +240,99 @@ class ADTrack:
         self._scale_filter.update(xs)
         self._tick("scale", start)
 
-        confidence = apce / (self._apce_sum / self._apce_count) if self._apce_count else 1.0
         self._apce_sum += apce
         self._apce_count += 1
+        if self._redetector is not None:
+            self._redetector.remember(self._pos, self._scale, psr)
         return TrackResult(
             box=result_box,
             score=peak.value,
             psr=psr,
             apce=apce,
-            confidence=float(confidence) if np.isfinite(confidence) else 0.0,
+            confidence=confidence,
             response=np.fft.fftshift(response),
         )
+
+    # ----------------------------------------------------------- re-detection
+
+    def _unlearnt(
+        self, verdict: Verdict, score: float, psr: float, apce: float, confidence: float,
+        response: np.ndarray,
+    ) -> TrackResult:
+        """Result of a doubtful or lost frame: no model or scale update.
+
+        Its APCE still enters the running mean (as on every tracked frame; only
+        searching frames leave it out).  A lost frame puts the tracker back at the
+        last reliable position and scale and starts the search (:mod:`adtrack.redetect`).
+        """
+        self._apce_sum += apce
+        self._apce_count += 1
+        if verdict is Verdict.LOST:
+            self._pos = self._redetector.reliable_pos.copy()
+            self._scale = self._redetector.reliable_scale
+            self._velocity = np.zeros(2)
+            window_hw = matlab_round(np.asarray(self._geo.patch_hw) * self._scale)
+            self._redetector.start_search(self._frame_shape[:2], window_hw)
+        return TrackResult(
+            box=self._box(), score=score, psr=psr, apce=apce, confidence=confidence,
+            response=np.fft.fftshift(response),
+        )
+
+    def _search(self, image: np.ndarray) -> TrackResult:
+        """One searching frame: detect with the frozen model in every window of the redetector.
+
+        The window with the highest PSR is detected once more from a window centred
+        on its peak (a target off a window's centre is damped by the cosine window).
+        That candidate is reported when it passes the redetector's ``accept_psr``,
+        with its APCE over the running mean APCE frozen at the loss as confidence;
+        otherwise the held last reliable box with confidence 0 (no target found).
+        Once the candidate is confirmed, tracking resumes from it on the next frame.
+        """
+        best = max((self._detect_at(image, c) for c in self._redetector.windows()),
+                   key=lambda found: found[0].psr)
+        best = self._detect_at(image, best[0].centre)
+        candidate, score, apce, response = best
+        if self._redetector.observe(candidate, self._target_hw()):
+            self._pos = candidate.centre
+            self._velocity = np.zeros(2)
+            self._rescale(image)
+        accepted = candidate.psr >= self._redetector.accept_psr
+        return TrackResult(
+            box=self._box(candidate.centre if accepted else self._pos), score=score,
+            psr=candidate.psr, apce=apce, confidence=self._confidence(apce) if accepted else 0.0,
+            response=np.fft.fftshift(response),
+        )
+
+    def _rescale(self, image: np.ndarray, rounds: int = 3) -> None:
+        """Re-estimate the scale at the position with the frozen scale model.
+
+        A re-acquired target may have changed size while it was lost: up to
+        ``rounds`` DSST searches (each spans ``scale_step ** (num_scales // 2)``)
+        until the best scale is the current one.
+        """
+        start = time.perf_counter()
+        for _ in range(rounds):
+            best = self._scale_filter.best_scale(self._scale_sample(image))
+            if best == self._space.centre:
+                break
+            scale = self._scale * self._space.factors[best]
+            self._scale = float(np.clip(scale, self._space.min_factor, self._space.max_factor))
+        self._tick("scale", start)
+
+    def _detect_at(
+        self, image: np.ndarray, centre: np.ndarray
+    ) -> tuple[Candidate, float, float, np.ndarray]:
+        """Frozen-model detection in the window at ``centre``: candidate, peak, APCE, response."""
+        geo, cfg = self._geo, self.config
+        z, z_m = self._sample(image, centre)
+        start = time.perf_counter()
+        spectrum = fused_response_spectrum(self._g, z, self._g_m, z_m, cfg.response_weight)
+        response = response_map(spectrum, geo.grid_hw)
+        peak = newton_peak(response, geo.row_freqs, geo.col_freqs, cfg.newton_iterations)
+        shift = matlab_round(np.array([peak.row, peak.col]) * cfg.cell_size * self._scale)
+        psr, apce = response_quality(response)
+        self._tick("detection", start)
+        return Candidate(centre + shift, psr), peak.value, apce, response
 
     # ---------------------------------------------------------------- stages
 
@@ -314,12 +410,19 @@ class ADTrack:
             self._enhanced, self.config.cell_size, self.config.enhancer_delta,
         )
 
+    def _confidence(self, apce: float) -> float:
+        """``apce`` over the running mean APCE of the tracked frames (1.0 before any; 0 if NaN)."""
+        confidence = apce / (self._apce_sum / self._apce_count) if self._apce_count else 1.0
+        return float(confidence) if np.isfinite(confidence) else 0.0
+
     def _target_hw(self) -> np.ndarray:
         return matlab_round(self._geo.base_target_hw * self._scale)
 
-    def _box(self) -> np.ndarray:
+    def _box(self, centre: np.ndarray | None = None) -> np.ndarray:
+        """``(x, y, w, h)`` px of the current target size at ``centre`` (default: the position)."""
+        row, col = self._pos if centre is None else centre
         th, tw = self._target_hw()
-        return np.array([self._pos[1] - tw / 2, self._pos[0] - th / 2, tw, th])
+        return np.array([col - tw / 2, row - th / 2, tw, th])
 
     def _tick(self, stage: str, start: float) -> None:
         self.stage_seconds[stage] += time.perf_counter() - start
