@@ -28,9 +28,13 @@ drone:
   height_m: 10
 success:
   min_lock_fraction: 0.5
-# Regression: both trackers flag the occlusion, but neither regains lock after it (the
-# filters drift onto the deck; no re-detection), so recovery is not bounded yet
-# (add occlusion.max_recovery_s when a tracker re-acquires; docs/regression.md).
+# Regression: adtrack and bacf flag the occlusion, but neither regains lock after it
+# (the filters drift onto the deck; no re-detection), so their recovery is not bounded.
+# adtrack_rd (adtrack with re-detection, adtrack/redetect.py) stops learning when the
+# PSR drops, holds the last reliable box while the car is hidden and re-acquires it;
+# under IBVS the coasting drone has closed in meanwhile (the car's box doubles), so the
+# re-acquired box, at the old scale on the front of the car, falls below IoU 0.1 again
+# at 7.76 s (the 1.28 s loss to the end of the run; docs/regression.md).
 regression:  # baseline: python -m scenarios.regression --baseline bridge_occlusion
   resolution: [160, 120]
   duration_s: 9
@@ -50,3 +54,11 @@ regression:  # baseline: python -m scenarios.regression --baseline bridge_occlus
       occlusion:
         min_hidden_s: 0.5
         flagged: true  # measured flagged at 6.36 s
+    - tracker: adtrack_rd
+      outcome: holds
+      min_lock_fraction: 0.63  # measured 0.684 (seed 0); margin 0.05
+      max_longest_loss_s: 1.8  # measured 1.280 s (seed 0); margin 0.5 s
+      occlusion:
+        min_hidden_s: 0.5
+        flagged: true  # measured flagged at 6.32 s
+        max_recovery_s: 0.7  # measured 0.12 s; margin 0.5 s
