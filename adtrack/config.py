@@ -66,8 +66,8 @@ class TrackerConfig:
     Re-detection (opt-in, not in the ADTrack code; :mod:`adtrack.redetect`)
         ``redetect`` (False): after a loss, search the image with the frozen filters.
         ``redetect_below`` (0.7): a frame whose peak-to-sidelobe ratio (PSR) is below this
-        fraction of the reference PSR (exponential mean over the reliable frames, time
-        constant ``redetect_memory`` = 20 frames) learns nothing.
+        fraction of the reference PSR (mean over the reliable frames, exponential with a
+        time constant of ``redetect_memory`` = 20 frames once that many) learns nothing.
         ``redetect_after`` (3 frames): that many such frames in a row declare a loss.
         ``redetect_accept`` (0.8): fraction of the reference PSR (frozen at the loss) a
         searched window needs; ``>= redetect_below``.

@@ -2,13 +2,15 @@
 
 The tracker (:class:`adtrack.tracker.ADTrack`) asks a :class:`Redetector` what to do with
 each frame's peak-to-sidelobe ratio (PSR, :func:`adtrack.tracker.response_quality`)
-compared with a *reference PSR*, the exponential mean of the reliable frames' PSR
-(time constant ``redetect_memory`` frames).  The PSR falls slowly while the filters
-follow a target whose appearance changes, but drops by a third or more within a few
-frames when they slide onto the background (an occluder, a bridge deck).
+compared with a *reference PSR*: the mean PSR of the first ``redetect_memory``
+reliable frames, then their exponential mean with that time constant.  The PSR
+falls slowly while the filters follow a target whose appearance changes, but
+drops by a third or more within a few frames when they slide onto the
+background (an occluder, a bridge deck).
 
-* PSR >= ``redetect_below`` x reference: *reliable*; the frame updates the model as
-  usual and its position, scale and PSR become the last reliable ones;
+* PSR >= ``redetect_below`` x reference, or one of the first ``redetect_memory``
+  frames: *reliable*; the frame updates the model as usual and its position,
+  scale and PSR become the last reliable ones;
 * below it: *doubtful*; the position follows the detection but nothing is learnt
   (filters and scale model keep their last reliable state, as in LMCF's
   high-confidence update);
@@ -84,6 +86,7 @@ class Redetector:
         self.reliable_pos = np.array(pos, dtype=float)
         self.reliable_scale = scale
         self.reference_psr: float | None = None
+        self._remembered = 0
         self.searching = False
         self._doubtful = 0
         self._tiles: list[np.ndarray] = []
@@ -94,12 +97,13 @@ class Redetector:
     def judge(self, psr: float) -> Verdict:
         """Classify a tracked frame by its PSR; on :attr:`Verdict.LOST` searching begins.
 
-        The first judged frame is reliable (it sets the reference).  The caller then
+        The first ``redetect_memory`` frames are reliable (they build the reference;
+        the first frames after :meth:`init` have an unusually sharp peak).  The caller then
         provides the tiling with :meth:`start_search`, and after a reliable frame's
         model update reports its state with :meth:`remember`.
         """
-        reference = self.reference_psr
-        if reference is None or psr >= self.config.redetect_below * reference:
+        warming_up = self._remembered < self.config.redetect_memory
+        if warming_up or psr >= self.config.redetect_below * self.reference_psr:
             self._doubtful = 0
             return Verdict.RELIABLE
         self._doubtful += 1
@@ -113,11 +117,9 @@ class Redetector:
         """Keep a reliable frame's centre ``(row, col)`` px and scale, and fold in its PSR."""
         self.reliable_pos = np.array(pos, dtype=float)
         self.reliable_scale = scale
-        if self.reference_psr is None:
-            self.reference_psr = psr
-        else:
-            rate = 1.0 / self.config.redetect_memory
-            self.reference_psr = (1 - rate) * self.reference_psr + rate * psr
+        self._remembered += 1
+        rate = 1.0 / min(self._remembered, self.config.redetect_memory)
+        self.reference_psr = (1 - rate) * (self.reference_psr or 0.0) + rate * psr
 
     @property
     def accept_psr(self) -> float:

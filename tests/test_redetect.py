@@ -11,7 +11,7 @@ from adtrack.redetect import Candidate, Redetector, Verdict, tile_centres
 
 FRAME_HW = (120, 160)
 TARGET = 16  # side of the square target, px
-BEFORE, HIDDEN, AFTER = 12, 10, 12  # frames visible, hidden, visible again
+BEFORE, HIDDEN, AFTER = 25, 10, 12  # frames visible (> redetect_memory), hidden, visible again
 START = np.array([60, 40])  # target centre (row, col) before the occlusion, px
 MOVED = np.array([60, 124])  # ... after it: 84 px to the right
 
@@ -102,16 +102,18 @@ def test_tile_centres_cover_the_frame_at_half_window_steps():
 
 
 def _redetector(**overrides) -> Redetector:
-    cfg = TrackerConfig(redetect=True, redetect_below=0.7, redetect_after=3,
-                        redetect_accept=0.8, redetect_confirm=2, redetect_max_windows=4,
-                        **overrides)
+    settings = dict(redetect=True, redetect_below=0.7, redetect_after=3, redetect_accept=0.8,
+                    redetect_confirm=2, redetect_max_windows=4, redetect_memory=1)
+    cfg = TrackerConfig(**{**settings, **overrides})
     return Redetector(cfg, np.array([50.0, 60.0]), 1.5)
 
 
 def test_redetector_declares_a_loss_after_consecutive_doubtful_frames():
-    red = _redetector()
-    assert red.judge(5.0) is Verdict.RELIABLE  # no reference yet
-    red.remember(np.array([50.0, 60.0]), 1.5, 20.0)
+    red = _redetector(redetect_memory=2)
+    for psr in (5.0, 35.0):  # warming up: reliable whatever the PSR
+        assert red.judge(psr) is Verdict.RELIABLE
+        red.remember(np.array([50.0, 60.0]), 1.5, psr)
+    assert red.reference_psr == 20.0
     assert red.judge(14.0) is Verdict.RELIABLE  # 14 >= 0.7 * 20
     assert red.judge(13.9) is Verdict.DOUBTFUL
     assert red.judge(14.0) is Verdict.RELIABLE  # the run is broken
@@ -120,12 +122,14 @@ def test_redetector_declares_a_loss_after_consecutive_doubtful_frames():
     assert red.searching
 
 
-def test_redetector_reference_is_an_exponential_mean():
+def test_redetector_reference_is_a_mean_then_an_exponential_mean():
     red = _redetector(redetect_memory=4)
-    red.remember(np.zeros(2), 1.0, 20.0)
-    red.remember(np.zeros(2), 1.0, 12.0)
-    assert red.reference_psr == pytest.approx(20.0 * 0.75 + 12.0 * 0.25)
-    assert red.accept_psr == pytest.approx(0.8 * 18.0)
+    for psr in (10.0, 20.0, 30.0, 40.0):
+        red.remember(np.zeros(2), 1.0, psr)
+    assert red.reference_psr == pytest.approx(25.0)  # plain mean of the first four
+    red.remember(np.zeros(2), 1.0, 5.0)
+    assert red.reference_psr == pytest.approx(25.0 * 0.75 + 5.0 * 0.25)
+    assert red.accept_psr == pytest.approx(0.8 * 20.0)
 
 
 def test_redetector_windows_cycle_through_the_tiling():
