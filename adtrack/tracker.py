@@ -295,29 +295,12 @@ class ADTrack:
         if self._redetector.observe(candidate, self._target_hw()):
             self._pos = candidate.centre
             self._velocity = np.zeros(2)
-            self._rescale(image)
         accepted = candidate.psr >= self._redetector.accept_psr
         return TrackResult(
             box=self._box(candidate.centre if accepted else self._pos), score=score,
             psr=candidate.psr, apce=apce, confidence=self._confidence(apce) if accepted else 0.0,
             response=np.fft.fftshift(response),
         )
-
-    def _rescale(self, image: np.ndarray, rounds: int = 3) -> None:
-        """Re-estimate the scale at the position with the frozen scale model.
-
-        A re-acquired target may have changed size while it was lost: up to
-        ``rounds`` DSST searches (each spans ``scale_step ** (num_scales // 2)``)
-        until the best scale is the current one.
-        """
-        start = time.perf_counter()
-        for _ in range(rounds):
-            best = self._scale_filter.best_scale(self._scale_sample(image))
-            if best == self._space.centre:
-                break
-            scale = self._scale * self._space.factors[best]
-            self._scale = float(np.clip(scale, self._space.min_factor, self._space.max_factor))
-        self._tick("scale", start)
 
     def _detect_at(
         self, image: np.ndarray, centre: np.ndarray

@@ -34,7 +34,7 @@ success:
 # PSR drops, holds the last reliable box while the car is hidden and re-acquires it;
 # under IBVS the coasting drone has closed in meanwhile (the car's box doubles), so the
 # re-acquired box, at the old scale on the front of the car, falls below IoU 0.1 again
-# at 7.76 s (the 1.28 s loss to the end of the run; docs/regression.md).
+# at 7.80 s (the 1.24 s loss to the end of the run; docs/regression.md).
 regression:  # baseline: python -m scenarios.regression --baseline bridge_occlusion
   resolution: [160, 120]
   duration_s: 9
@@ -57,7 +57,7 @@ regression:  # baseline: python -m scenarios.regression --baseline bridge_occlus
     - tracker: adtrack_rd
       outcome: holds
       min_lock_fraction: 0.63  # measured 0.684 (seed 0); margin 0.05
-      max_longest_loss_s: 1.8  # measured 1.280 s (seed 0); margin 0.5 s
+      max_longest_loss_s: 1.8  # measured 1.240 s (seed 0); margin 0.5 s
       occlusion:
         min_hidden_s: 0.5
         flagged: true  # measured flagged at 6.32 s
