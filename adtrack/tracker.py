@@ -94,6 +94,25 @@ def response_quality(response: np.ndarray) -> tuple[float, float]:
     return psr, apce
 
 
+@dataclass(frozen=True)
+class _Detection:
+    """One window's detection: the sample spectra and where and how well the response peaks."""
+
+    z: np.ndarray
+    z_m: np.ndarray | None
+    centre: np.ndarray
+    translation: np.ndarray
+    score: float
+    psr: float
+    apce: float
+    response: np.ndarray
+
+    @property
+    def peak_centre(self) -> np.ndarray:
+        """The target centre the peak points to, ``(row, col)`` px."""
+        return self.centre + self.translation
+
+
 class ADTrack:
     """ADTrack (ICRA 2021) and its ablation variants down to BACF.
 
@@ -192,21 +211,16 @@ class ADTrack:
 
         previous = self._pos
         centre = previous + self._velocity if cfg.motion_prior else previous
-        z, z_m = self._sample(image, centre)
-        start = time.perf_counter()
-        spectrum = fused_response_spectrum(self._g, z, self._g_m, z_m, cfg.response_weight)
-        response = response_map(spectrum, geo.grid_hw)
-        peak = newton_peak(response, geo.row_freqs, geo.col_freqs, cfg.newton_iterations)
-        translation = matlab_round(np.array([peak.row, peak.col]) * cfg.cell_size * self._scale)
+        found = self._detect(image, centre)
+        z, z_m, translation = found.z, found.z_m, found.translation
+        psr, apce, response = found.psr, found.apce, found.response
         self._pos = centre + translation
         self._velocity = self._pos - previous
-        psr, apce = response_quality(response)
-        self._tick("detection", start)
         confidence = self._confidence(apce)
         if self._redetector is not None:
             verdict = self._redetector.judge(psr)
             if verdict is not Verdict.RELIABLE:
-                return self._unlearnt(verdict, peak.value, psr, apce, confidence, response)
+                return self._unlearnt(verdict, found.score, psr, apce, confidence, response)
 
         start = time.perf_counter()
         xs = self._scale_sample(image)
@@ -246,7 +260,7 @@ class ADTrack:
             self._redetector.remember(self._pos, self._scale, psr)
         return TrackResult(
             box=result_box,
-            score=peak.value,
+            score=found.score,
             psr=psr,
             apce=apce,
             confidence=confidence,
@@ -288,34 +302,33 @@ class ADTrack:
         otherwise the held last reliable box with confidence 0 (no target found).
         Once the candidate is confirmed, tracking resumes from it on the next frame.
         """
-        best = max((self._detect_at(image, c) for c in self._redetector.windows()),
-                   key=lambda found: found[0].psr)
-        best = self._detect_at(image, best[0].centre)
-        candidate, score, apce, response = best
+        best = max((self._detect(image, c) for c in self._redetector.windows()),
+                   key=lambda found: found.psr)
+        found = self._detect(image, best.peak_centre)
+        candidate = Candidate(found.peak_centre, found.psr)
         if self._redetector.observe(candidate, self._target_hw()):
             self._pos = candidate.centre
             self._velocity = np.zeros(2)
         accepted = candidate.psr >= self._redetector.accept_psr
         return TrackResult(
-            box=self._box(candidate.centre if accepted else self._pos), score=score,
-            psr=candidate.psr, apce=apce, confidence=self._confidence(apce) if accepted else 0.0,
-            response=np.fft.fftshift(response),
+            box=self._box(candidate.centre if accepted else self._pos), score=found.score,
+            psr=found.psr, apce=found.apce,
+            confidence=self._confidence(found.apce) if accepted else 0.0,
+            response=np.fft.fftshift(found.response),
         )
 
-    def _detect_at(
-        self, image: np.ndarray, centre: np.ndarray
-    ) -> tuple[Candidate, float, float, np.ndarray]:
-        """Frozen-model detection in the window at ``centre``: candidate, peak, APCE, response."""
+    def _detect(self, image: np.ndarray, centre: np.ndarray) -> _Detection:
+        """Detect the target in the window centred at ``centre`` (row, col px) with the filters."""
         geo, cfg = self._geo, self.config
         z, z_m = self._sample(image, centre)
         start = time.perf_counter()
         spectrum = fused_response_spectrum(self._g, z, self._g_m, z_m, cfg.response_weight)
         response = response_map(spectrum, geo.grid_hw)
         peak = newton_peak(response, geo.row_freqs, geo.col_freqs, cfg.newton_iterations)
-        shift = matlab_round(np.array([peak.row, peak.col]) * cfg.cell_size * self._scale)
+        translation = matlab_round(np.array([peak.row, peak.col]) * cfg.cell_size * self._scale)
         psr, apce = response_quality(response)
         self._tick("detection", start)
-        return Candidate(centre + shift, psr), peak.value, apce, response
+        return _Detection(z, z_m, centre, translation, peak.value, psr, apce, response)
 
     # ---------------------------------------------------------------- stages
 
