@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 import adtrack
+from adtrack.arguments import image_size
 from adtrack.eval.datasets import load_otb_sequence, read_frame
 from adtrack.eval.metrics import score_sequence, valid_mask
 
@@ -45,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo.add_argument("--frames", type=int, default=150, help="number of frames (default 150)")
     demo.add_argument("--seed", type=int, default=0, help="scene and noise seed (default 0)")
     demo.add_argument(
-        "--size", default="640x360", metavar="WxH", help="frame size (default 640x360)"
+        "--size", type=image_size, default=(640, 360), metavar="WxH",
+        help="frame size (default 640x360)",
     )
     _common_options(demo)
     demo.set_defaults(func=run_demo)
@@ -168,10 +170,7 @@ def run_demo(args: argparse.Namespace) -> int:
     """``adtrack demo``: a synthetic night sequence, tracked and scored."""
     from adtrack.synthetic import night_sequence
 
-    try:
-        width, height = (int(v) for v in args.size.lower().split("x"))
-    except ValueError as exc:
-        raise ValueError(f"--size must look like 640x360, got {args.size!r}") from exc
+    width, height = args.size
     sequence = night_sequence(args.frames, (width, height), args.seed)
     tracker = _create(args)
     boxes, fps = track_frames(tracker, sequence.frames, sequence.ground_truth[0])

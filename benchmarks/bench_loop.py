@@ -36,9 +36,9 @@ import time  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+from adtrack.arguments import image_size  # noqa: E402
 from envs.loop import STAGES, PursuitLoop  # noqa: E402
 from scenarios.schema import load_scenario  # noqa: E402
-from sim.validation import image_size  # noqa: E402
 
 
 def run(scenario_name: str, resolution: tuple[int, int], tracker: str | None,

@@ -29,8 +29,8 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from adtrack.arguments import image_size  # noqa: E402
 from scenarios.sweep import SweepSpec, parse_seeds, parse_trackers, run_sweep  # noqa: E402
-from sim.validation import image_size  # noqa: E402
 
 #: Metrics that measure time (left out when comparing the backends' results).
 TIMING = ("camera_fps", "realtime_factor", "stage_ms")

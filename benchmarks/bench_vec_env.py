@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from adtrack.arguments import image_size
 from adtrack.workers import limit_threads
 from envs.vector import night_pursuit_vec_env
-from sim.validation import image_size
 
 
 def cpu_seconds(pids: list[int]) -> float:

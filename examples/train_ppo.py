@@ -41,11 +41,11 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv
 
+from adtrack.arguments import image_size
 from adtrack.workers import limit_threads
 from envs.loop import LoopConfig
 from envs.vector import night_pursuit_vec_env
 from scenarios.runner import RunOptions, configured_scenario
-from sim.validation import image_size
 
 #: Offset of the evaluation seeds from the training seed (episodes never trained on).
 EVAL_SEED_OFFSET = 10_000

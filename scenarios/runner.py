@@ -46,12 +46,12 @@ import yaml
 from tqdm import tqdm
 
 import adtrack
+from adtrack.arguments import image_size, integer_at_least
 from adtrack.files import current_umask
 from scenarios import DEFAULT_SCENARIO
 from scenarios.metrics import LOCK_IOU, summarise
 from scenarios.records import CSV_COLUMNS, FrameRecord, csv_row, record_of
 from scenarios.video import Overlay, RunVideo
-from sim.validation import image_size
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
@@ -351,13 +351,6 @@ def _mavlink_option(text: str) -> tuple[str, Any]:
     return key.strip(), yaml.safe_load(value)
 
 
-def _seed(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {value}")
-    return value
-
-
 def _run_command(args: argparse.Namespace) -> int:
     options = RunOptions(scenario=args.scenario, tracker=args.tracker,
                          controller=args.controller, seed=args.seed,
@@ -406,7 +399,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--controller", choices=CONTROLLERS, default="ibvs",
                         help="ibvs: servo on the tracked box; oracle: the same servo on the "
                              "ground-truth box (default: ibvs)")
-    parser.add_argument("--seed", type=_seed, default=None,
+    parser.add_argument("--seed", type=integer_at_least(0), default=None,
                         help="episode seed (default: the scenario's)")
     parser.add_argument("--out", default=None,
                         help="run directory (default: runs/<scenario>-<tracker>-<controller>-"

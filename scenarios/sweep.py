@@ -42,11 +42,11 @@ import numpy as np
 from tqdm import tqdm
 
 import adtrack
+from adtrack.arguments import image_size, integer_at_least
 from adtrack.enhancer import luminance
 from adtrack.workers import ONE_THREAD_ENV, one_thread_children
 from scenarios.runner import CONTROLLERS
 from scenarios.sweep_store import FAILED, OK, SweepStore
-from sim.validation import image_size
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
@@ -595,13 +595,6 @@ def _argument(parse: Any) -> Any:
     return convert
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise ValueError(f"must be >= 1, got {value}")
-    return value
-
-
 def _positive_float(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value > 0):
@@ -670,7 +663,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         metavar="SECONDS", help="simulated seconds of every run (default: "
                                                 "each scenario's)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_argument(_positive_int), default=None, metavar="N",
+    where.add_argument("--workers", type=integer_at_least(1), default=None, metavar="N",
                        help=f"local worker processes, one thread each; 1 runs in this process "
                             f"(default: the CPUs available, here {available_cpus()})")
     where.add_argument("--ray", default=None, metavar="ADDRESS",

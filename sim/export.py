@@ -63,8 +63,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from adtrack.arguments import image_size
 from adtrack.eval.datasets import UAV123_ATTRIBUTES
-from sim.validation import image_size
 
 if TYPE_CHECKING:
     from sim.camera import CameraConfig

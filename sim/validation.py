@@ -6,7 +6,6 @@ Every check names the owning class and field and repeats the offending value, so
 
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
@@ -85,18 +84,3 @@ def choice(owner: str, name: str, value: object, allowed: tuple[str, ...]) -> st
     if value not in allowed:
         raise ValueError(f"{owner}.{name} must be one of {allowed}, got {value!r}")
     return str(value)
-
-
-def image_size(text: str) -> tuple[int, int]:
-    """Parse ``"WxH"`` (e.g. ``"320x240"``) into ``(width, height)`` pixels, both >= 1.
-
-    An ``argparse`` type: bad text raises :class:`argparse.ArgumentTypeError` naming it.
-    """
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must be WxH in pixels, e.g. 320x240, "
-                                         f"got {text!r}") from None
-    if width < 1 or height < 1:
-        raise argparse.ArgumentTypeError(f"size must be at least 1x1 pixels, got {text!r}")
-    return width, height

@@ -12,6 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from adtrack.arguments import integer_at_least
 from adtrack.eval.darken import LOWLIGHT_PRESETS, parse_darken, preset_label
 from adtrack.eval.datasets import Problem, discover
 from adtrack.eval.report import evaluate, score_tracker, write_report
@@ -28,26 +29,6 @@ def _names(text: str | None) -> tuple[str, ...] | None:
     return names
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
-
-
 def _add_dataset_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sequences",
@@ -57,7 +38,7 @@ def _add_dataset_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-frames",
-        type=_positive,
+        type=integer_at_least(1),
         metavar="N",
         help="use only the first N frames of each sequence",
     )
@@ -163,7 +144,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench.add_argument("--out", type=Path, default=Path("out/bench"), help="output folder")
     bench.add_argument(
         "--workers",
-        type=_non_negative,
+        type=integer_at_least(0),
         default=1,
         metavar="N",
         help="parallel worker processes, one thread each (0: run in this process)",

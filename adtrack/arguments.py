@@ -1,0 +1,38 @@
+"""``argparse`` types shared by the ``adtrack`` sub-commands, the benchmarks and the examples.
+
+Each raises :class:`argparse.ArgumentTypeError` naming the offending text; argparse
+prints it as ``argument --name: <message>`` and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """Parse ``"WxH"`` (e.g. ``"320x240"``) into ``(width, height)`` pixels, both >= 1."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must be WxH in pixels, e.g. 320x240, "
+                                         f"got {text!r}") from None
+    if width < 1 or height < 1:
+        raise argparse.ArgumentTypeError(f"size must be at least 1x1 pixels, got {text!r}")
+    return width, height
+
+
+def integer_at_least(low: int) -> Callable[[str], int]:
+    """An argparse type accepting integers ``>= low`` (e.g. 0 for seeds, 1 for counts)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, "
+                                             f"got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"integer_at_least_{low}"
+    return parse
