@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import os
 
+import numba
 import numpy as np
 
-from adtrack.colornames import N_BINS, N_CN_CHANNELS, cn_index, resolve_cn_table
+from adtrack.colornames import N_BINS, N_CN_CHANNELS, resolve_cn_table
 from adtrack.fhog import fhog, fhog_num_channels
 from adtrack.frames import validate_frame
 
@@ -73,7 +74,7 @@ def cell_means(image: np.ndarray, cell_size: int = 4) -> np.ndarray:
     the single-precision integral image ``S = cumsum(cumsum(I, 1), 2)`` with a zero row and
     column in front, and for each cell ``((S[i1, j1] - S[i1, j0]) - S[i0, j1]) + S[i0, j0]``
     divided by ``cell_size**2``, where ``i0 = i1 - cell_size`` etc. Only the integral-image
-    rows and columns at cell corners are formed.
+    rows and columns at cell corners are formed (:func:`_pool_cells`).
 
     Raises
     ------
@@ -93,38 +94,43 @@ def cell_means(image: np.ndarray, cell_size: int = 4) -> np.ndarray:
     if rows < 1 or cols < 1:
         raise ValueError(f"image of shape {image.shape} is smaller than one {cell} x {cell} cell")
     planes = image if image.ndim == 3 else image[:, :, np.newaxis]
-    depth = planes.shape[2]
-    crop = np.ascontiguousarray(planes[: rows * cell, : cols * cell])
-    # Integral image at cell corners, in MATLAB's order: running sums down each column
-    # (kept at every cell's bottom row), then along each of those rows (kept at every
-    # cell's right column). Both passes run over contiguous rows of a 2-D view.
-    down = _running_sums(crop.reshape(rows * cell, cols * cell * depth), cell)
-    along = down.reshape(rows, cols * cell, depth).transpose(1, 0, 2)
-    right = _running_sums(np.ascontiguousarray(along).reshape(cols * cell, rows * depth), cell)
-    corners = np.zeros((rows + 1, cols + 1, depth), np.float32)
-    corners[1:, 1:] = right.reshape(cols, rows, depth).transpose(1, 0, 2)
-    means = corners[1:, 1:] - corners[1:, :-1]
-    means -= corners[:-1, 1:]
-    means += corners[:-1, :-1]
-    means /= np.float32(cell * cell)
+    means = _pool_cells(planes, cell)
     return means if image.ndim == 3 else means[:, :, 0]
 
 
-def _running_sums(rows: np.ndarray, cell: int) -> np.ndarray:
-    """Running sums down the rows of ``rows`` (``(k, m)`` float32), kept every ``cell`` rows.
+@numba.njit(cache=True, nogil=True)
+def _pool_cells(planes: np.ndarray, cell: int) -> np.ndarray:  # pragma: no cover - compiled
+    """Cell means ``(H // cell, W // cell, C)`` float32 of ``(H, W, C)`` float32 planes.
 
-    Sequential in float32, ``s_r = s_(r-1) + x_r`` as MATLAB's ``cumsum``; returns the sums
-    at rows ``cell - 1, 2 cell - 1, ...``, ``(k // cell, m)``.
+    MATLAB's order in float32: running sums down each column (``cumsum(I, 1)``, kept at
+    every cell's bottom row), then along each kept row (``cumsum(., 2)``, kept at every
+    cell's right column), then the 4-term box sums of consecutive corner rows.
     """
-    count = rows.shape[0] // cell
-    kept = np.empty((count, rows.shape[1]), np.float32)
-    total = rows[0].copy()
-    for r in range(count * cell):
-        if r:
-            total += rows[r]
-        if r % cell == cell - 1:
-            kept[r // cell] = total
-    return kept
+    rows, cols, depth = planes.shape[0] // cell, planes.shape[1] // cell, planes.shape[2]
+    width = cols * cell
+    inv = np.float32(cell * cell)
+    down = np.zeros((width, depth), np.float32)
+    upper = np.zeros((cols + 1, depth), np.float32)
+    lower = np.zeros((cols + 1, depth), np.float32)
+    total = np.zeros(depth, np.float32)
+    out = np.empty((rows, cols, depth), np.float32)
+    for i in range(rows):
+        for r in range(i * cell, (i + 1) * cell):
+            for x in range(width):
+                for d in range(depth):
+                    down[x, d] += planes[r, x, d]
+        total[:] = 0.0
+        for x in range(width):
+            for d in range(depth):
+                total[d] += down[x, d]
+            if x % cell == cell - 1:
+                lower[x // cell + 1] = total
+        for j in range(cols):
+            for d in range(depth):
+                box = ((lower[j + 1, d] - lower[j, d]) - upper[j + 1, d]) + upper[j, d]
+                out[i, j, d] = box / inv
+        upper, lower = lower, upper
+    return out
 
 
 def _gray_pixels(image: np.ndarray) -> np.ndarray:
@@ -141,6 +147,35 @@ def _gray_pixels(image: np.ndarray) -> np.ndarray:
     gray = luma.astype(np.float32)
     gray -= _HALF
     return gray
+
+
+@numba.njit(cache=True, nogil=True)
+def _colour_planes(
+    image: np.ndarray, pixel_table: np.ndarray, with_gray: bool, height: int, width: int
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Per-pixel planes ``(height, width, D)`` float32 of the top-left part of an RGB patch.
+
+    ``image`` is ``(H, W, 3)`` uint8; plane ``d`` is ``pixel_table[cn_index(pixel), d]``
+    (``pixel_table`` ``(32768, D)`` float32), except plane 0 which, ``with_gray``, is the
+    :func:`_gray_pixels` value (luma of ``single(I) / 255`` summed in float64, rounded to
+    float32, minus 0.5 in float32), as the official code computes them.
+    """
+    depth = pixel_table.shape[1]
+    planes = np.empty((height, width, depth), np.float32)
+    c0, c1, c2 = GRAY_COEFFICIENTS
+    first = 1 if with_gray else 0
+    for r in range(height):
+        for x in range(width):
+            red, green, blue = image[r, x, 0], image[r, x, 1], image[r, x, 2]
+            row = pixel_table[(red >> 3) + ((green >> 3) << 5) + ((blue >> 3) << 10)]
+            for d in range(first, depth):
+                planes[r, x, d] = row[d]
+            if with_gray:
+                luma = np.float64(np.float32(red) / _SCALE) * c0
+                luma += np.float64(np.float32(green) / _SCALE) * c1
+                luma += np.float64(np.float32(blue) / _SCALE) * c2
+                planes[r, x, 0] = np.float32(luma) - _HALF
+    return planes
 
 
 def gray_feature(image: np.ndarray, cell_size: int = 4) -> np.ndarray:
@@ -296,12 +331,11 @@ class FeatureExtractor:
         out = np.empty((rows, cols, self.n_channels(colour)), np.float32)
         if with_cn or self.use_gray:
             if with_cn:
-                planes = np.take(self._pixel_table, cn_index(image), axis=0)
-                if self.use_gray:
-                    planes[:, :, 0] = _gray_pixels(image)
+                planes = _colour_planes(image, self._pixel_table, self.use_gray, rows * cell,
+                                        cols * cell)
             else:
                 planes = _gray_pixels(image)[:, :, np.newaxis]
-            pooled = cell_means(planes, cell)
+            pooled = _pool_cells(planes, cell)
             if self.use_gray:
                 out[:, :, 0] = pooled[:, :, 0]
             if with_cn:

@@ -13,6 +13,7 @@ Conventions used throughout the package:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import cv2
@@ -112,8 +113,8 @@ def resize_auto(patch: np.ndarray, out_hw: tuple[int, int]) -> np.ndarray:
 def crop(image: np.ndarray, centre: Sequence[float], size_hw: Sequence[int]) -> np.ndarray:
     """Crop ``size_hw`` pixels around ``centre = (row, col)`` with replicated borders."""
     h, w = int(size_hw[0]), int(size_hw[1])
-    top = int(np.floor(centre[0])) + 1 - h // 2
-    left = int(np.floor(centre[1])) + 1 - w // 2
+    top = math.floor(centre[0]) + 1 - h // 2
+    left = math.floor(centre[1]) + 1 - w // 2
     if top >= 0 and left >= 0 and top + h <= image.shape[0] and left + w <= image.shape[1]:
         return image[top : top + h, left : left + w]
     rows = centred_indices(centre[0], h, image.shape[0])
