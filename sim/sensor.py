@@ -35,6 +35,7 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from functools import lru_cache
 
+import numba
 import numpy as np
 
 #: Rec. 709 luminance weights used for metering.
@@ -332,12 +333,15 @@ class NoiseSource:
     """Seeded source of the per-frame random numbers of the sensor.
 
     Standard normals come from two pre-generated banks of ``bank_size`` float32
-    values: a frame's draw is ``(A[i:i+n] + B[j:j+n]) / sqrt(2)`` at fresh random
-    offsets ``i, j``, which is exactly standard normal. Two frames share a bank
+    values: a frame draws the segments ``a = A[i:i+n], b = B[j:j+n]`` at fresh random
+    offsets ``i, j``; ``(a + b) / sqrt(2)`` and ``(a - b) / sqrt(2)`` are exactly
+    standard normal and independent of each other. Two frames share a bank
     segment only when offsets fall within ``n`` of each other; the shared part then
     correlates them by at most 0.5, at a random raster shift. ``bank_size = 0``
-    draws fresh normals every frame. Uniforms (for exact Poisson sampling) and the
-    per-row offsets are always fresh.
+    draws fresh normals every frame. The per-row offsets are always fresh; the
+    uniforms of exact Poisson sampling come from a fresh 64-bit key per frame, the
+    uniforms of pixel ``p`` being the SplitMix64 output of ``key + p * gamma``
+    (:func:`counter_uniforms`).
 
     Parameters
     ----------
@@ -355,23 +359,61 @@ class NoiseSource:
                 self._rng.standard_normal(bank_size, dtype=np.float32),
             )
 
-    def normal(self, n: int) -> np.ndarray:
-        """Return ``n`` standard-normal float32 values (a fresh array)."""
+    def normal_pair(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Two (n,) float32 arrays ``a, b`` of independent standard normals.
+
+        Views of the banks at fresh offsets, or two fresh draws without a bank (or
+        when ``n`` exceeds it).
+        """
         if self._banks is None or n > self._banks[0].size:
-            return self._rng.standard_normal(n, dtype=np.float32)
+            return (self._rng.standard_normal(n, dtype=np.float32),
+                    self._rng.standard_normal(n, dtype=np.float32))
         a, b = self._banks
         i, j = self._rng.integers(0, a.size - n + 1, size=2)
-        out = np.add(a[i : i + n], b[j : j + n])
-        out *= np.float32(math.sqrt(0.5))
-        return out
+        return a[i : i + n], b[j : j + n]
 
-    def uniform(self, n: int) -> np.ndarray:
-        """Return ``n`` float32 values uniform on [0, 1)."""
-        return self._rng.random(n, dtype=np.float32)
+    def key(self) -> np.uint64:
+        """A fresh 64-bit key for :func:`counter_uniforms`."""
+        return self._rng.integers(0, 1 << 64, dtype=np.uint64, endpoint=False)
 
     def row_normal(self, n: int) -> np.ndarray:
         """Return ``n`` standard-normal float32 values for row offsets."""
         return self._rng.standard_normal(n, dtype=np.float32)
+
+
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _splitmix_uniforms(key, index):  # pragma: no cover - compiled
+    """Two float32 uniforms on [0, 1) (24 bits each) from SplitMix64 of ``key + index gamma``."""
+    z = key + np.uint64(index) * _GAMMA
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    scale = np.float32(1.0 / (1 << 24))
+    u_a = np.float32(z >> np.uint64(40)) * scale
+    u_b = np.float32((z >> np.uint64(16)) & np.uint64(0xFFFFFF)) * scale
+    return u_a, u_b
+
+
+@numba.njit(cache=True, nogil=True)
+def _counter_uniforms(key, n, u_a, u_b):  # pragma: no cover - compiled
+    for p in range(n):
+        u_a[p], u_b[p] = _splitmix_uniforms(key, p)
+
+
+def counter_uniforms(key: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The uniforms ``(u_a, u_b)`` (n,) float32 of pixels ``0..n-1`` under ``key``.
+
+    SplitMix64 (Steele, Lea and Flood, "Fast splittable pseudorandom number
+    generators", OOPSLA 2014) of the counter ``key + p * 0x9E3779B97F4A7C15``: the
+    top 24 bits give ``u_a``, the next 24 ``u_b``.
+    """
+    u_a = np.empty(n, np.float32)
+    u_b = np.empty(n, np.float32)
+    _counter_uniforms(np.uint64(key), n, u_a, u_b)
+    return u_a, u_b
 
 
 #: Grid step of the means in the Poisson tables, electrons.
@@ -410,6 +452,39 @@ def _poisson_tables(limit_e: float) -> tuple[np.ndarray, np.ndarray]:
     return cdf, np.where(upper, ~guide, guide)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _poisson_one(mean, u_a, u_b, cdf, guide):  # pragma: no cover - compiled
+    """One exact Poisson(mean) sample; see :func:`poisson_small`."""
+    rows, cells = guide.shape
+    scaled = mean * np.float32(1.0 / POISSON_GRID_E)
+    m = min(np.int64(scaled), rows - 1)
+    k = np.int64(guide[m, np.int64(u_a * np.float32(cells))])
+    if k < 0:  # the guide cell holds a CDF step: search from its start
+        k = ~k
+        while cdf[m, k] <= u_a:
+            k += 1
+    # X2 ~ Poisson(rho) is 0 unless u_b >= exp(-rho) >= 1 - rho (cheap screen).
+    rho = (scaled - np.float32(m)) * np.float32(POISSON_GRID_E)
+    if u_b + rho >= np.float32(1.0):
+        r = np.float64(rho)
+        u = np.float64(u_b)
+        term = math.exp(-r)
+        total = term
+        j = 0
+        while u >= total and j < 64:
+            j += 1
+            term *= r / j
+            total += term
+        k += j
+    return np.float32(k)
+
+
+@numba.njit(cache=True, nogil=True)
+def _poisson_array(mean, u_a, u_b, cdf, guide, out):  # pragma: no cover - compiled
+    for p in range(mean.size):
+        out[p] = _poisson_one(mean[p], u_a[p], u_b[p], cdf, guide)
+
+
 def poisson_small(mean: np.ndarray, uniform_a: np.ndarray, uniform_b: np.ndarray,
                   limit_e: float) -> np.ndarray:
     """Exact Poisson samples for small means, by table inversion and superposition.
@@ -435,79 +510,76 @@ def poisson_small(mean: np.ndarray, uniform_a: np.ndarray, uniform_b: np.ndarray
     (n,) float32
     """
     cdf, guide = _poisson_tables(float(limit_e))
-    rows, size = cdf.shape
-    flat_cdf = cdf.reshape(-1)
-    scaled = mean * np.float32(1.0 / POISSON_GRID_E)
-    m = scaled.astype(np.int32)
-    np.minimum(m, rows - 1, out=m)
-    index = (uniform_a * np.float32(POISSON_GUIDE_CELLS)).astype(np.int32)
-    index += m * POISSON_GUIDE_CELLS
-    k = np.take(guide.reshape(-1), index)
-    # Search only where the guide cell holds a CDF step (a few percent of the draws).
-    unsettled = np.flatnonzero(k < 0)
-    k[unsettled] = ~k[unsettled]
-    base = m[unsettled] * size
-    u_pending = uniform_a[unsettled]
-    k_pending = k[unsettled]
-    more = flat_cdf[base + k_pending] <= u_pending
-    pending = np.flatnonzero(more)
-    while pending.size:
-        k_pending[pending] += 1
-        pending = pending[flat_cdf[base[pending] + k_pending[pending]] <= u_pending[pending]]
-    k[unsettled] = k_pending
-    # X2 ~ Poisson(rho) is 0 unless u >= exp(-rho); exp(-rho) >= 1 - rho screens
-    # cheaply, and rho < grid lets a first pass on u alone skip 97% of the draws.
-    near_one = np.flatnonzero(uniform_b >= np.float32(1.0 - 2.0 * POISSON_GRID_E))
-    frac = scaled[near_one] - m[near_one]  # rho / grid, in [0, 1)
-    rho_near = frac * np.float32(POISSON_GRID_E)
-    screened = np.flatnonzero(uniform_b[near_one] + rho_near >= 1.0)
-    candidates = near_one[screened]
-    if candidates.size:
-        rho_x = rho_near[screened].astype(np.float64)
-        u_x = uniform_b[candidates].astype(np.float64)
-        term = np.exp(-rho_x)
-        total = term.copy()
-        count = np.zeros(candidates.size, dtype=np.int32)
-        active = u_x >= total
-        j = 0
-        while active.any():
-            j += 1
-            term *= rho_x / j
-            total += term
-            count += active
-            active &= u_x >= total
-        k[candidates] += count
-    return k.astype(np.float32)
+    mean = np.ascontiguousarray(mean, dtype=np.float32).reshape(-1)
+    out = np.empty(mean.size, dtype=np.float32)
+    _poisson_array(mean, np.ascontiguousarray(uniform_a, dtype=np.float32).reshape(-1),
+                   np.ascontiguousarray(uniform_b, dtype=np.float32).reshape(-1), cdf, guide,
+                   out)
+    return out
 
 
-def shot_noise(mean_e: np.ndarray, config: SensorConfig, noise: NoiseSource) -> np.ndarray:
-    """Sample collected charge with Poisson statistics.
+@numba.njit(cache=True, nogil=True)
+def _expose_kernel(rate, prnu, dark, t, bank_a, bank_b, rows, key,
+                   exact_below, full_well, read_noise, dn_per_e, offset, top, cdf, guide, lut,
+                   raw, image):  # pragma: no cover - compiled
+    """Charge, shot/read/row noise, ADC of every pixel; tone map when ``image`` has pixels.
 
-    Parameters
-    ----------
-    mean_e : (...,) float32
-        Mean charge per pixel, electrons, >= 0.
-    config : SensorConfig
-        ``poisson_exact_below_e`` selects exact sampling below, the normal
-        approximation ``mu + sqrt(mu) z`` (same mean and variance) above.
-    noise : NoiseSource
-
-    Returns
-    -------
-    (...,) float32
-        Sampled charge, electrons (non-negative below the threshold; the normal
-        branch is not clipped so that its mean stays exact).
+    The normals of pixel ``p``: ``(a + b) / sqrt(2)`` for the shot noise and
+    ``(a - b) / sqrt(2)`` for the read noise, ``a, b`` its bank values (independent
+    standard normals: a rotation of an isotropic Gaussian pair).
     """
-    flat = mean_e.reshape(-1)
-    z = noise.normal(flat.size)
-    out = np.sqrt(flat)
-    out *= z
-    out += flat
-    low = np.flatnonzero(flat < config.poisson_exact_below_e)
-    if low.size:
-        out[low] = poisson_small(flat[low], noise.uniform(low.size), noise.uniform(low.size),
-                                 config.poisson_exact_below_e)
-    return out.reshape(mean_e.shape)
+    planes, h, w = rate.shape
+    half = np.float32(math.sqrt(0.5))
+    tone = image.shape[0] == h
+    for ch in range(planes):
+        for r in range(h):
+            row_e = rows[r]
+            for c in range(w):
+                p = (ch * h + r) * w + c
+                mu = (rate[ch, r, c] * prnu[ch, r, c] + dark[ch, r, c]) * t
+                mu = max(mu, np.float32(0.0))
+                if mu < exact_below:
+                    u_a, u_b = _splitmix_uniforms(key, p)
+                    e = _poisson_one(mu, u_a, u_b, cdf, guide)
+                else:  # normal approximation, same mean and variance
+                    e = mu + math.sqrt(mu) * ((bank_a[p] + bank_b[p]) * half)
+                e = min(e, full_well)
+                e += read_noise * ((bank_a[p] - bank_b[p]) * half)
+                e += row_e
+                dn = min(max(e * dn_per_e + offset, np.float32(0.0)), top)
+                code = np.uint16(dn)
+                raw[ch, r, c] = code
+                if tone:
+                    image[r, c, ch] = lut[ch, code]
+
+
+def _read_out(rate: np.ndarray, exposure: Exposure, config: SensorConfig,
+              pattern: FixedPattern, noise: NoiseSource,
+              lut: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`expose` and, with a :func:`tone_lut` table, the (H, W, 3) uint8 frame, in one pass."""
+    if rate.shape != pattern.prnu_gain.shape:
+        raise ValueError(f"rate shape {rate.shape} does not match the sensor "
+                         f"{pattern.prnu_gain.shape}")
+    _, height, width = rate.shape
+    n = rate.size
+    bank_a, bank_b = noise.normal_pair(n)
+    key = noise.key()
+    if config.row_noise_e > 0.0:
+        rows = noise.row_normal(height) * np.float32(config.row_noise_e)
+    else:
+        rows = np.zeros(height, dtype=np.float32)
+    cdf, guide = _poisson_tables(float(config.poisson_exact_below_e))
+    raw = np.empty(rate.shape, dtype=np.uint16)
+    image = (np.empty((height, width, 3), dtype=np.uint8) if lut is not None
+             else np.empty((0, 0, 3), dtype=np.uint8))
+    _expose_kernel(np.asarray(rate, dtype=np.float32), pattern.prnu_gain, pattern.dark_rate,
+                   np.float32(exposure.exposure_s), bank_a, bank_b, rows, key,
+                   np.float32(config.poisson_exact_below_e), np.float32(config.full_well_e),
+                   np.float32(config.read_noise_e),
+                   np.float32(config.dn_per_electron(exposure.gain)),
+                   np.float32(config.black_level_dn + 0.5), np.float32(config.adc_max_dn + 0.5),
+                   cdf, guide, np.empty((3, 1), np.uint8) if lut is None else lut, raw, image)
+    return raw, (image if lut is not None else None)
 
 
 def expose(
@@ -519,6 +591,12 @@ def expose(
 ) -> np.ndarray:
     """Integrate an electron-rate image and read it out through the ADC.
 
+    Per pixel: charge ``mu = max(0, (rate * prnu + dark) * t)``; shot noise, exact
+    Poisson (:func:`poisson_small`, uniforms from :func:`counter_uniforms`) below
+    ``poisson_exact_below_e``, else ``mu + sqrt(mu) z``; full-well clip; read noise
+    ``read_noise_e z'`` and the row offset; ``DN = e g + black``, rounded and clipped.
+    One compiled pass over the pixels.
+
     Parameters
     ----------
     rate : (3, H, W) float32
@@ -528,33 +606,15 @@ def expose(
     pattern : FixedPattern
         Fixed-pattern maps of shape (3, H, W).
     noise : NoiseSource
+        Draws, in order: one bank pair ``a, b`` (shot noise ``(a + b) / sqrt(2)``,
+        read noise ``(a - b) / sqrt(2)``: independent), the uniform key, the row offsets.
 
     Returns
     -------
     (3, H, W) uint16
         Raw ADC codes in ``[0, 2**adc_bits - 1]``, black level included.
     """
-    if rate.shape != pattern.prnu_gain.shape:
-        raise ValueError(f"rate shape {rate.shape} does not match the sensor "
-                         f"{pattern.prnu_gain.shape}")
-    t = np.float32(exposure.exposure_s)
-    mean_e = rate * pattern.prnu_gain
-    mean_e += pattern.dark_rate
-    mean_e *= t
-    np.maximum(mean_e, 0.0, out=mean_e)
-    electrons = shot_noise(mean_e, config, noise)
-    np.minimum(electrons, np.float32(config.full_well_e), out=electrons)
-    height = rate.shape[1]
-    read = noise.normal(electrons.size).reshape(electrons.shape)
-    read *= np.float32(config.read_noise_e)
-    electrons += read
-    if config.row_noise_e > 0.0:
-        rows = noise.row_normal(height) * np.float32(config.row_noise_e)
-        electrons += rows[None, :, None]
-    electrons *= np.float32(config.dn_per_electron(exposure.gain))
-    electrons += np.float32(config.black_level_dn + 0.5)
-    np.clip(electrons, 0.0, config.adc_max_dn + 0.5, out=electrons)
-    return electrons.astype(np.uint16)
+    return _read_out(rate, exposure, config, pattern, noise, None)[0]
 
 
 def tone_lut(config: SensorConfig) -> np.ndarray:
@@ -564,14 +624,6 @@ def tone_lut(config: SensorConfig) -> np.ndarray:
     lin = (dn[None, :] - config.black_level_dn) / span * np.asarray(config.white_balance)[:, None]
     encoded = np.clip(lin, 0.0, 1.0) ** (1.0 / config.gamma)
     return np.round(encoded * 255.0).astype(np.uint8)
-
-
-def tone_map(raw: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """Apply a :func:`tone_lut` table to a (3, H, W) uint16 raw image -> (H, W, 3) uint8."""
-    out = np.empty((*raw.shape[1:], 3), dtype=np.uint8)
-    for c in range(3):
-        out[:, :, c] = np.take(lut[c], raw[c])
-    return out
 
 
 class Sensor:
@@ -607,5 +659,6 @@ class Sensor:
 
     def read_out(self, rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Expose ``rate`` (3, H, W) e-/s -> ``(raw (3, H, W) uint16, rgb (H, W, 3) uint8)``."""
-        raw = expose(rate, self.exposure, self.config, self.pattern, self.noise)
-        return raw, tone_map(raw, self._lut)
+        raw, image = _read_out(rate, self.exposure, self.config, self.pattern, self.noise,
+                               self._lut)
+        return raw, image  # type: ignore[return-value]

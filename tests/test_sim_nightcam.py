@@ -34,6 +34,7 @@ from sim.sensor import (
     Sensor,
     SensorConfig,
     auto_exposure,
+    counter_uniforms,
     expose,
     meter,
     poisson_small,
@@ -438,3 +439,31 @@ def test_bad_lights_and_presets_are_named():
         sensor_preset("noon")
     with pytest.raises(ValueError, match=r"unknown environment preset 'noon'"):
         environment_preset("noon")
+
+
+def test_counter_uniforms_are_uniform_independent_and_keyed():
+    u_a, u_b = counter_uniforms(12345, 200_000)
+    for u in (u_a, u_b):
+        assert u.min() >= 0.0 and u.max() < 1.0
+        assert stats.kstest(u, "uniform").pvalue > 1e-3
+    assert abs(np.corrcoef(u_a, u_b)[0, 1]) < 4 / math.sqrt(u_a.size)
+    assert abs(np.corrcoef(u_a[:-1], u_a[1:])[0, 1]) < 4 / math.sqrt(u_a.size)
+    again, _ = counter_uniforms(12345, 1000)
+    other, _ = counter_uniforms(12346, 1000)
+    np.testing.assert_array_equal(again, u_a[:1000])
+    assert not np.array_equal(other, again)
+
+
+def test_shot_and_read_noise_from_one_bank_pair_are_independent():
+    # Var[DN] = g^2 (mu + read^2) needs the two normals of a pixel uncorrelated; with a
+    # large read noise a correlation rho would add 2 rho sqrt(mu) read to the variance.
+    shape = (200, 300)
+    config = SensorConfig(prnu=0.0, dsnu=0.0, dark_current_e_per_s=0.0, read_noise_e=20.0,
+                          row_noise_e=0.0, auto_exposure=False, exposure_s=0.01, gain=4.0)
+    pattern = FixedPattern.generate(shape, config, seed=1)
+    rate = np.full((3, *shape), 400.0 / config.exposure_s, np.float32)
+    raw = expose(rate, Exposure(config.exposure_s, config.gain), config, pattern,
+                 NoiseSource(seed=5, bank_size=config.noise_bank_size))
+    g = config.dn_per_electron(config.gain)
+    electrons = (raw.astype(np.float64) - config.black_level_dn) / g
+    assert electrons.var() == pytest.approx(400.0 + 20.0**2, rel=0.02)
