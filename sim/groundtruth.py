@@ -121,6 +121,15 @@ class GroundTruth:
         }
 
 
+def target_masks(body_ids: np.ndarray, groups: list[tuple[int, ...]]) -> list[np.ndarray]:
+    """Segmentation mask (H, W) bool of each group of body ids, in order.
+
+    One comparison pass per single-body group (``np.isin`` only for several bodies).
+    """
+    return [body_ids == group[0] if len(group) == 1 else np.isin(body_ids, group)
+            for group in groups]
+
+
 def mask_box(mask: np.ndarray) -> tuple[float, float, float, float]:
     """Tight box ``(x, y, w, h)`` of the True pixels of an (H, W) mask; NaN when empty."""
     rows = np.flatnonzero(mask.any(axis=1))
@@ -202,7 +211,7 @@ def _polygon_area(polygon: np.ndarray) -> float:
     if len(polygon) < 3:
         return 0.0
     x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    return 0.5 * abs(float(x[:-1] @ y[1:] - y[:-1] @ x[1:] + x[-1] * y[0] - y[-1] * x[0]))
 
 
 def _unoccluded_pixels(box: OrientedBox, pose: CameraPose, intrinsics: Intrinsics,
@@ -259,8 +268,8 @@ def ground_truth(
     GroundTruth
     """
     h, w = target_mask.shape
-    visible_box = mask_box(target_mask)
     visible_pixels = int(np.count_nonzero(target_mask))
+    visible_box = mask_box(target_mask) if visible_pixels else NAN_BOX
     centre_cam = pose.world_to_camera(box.centre)
     distance = float(np.linalg.norm(centre_cam))
     if centre_cam[2] > 0.0:

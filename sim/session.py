@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sim.camera import CameraConfig, CameraPose, GimbalCamera
-from sim.groundtruth import GroundTruth, OrientedBox, ground_truth
+from sim.groundtruth import GroundTruth, OrientedBox, ground_truth, target_masks
 from sim.nightcam import Environment, ExposureMotion, NightCamera, NightCameraConfig
 from sim.quadrotor import rotation_from_quaternion
 
@@ -215,8 +215,8 @@ class Session:
         t1 = time.thread_time()
         body_ids = buffers.body_ids
         targets = world.targets
-        masks = [np.isin(body_ids, world.body_ids_of_target(i))
-                 for i in range(len(targets))]
+        masks = target_masks(body_ids, [world.body_ids_of_target(i)
+                                        for i in range(len(targets))])
         moving = [(mask, np.asarray(t.velocity)) for mask, t in zip(masks, targets, strict=True)
                   if mask.any()]
         motion = self._motion(view.pose, self.night.sensor.exposure.exposure_s, moving)

@@ -9,7 +9,7 @@ import pybullet as p
 import pytest
 
 from sim.camera import CameraPose, Intrinsics, look_rotation, project
-from sim.groundtruth import OrientedBox, ground_truth, mask_box
+from sim.groundtruth import OrientedBox, ground_truth, mask_box, target_masks
 from sim.quadrotor import rotation_from_quaternion
 from sim.render import load_egl, render_view
 
@@ -171,3 +171,11 @@ def test_target_at_the_image_edge_is_partly_in_frame(scene):
     assert truth.visibility == pytest.approx(truth.in_frame_fraction, abs=0.05)
     x, _, w, _ = truth.visible_box
     assert x + w == INTR.width  # the visible part touches the border
+
+
+def test_target_masks_select_each_group_of_bodies():
+    body_ids = np.array([[-1, 3, 3, 4], [5, 5, 4, -1]])
+    single, pair, absent = target_masks(body_ids, [(3,), (4, 5), (9,)])
+    np.testing.assert_array_equal(single, body_ids == 3)
+    np.testing.assert_array_equal(pair, (body_ids == 4) | (body_ids == 5))
+    assert not absent.any() and absent.shape == body_ids.shape
