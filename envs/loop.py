@@ -44,10 +44,10 @@ from adtrack.eval.metrics import iou as box_iou
 from adtrack.tracker import ADTrack, TrackResult
 from envs.loss import LossConfig, LossDetector, TrackStatus
 from envs.servo import ServoCommand, ServoConfig, ServoInput, VisualServo
+from sim.camera import needs_egl_plugin
 from sim.control import VelocitySetpoint
 from sim.groundtruth import GroundTruth
 from sim.quadrotor import QuadState
-from sim.render import wants_egl
 from sim.session import Session, SessionConfig
 from sim.world import World, WorldConfig
 
@@ -263,7 +263,7 @@ class PursuitLoop:
         self.controller_name = controller
         camera = config.session.camera
         self.world = World(config.world, seed=config.seed,
-                           egl=wants_egl(camera.renderer, camera.width, camera.height))
+                           egl=needs_egl_plugin(camera))
         try:
             self.session = Session(self.world, config.session, seed=config.seed)
         except BaseException:

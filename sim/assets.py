@@ -423,11 +423,32 @@ def hidden_visual(client: int) -> int:
                                physicsClientId=client)
 
 
+@dataclass(frozen=True)
+class AssetRegistry:
+    """What PyBullet cannot give back about visual shapes: mesh data and texture images.
+
+    Attributes
+    ----------
+    meshes : dict of str to Mesh
+        Mesh of every OBJ file a visual shape was made from, by the file's path.
+    textures : dict of int to (H, W, 3) uint8
+        RGB image of every texture id loaded through :class:`sim.assets.AssetBuilder`.
+    body_textures : dict of int to int
+        Texture id shown on each body's base (PyBullet's visual shape data does not
+        report textures set by ``changeVisualShape``).
+    """
+
+    meshes: dict[str, Mesh]
+    textures: dict[int, np.ndarray]
+    body_textures: dict[int, int]
+
+
 class AssetBuilder:
     """Loads procedural meshes and textures into a PyBullet client through files.
 
     Meshes go through OBJ files and textures through PNG files in ``folder`` (which
-    can be deleted once the world is built: PyBullet keeps what it loaded). Files
+    can be deleted once the world is built: PyBullet keeps what it loaded; the
+    :attr:`registry` keeps the meshes and images for the OpenGL renderer). Files
     are used rather than vertex arrays because the EGL renderer plugin only draws
     file meshes. The shared :attr:`palette` collects the flat colours of palette
     bodies; :meth:`palette_texture` loads it once every such body exists.
@@ -444,6 +465,7 @@ class AssetBuilder:
         self.client = client
         self.folder = Path(folder)
         self.palette = Palette()
+        self.registry = AssetRegistry(meshes={}, textures={}, body_textures={})
         self._count = 0
         self._palette_id: int | None = None
 
@@ -455,6 +477,7 @@ class AssetBuilder:
         """Create a visual shape (white, untextured) showing ``mesh``."""
         path = self._path(name, ".obj")
         write_obj(path, mesh)
+        self.registry.meshes[str(path)] = mesh
         shape = p.createVisualShape(p.GEOM_MESH, fileName=str(path), rgbaColor=[1.0, 1.0, 1.0, 1.0],
                                     physicsClientId=self.client)
         if shape < 0:
@@ -466,7 +489,9 @@ class AssetBuilder:
         path = self._path(name, ".png")
         if not cv2.imwrite(str(path), np.ascontiguousarray(image_rgb[..., ::-1])):
             raise OSError(f"could not write texture {path}")
-        return p.loadTexture(str(path), physicsClientId=self.client)
+        texture_id = p.loadTexture(str(path), physicsClientId=self.client)
+        self.registry.textures[texture_id] = np.ascontiguousarray(image_rgb, dtype=np.uint8)
+        return texture_id
 
     def palette_texture(self) -> int:
         """The palette as a texture (loaded on first call; add no colours after it)."""
@@ -478,6 +503,7 @@ class AssetBuilder:
         """Show ``texture_id`` on the base of ``body_id`` with a white ``rgbaColor``."""
         p.changeVisualShape(body_id, -1, textureUniqueId=texture_id,
                             rgbaColor=[1.0, 1.0, 1.0, 1.0], physicsClientId=self.client)
+        self.registry.body_textures[body_id] = texture_id
 
     def static_body(self, mesh: Mesh, texture_id: int, name: str = "static") -> int:
         """A fixed visual-only body (no collision) showing ``mesh`` with ``texture_id``."""

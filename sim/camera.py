@@ -21,13 +21,21 @@ Conventions
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
+from sim import glrender
 from sim.quadrotor import rotation_from_quaternion
-from sim.render import RenderBuffers, RendererPolicy, choose_renderer, render_view
+from sim.render import (
+    RenderBuffers,
+    RendererPolicy,
+    choose_renderer,
+    render_view,
+    wants_egl,
+)
 
 
 @dataclass(frozen=True)
@@ -342,8 +350,9 @@ class CameraConfig:
         plane are sky.
     gimbal : GimbalConfig
     renderer : RendererPolicy
-        ``"auto"`` (TinyRenderer below 640x480, EGL at and above when it loaded),
-        ``"tiny"`` or ``"egl"``.
+        ``"auto"`` (OpenGL when an EGL context can be made; otherwise TinyRenderer
+        below 640x480, the EGL plugin at and above when it loaded), ``"gl"``,
+        ``"tiny"`` or ``"egl"`` (see :mod:`sim.render`).
     """
 
     width: int = 320
@@ -362,15 +371,24 @@ class CameraConfig:
             raise ValueError(
                 f"CameraConfig.far_m must be > near_m ({self.near_m!r}), got {self.far_m!r}"
             )
-        if self.renderer not in ("auto", "tiny", "egl"):
-            raise ValueError(
-                f"CameraConfig.renderer must be 'auto', 'tiny' or 'egl', got {self.renderer!r}"
-            )
+        if self.renderer not in ("auto", "tiny", "egl", "gl"):
+            raise ValueError(f"CameraConfig.renderer must be 'auto', 'tiny', 'egl' or 'gl', "
+                             f"got {self.renderer!r}")
 
     @property
     def intrinsics(self) -> Intrinsics:
         """Pinhole intrinsics of this camera."""
         return Intrinsics(self.width, self.height, self.hfov_rad)
+
+
+def needs_egl_plugin(config: CameraConfig) -> bool:
+    """Whether a world built for this camera should load PyBullet's EGL plugin.
+
+    Only when the policy may pick the plugin: ``"egl"``, or ``"auto"`` at 640x480
+    and above where no OpenGL context can be made (:func:`sim.render.wants_egl`).
+    """
+    gl_available = config.renderer == "auto" and glrender.available()
+    return wants_egl(config.renderer, config.width, config.height, gl_available)
 
 
 @dataclass(frozen=True)
@@ -400,12 +418,16 @@ class GimbalCamera:
         self.config = config
         self.intrinsics = config.intrinsics
         self.gimbal = Gimbal(config.gimbal)
+        self._gl: glrender.GLRenderer | None = None
+        self._gl_world: weakref.ref | None = None
 
     def renderer_for(self, world: object) -> str:
         """The renderer this camera uses in ``world`` (see :func:`sim.render.choose_renderer`)."""
         egl_loaded = getattr(world, "egl_plugin", None) is not None
-        return choose_renderer(self.config.renderer, self.config.width, self.config.height,
-                               egl_loaded)
+        policy = self.config.renderer
+        gl_available = policy in ("auto", "gl") and glrender.available()
+        return choose_renderer(policy, self.config.width, self.config.height, egl_loaded,
+                               gl_available)
 
     def pose_in(self, world: object) -> CameraPose:
         """Camera pose now, from the drone state of ``world`` (a :class:`sim.world.World`)."""
@@ -416,6 +438,21 @@ class GimbalCamera:
         """Render the unlit scene of ``world`` from the camera's current pose."""
         pose = self.pose_in(world)
         cfg = self.config
-        buffers = render_view(world.client, pose, self.intrinsics,  # type: ignore[attr-defined]
-                              cfg.near_m, cfg.far_m, self.renderer_for(world))
+        client = world.client  # type: ignore[attr-defined]
+        renderer = self.renderer_for(world)
+        if renderer == "gl":
+            buffers = self._gl_renderer(client, world).render(pose, self.intrinsics, cfg.near_m,
+                                                              cfg.far_m)
+        else:
+            buffers = render_view(client, pose, self.intrinsics, cfg.near_m, cfg.far_m, renderer)
         return View(pose=pose, buffers=buffers)
+
+    def _gl_renderer(self, client: int, world: object) -> glrender.GLRenderer:
+        """This camera's OpenGL renderer for ``world`` (made on first use, one per world)."""
+        if self._gl is None or self._gl_world is None or self._gl_world() is not world:
+            if self._gl is not None:
+                self._gl.close()
+            self._gl = glrender.GLRenderer(client, self.config.width, self.config.height,
+                                           getattr(world, "assets", None))
+            self._gl_world = weakref.ref(world)
+        return self._gl

@@ -425,7 +425,7 @@ def export_sequence(spec: SequenceSpec, root: Path, *, overwrite: bool = False) 
     FileExistsError
         When the sequence folder exists and ``overwrite`` is False.
     """
-    from sim.render import wants_egl
+    from sim.camera import needs_egl_plugin
     from sim.session import Session
     from sim.world import World
 
@@ -437,7 +437,7 @@ def export_sequence(spec: SequenceSpec, root: Path, *, overwrite: bool = False) 
     (folder / "img").mkdir(parents=True)
     write_names(root)
     cam = spec.session.camera
-    world = World(spec.world, seed=spec.seed, egl=wants_egl(cam.renderer, cam.width, cam.height))
+    world = World(spec.world, seed=spec.seed, egl=needs_egl_plugin(cam))
     try:
         session = Session(world, spec.session, seed=spec.seed)
         stats = _Stats()

@@ -16,9 +16,13 @@ Renderer policy
   light and ``0.5 + 0.35 * (0.5 + 0.5 * n.l)`` otherwise, with the light direction
   ``l`` set towards the camera and ``n`` the depth-derived normal (see
   :func:`egl_shading`). It is never asked for more than 1024x768 (it upscales beyond).
-* ``"auto"``: EGL when it is loaded in the client and the image is at least
-  640x480 (and at most 1024x768); TinyRenderer otherwise. With EGL loaded every
-  size goes through EGL anyway.
+* ``"gl"``: OpenGL through moderngl over headless EGL (:mod:`sim.glrender`): the
+  scene is rasterised from PyBullet's state in one G-buffer pass (albedo, exact
+  normals, depth, body id), on llvmpipe or a GPU. Needs only an EGL context, any size.
+* ``"auto"``: ``"gl"`` when an EGL context can be made in this process; otherwise
+  the EGL plugin when it is loaded in the client and the image is at least
+  640x480 (and at most 1024x768), and TinyRenderer below. With the plugin loaded
+  every PyBullet size goes through it anyway.
 
 Depth: PyBullet returns the OpenGL depth buffer ``d`` in [0, 1]; the distance
 along the optical axis is ``z = far * near / (far - (far - near) * d)`` metres.
@@ -39,7 +43,7 @@ import pybullet as p
 if TYPE_CHECKING:
     from sim.camera import CameraPose, Intrinsics
 
-RendererPolicy = Literal["auto", "tiny", "egl"]
+RendererPolicy = Literal["auto", "tiny", "egl", "gl"]
 
 #: Largest image the EGL plugin renders natively.
 EGL_MAX_SIZE = (1024, 768)
@@ -62,16 +66,33 @@ def load_egl(client: int) -> int | None:
     return plugin if plugin >= 0 else None
 
 
-def choose_renderer(policy: RendererPolicy, width: int, height: int, egl_loaded: bool) -> str:
-    """Resolve a renderer policy to ``"tiny"`` or ``"egl"``.
+def choose_renderer(policy: RendererPolicy, width: int, height: int, egl_loaded: bool,
+                    gl_available: bool = False) -> str:
+    """Resolve a renderer policy to ``"gl"``, ``"tiny"`` or ``"egl"``.
+
+    Parameters
+    ----------
+    policy : RendererPolicy
+    width, height : int
+        Image size, pixels.
+    egl_loaded : bool
+        Whether PyBullet's EGL plugin is loaded in the client.
+    gl_available : bool
+        Whether this process can render with OpenGL (:func:`sim.glrender.available`).
 
     Raises
     ------
     ValueError
-        ``"egl"`` asked for without the plugin, or above :data:`EGL_MAX_SIZE`;
-        ``"tiny"`` asked for in a client where EGL is loaded (EGL would answer).
+        ``"gl"`` asked for without an OpenGL context; ``"egl"`` asked for without
+        the plugin, or above :data:`EGL_MAX_SIZE`; ``"tiny"`` asked for in a client
+        where EGL is loaded (EGL would answer).
     """
     fits_egl = width <= EGL_MAX_SIZE[0] and height <= EGL_MAX_SIZE[1]
+    if policy == "gl":
+        if not gl_available:
+            raise ValueError("renderer 'gl' requested but OpenGL over EGL is unavailable in "
+                             "this process (see the logged reason)")
+        return "gl"
     if policy == "tiny":
         if egl_loaded:
             raise ValueError("renderer 'tiny' requested but the EGL plugin is loaded in this "
@@ -85,7 +106,9 @@ def choose_renderer(policy: RendererPolicy, width: int, height: int, egl_loaded:
                              f"{EGL_MAX_SIZE[1]}, got {width}x{height}")
         return "egl"
     if policy != "auto":
-        raise ValueError(f"renderer policy must be 'auto', 'tiny' or 'egl', got {policy!r}")
+        raise ValueError(f"renderer policy must be 'auto', 'tiny', 'egl' or 'gl', got {policy!r}")
+    if gl_available:
+        return "gl"
     if egl_loaded:
         if not fits_egl:
             raise ValueError(f"EGL is loaded and serves every request, but {width}x{height} "
@@ -94,11 +117,15 @@ def choose_renderer(policy: RendererPolicy, width: int, height: int, egl_loaded:
     return "tiny"
 
 
-def wants_egl(policy: RendererPolicy, width: int, height: int) -> bool:
-    """Whether a world about to be built for this camera should try :func:`load_egl`."""
+def wants_egl(policy: RendererPolicy, width: int, height: int,
+              gl_available: bool = False) -> bool:
+    """Whether a world about to be built for this camera should try :func:`load_egl`.
+
+    Never when ``"auto"`` will render with OpenGL (``gl_available``).
+    """
     big = width >= EGL_MIN_AUTO_SIZE[0] and height >= EGL_MIN_AUTO_SIZE[1]
     fits = width <= EGL_MAX_SIZE[0] and height <= EGL_MAX_SIZE[1]
-    return policy == "egl" or (policy == "auto" and big and fits)
+    return policy == "egl" or (policy == "auto" and big and fits and not gl_available)
 
 
 def view_matrix(pose: CameraPose) -> list[float]:
@@ -320,7 +347,7 @@ class RenderBuffers:
     geometry : SurfaceGeometry
         Positions and normals reconstructed from ``depth_m``.
     renderer : str
-        ``"tiny"`` or ``"egl"``.
+        ``"tiny"``, ``"egl"`` or ``"gl"``.
     """
 
     albedo: np.ndarray

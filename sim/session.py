@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim import glrender
 from sim.camera import CameraConfig, CameraPose, GimbalCamera
 from sim.groundtruth import GroundTruth, OrientedBox, ground_truth, target_masks
 from sim.nightcam import Environment, ExposureMotion, NightCamera, NightCameraConfig
@@ -160,10 +161,12 @@ class Session:
     def describe(self) -> dict[str, object]:
         """Static parameters of the camera side (camera, gimbal, sensor, sky, rates), JSON-ready."""
         cam = self.config.camera
+        renderer = self.camera.renderer_for(self.world)
         return {
             "camera": {"width": cam.width, "height": cam.height, "hfov_rad": cam.hfov_rad,
                        "near_m": cam.near_m, "far_m": cam.far_m,
-                       "renderer": self.camera.renderer_for(self.world),
+                       "renderer": renderer,
+                       "gl_device": glrender.device() if renderer == "gl" else None,
                        "gimbal": asdict(cam.gimbal)},
             "camera_hz": self.config.camera_hz,
             "physics_hz": self.world.physics_hz,

@@ -866,6 +866,9 @@ class World:
     egl_plugin : int or None
         Id of the loaded EGL plugin, None when not asked for or when it failed to load
         (then only TinyRenderer is available).
+    assets : sim.assets.AssetRegistry
+        Meshes and texture images of the bodies' visual shapes (for the OpenGL
+        renderer, :mod:`sim.glrender`).
     static_body_ids : tuple of int
         Visual bodies of the scenery (ground, roads, buildings, props): the ids that
         static pixels carry in a segmentation render. Collision-only bodies never
@@ -943,6 +946,7 @@ class World:
             for body in (self.drone.body_id, *[t.body_id for t in self.targets]):
                 build.apply_texture(body, palette)
         self.static_body_ids = tuple(bodies)
+        self.assets = build.registry
         self.wind = WindModel(cfg.wind, self.dt, np.random.default_rng(0))
         lamps = cfg.layout.lamps
         self._lamp_lights = tuple(

@@ -147,6 +147,18 @@ def test_renderer_policy():
         choose_renderer("tiny", 320, 240, egl_loaded=True)
 
 
+def test_renderer_policy_prefers_opengl_where_it_starts():
+    # "auto" takes OpenGL at any size when a context can be made, and then never asks
+    # for the EGL plugin; an explicit choice is kept.
+    for size in ((160, 120), (640, 480), (1280, 960)):
+        assert choose_renderer("auto", *size, egl_loaded=False, gl_available=True) == "gl"
+        assert not wants_egl("auto", *size, gl_available=True)
+    assert choose_renderer("tiny", 320, 240, egl_loaded=False, gl_available=True) == "tiny"
+    assert choose_renderer("gl", 320, 240, egl_loaded=False, gl_available=True) == "gl"
+    with pytest.raises(ValueError, match="OpenGL over EGL is unavailable"):
+        choose_renderer("gl", 320, 240, egl_loaded=False, gl_available=False)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [({"width": 1}, "width"), ({"hfov_rad": 4.0}, "hfov_rad"), ({"near_m": 0.0}, "near_m"),

@@ -8,6 +8,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from sim import glrender
 from sim.camera import CameraPose, Intrinsics, look_rotation, project
 from sim.groundtruth import OrientedBox, ground_truth, mask_box, target_masks
 from sim.quadrotor import rotation_from_quaternion
@@ -45,6 +46,18 @@ def target_box(client: int, body: int) -> OrientedBox:
     return OrientedBox(np.asarray(pos), rotation_from_quaternion(quat), np.asarray(TARGET_HALF))
 
 
+needs_gl = pytest.mark.skipif(not glrender.available(),
+                              reason="no OpenGL context over EGL on this machine")
+RENDERERS = ["tiny", pytest.param("gl", marks=needs_gl)]
+
+
+def render(client: int, pose: CameraPose, renderer: str):
+    """Render through PyBullet ("tiny") or the OpenGL G-buffer ("gl")."""
+    if renderer == "gl":
+        return glrender.GLRenderer(client, INTR.width, INTR.height).render(pose, INTR, NEAR, FAR)
+    return render_view(client, pose, INTR, NEAR, FAR, renderer)
+
+
 @pytest.fixture(scope="module")
 def scene():
     client = p.connect(p.DIRECT)
@@ -53,10 +66,11 @@ def scene():
     p.disconnect(client)
 
 
-def test_tinyrenderer_returns_albedo_and_metric_depth(scene):
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_renderer_returns_albedo_and_metric_depth(scene, renderer):
     client, body = scene
     pose = look_at((-12.0, -6.0, 14.0), (5.0, 3.0, 0.7))
-    buffers = render_view(client, pose, INTR, NEAR, FAR, "tiny")
+    buffers = render(client, pose, renderer)
     mask = buffers.body_ids == body
     assert mask.sum() > 500
     np.testing.assert_allclose(buffers.albedo[:, mask].mean(axis=1), TARGET_COLOUR, atol=1 / 255)
@@ -75,11 +89,12 @@ def test_tinyrenderer_returns_albedo_and_metric_depth(scene):
     assert np.median(normals @ up) > 0.999
 
 
-def test_box_projects_where_the_pinhole_model_says(scene):
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_box_projects_where_the_pinhole_model_says(scene, renderer):
     client, body = scene
     for eye in [(-12.0, -6.0, 14.0), (20.0, 15.0, 9.0), (5.0, 3.0, 30.0)]:
         pose = look_at(eye, (5.0, 3.0, 0.7))
-        buffers = render_view(client, pose, INTR, NEAR, FAR, "tiny")
+        buffers = render(client, pose, renderer)
         box = target_box(client, body)
         uv = project(box.corners(), pose, INTR)[:, :2]
         analytic = (uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max())
@@ -93,17 +108,20 @@ def test_box_projects_where_the_pinhole_model_says(scene):
         assert truth.visibility == pytest.approx(1.0, abs=0.05)
 
 
-def test_occluder_lowers_visibility_and_the_visible_box():
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_occluder_lowers_visibility_and_the_visible_box(renderer):
     client = p.connect(p.DIRECT)
     try:
         body = build_scene(client)
         pose = look_at((5.0, -15.0, 3.0), (5.0, 3.0, 0.7))
         box = target_box(client, body)
-        clear = render_view(client, pose, INTR, NEAR, FAR, "tiny")
+        gl = glrender.GLRenderer(client, INTR.width, INTR.height) if renderer == "gl" else None
+        clear = gl.render(pose, INTR, NEAR, FAR) if gl else render(client, pose, renderer)
         full = ground_truth(clear.body_ids == body, box, pose, INTR, clear.depth_m)
         # A wall hiding the right half of the target as seen from the camera.
         add_box(client, (3.0, 0.2, 3.0), (8.0, -5.0, 3.0), 0.0, (0.5, 0.5, 0.5))
-        hidden = render_view(client, pose, INTR, NEAR, FAR, "tiny")
+        # The same OpenGL renderer picks up the body added since its last frame.
+        hidden = gl.render(pose, INTR, NEAR, FAR) if gl else render(client, pose, renderer)
         part = ground_truth(hidden.body_ids == body, box, pose, INTR, hidden.depth_m)
         assert full.visibility == pytest.approx(1.0, abs=0.05)
         seen = (hidden.body_ids == body).sum() / (clear.body_ids == body).sum()
@@ -148,6 +166,36 @@ def test_egl_albedo_matches_tinyrenderer_when_the_plugin_loads(scene):
         np.testing.assert_allclose(egl.depth_m[both], tiny.depth_m[both], rtol=0.01)
     finally:
         p.disconnect(egl_client)
+
+
+@needs_gl
+def test_opengl_buffers_agree_with_tinyrenderer_and_are_repeatable(scene):
+    client, body = scene
+    pose = look_at((-12.0, -6.0, 14.0), (5.0, 3.0, 0.7))
+    tiny = render_view(client, pose, INTR, NEAR, FAR, "tiny")
+    gl = glrender.GLRenderer(client, INTR.width, INTR.height)
+    first, second = gl.render(pose, INTR, NEAR, FAR), gl.render(pose, INTR, NEAR, FAR)
+    for a, b in ((first.albedo, second.albedo), (first.depth_m, second.depth_m),
+                 (first.segmentation, second.segmentation),
+                 (first.geometry.normal, second.geometry.normal)):
+        np.testing.assert_array_equal(a, b)
+    # The same pixels show the same bodies (but along edges, where the two sample
+    # half a pixel apart), at the same depth to float precision.
+    same = first.segmentation == tiny.segmentation
+    assert same.mean() > 0.99
+    np.testing.assert_allclose(first.depth_m[same], tiny.depth_m[same], rtol=1e-4)
+    # Mesh normals are exact: the box's top face points up, its sides are horizontal.
+    up = pose.rotation.T @ np.array([0.0, 0.0, 1.0])
+    ground = first.body_ids == 0
+    np.testing.assert_allclose(first.geometry.normal[:, ground].T @ up, 1.0, atol=1e-5)
+    on_box = first.body_ids == body
+    cos_up = first.geometry.normal[:, on_box].T @ up
+    assert np.all((np.abs(cos_up) < 1e-4) | (np.abs(cos_up - 1.0) < 1e-4))
+    # Positions lie on the pixel rays at the rendered depth.
+    gx, gy = INTR.rays
+    np.testing.assert_allclose(first.geometry.position[0], gx * first.depth_m, rtol=1e-6)
+    np.testing.assert_allclose(first.geometry.position[1], gy * first.depth_m, rtol=1e-6)
+    assert np.all(first.depth_m[first.sky] == np.float32(FAR))
 
 
 def test_target_at_the_image_edge_is_partly_in_frame(scene):
