@@ -43,9 +43,8 @@ when it lies outside the spot cone or when the light's upper-bound illuminance o
 the tile is below ``LightingConfig.cull_lux``, below ``cull_fraction`` of the light
 already there, or, in :meth:`NightCamera.capture`, below the sensor's
 noise-equivalent illuminance :meth:`NightCamera.noise_floor_lux`) and evaluated only
-on the surviving tiles, from tile-major copies of the per-pixel geometry (contiguous
-tiles, batches sized for the cache); lights of the same colour share one
-accumulator.
+on the surviving tiles, by one compiled (numba) pass over each tile that sums the
+ambient, celestial and surviving local lights pixel by pixel.
 """
 
 from __future__ import annotations
@@ -55,6 +54,7 @@ from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import cv2
+import numba
 import numpy as np
 
 from sim.camera import CameraPose, Intrinsics
@@ -71,8 +71,6 @@ from sim.render import SurfaceGeometry
 from sim.sensor import Sensor, SensorConfig, sensor_preset
 
 TILE = 16
-#: Tiles evaluated per batch of array operations (64 KB per float32 temporary).
-CHUNK_TILES = 64
 
 
 @dataclass(frozen=True)
@@ -299,103 +297,113 @@ class _Tiles:
         bound[:, self.empty] = 0.0
         return bound
 
-    def minimum(self, total: np.ndarray, sky: np.ndarray) -> np.ndarray:
-        """Per-tile minimum (T,) over non-sky pixels (inf if none).
 
-        ``total`` and ``sky`` are tile-major (T, TILE * TILE), see :func:`_to_tiles`.
-        """
-        return np.where(sky, np.float32(np.inf), total).min(axis=1)
+#: Compiler settings of the lighting kernels: IEEE arithmetic on finite inputs
+#: (no NaN or infinity reaches them), numpy's error model (no division checks), so
+#: that the per-pixel loops vectorise.
+_KERNEL = dict(cache=True, nogil=True, error_model="numpy", fastmath={"nnan", "ninf", "nsz"})
 
 
-def _to_tiles(planes: np.ndarray, extra: int = 0) -> np.ndarray:
-    """(C, H, W) planes -> tile-major (C + extra, T, TILE * TILE), T tiles in raster order.
+@numba.njit(**_KERNEL)
+def _add_light(tile: np.ndarray, acc: np.ndarray, light: np.ndarray, min_d2: np.float32,
+               n: int) -> None:  # pragma: no cover - compiled
+    """Add one local light (a ``params`` row of :func:`_light_kernel`) to a tile.
 
-    The ``extra`` trailing planes are left uninitialised, for the caller to fill.
-    Images whose sides are not multiples of :data:`TILE` are padded with zeros
-    (at zero position and normal a light contributes nothing there).
+    ``tile`` (7, TILE * TILE) holds the tile's ``x, y, z, nx, ny, nz, valid``
+    (valid 1 on surfaces, 0 on sky and padding); ``acc`` (4, TILE * TILE) its lux
+    per channel and colourless total; the first ``n`` entries are used. One flat,
+    branch-free loop over two arrays, so the compiler vectorises it; float32.
     """
-    c, h, w = planes.shape
-    ty, tx = -(-h // TILE), -(-w // TILE)
-    if (h, w) != (ty * TILE, tx * TILE):
-        padded = np.zeros((c, ty * TILE, tx * TILE), dtype=planes.dtype)
-        padded[:, :h, :w] = planes
-        planes = padded
-    tiled = np.empty((c + extra, ty, tx, TILE, TILE), dtype=planes.dtype)
-    tiled[:c] = planes.reshape(c, ty, TILE, tx, TILE).transpose(0, 1, 3, 2, 4)
-    return tiled.reshape(c + extra, ty * tx, TILE * TILE)
+    lx, ly, lz, intensity = light[0], light[1], light[2], light[3]
+    ax, ay, az, offset = light[5], light[6], light[7], light[8]
+    w0, w1, w2 = light[9], light[10], light[11]
+    zero, one = np.float32(0.0), np.float32(1.0)
+    two, three = np.float32(2.0), np.float32(3.0)
+    spot = light[4] > zero
+    for i in range(n):
+        dx = lx - tile[0, i]
+        dy = ly - tile[1, i]
+        dz = lz - tile[2, i]
+        lam = max(tile[3, i] * dx + tile[4, i] * dy + tile[5, i] * dz, zero)
+        r2 = max(dx * dx + dy * dy + dz * dz, min_d2)
+        dist = np.sqrt(r2)
+        e = tile[6, i] * intensity * lam / (r2 * dist)
+        if spot:
+            t = min(max(-(ax * dx + ay * dy + az * dz) / dist - offset, zero), one)
+            e *= t * t * (three - two * t)
+        acc[0, i] += e * w0
+        acc[1, i] += e * w1
+        acc[2, i] += e * w2
+        acc[3, i] += e
 
 
-def _from_tiles(tiled: np.ndarray, h: int, w: int) -> np.ndarray:
-    """Inverse of :func:`_to_tiles`: (C, T, TILE * TILE) -> (C, H, W), contiguous."""
-    c = tiled.shape[0]
-    ty, tx = -(-h // TILE), -(-w // TILE)
-    planes = tiled.reshape(c, ty, tx, TILE, TILE).transpose(0, 1, 3, 2, 4)
-    return np.ascontiguousarray(planes.reshape(c, ty * TILE, tx * TILE)[:, :h, :w])
+@numba.njit(**_KERNEL)
+def _light_kernel(position: np.ndarray, normal: np.ndarray, sky: np.ndarray,
+                  sky_terms: np.ndarray, suns: np.ndarray, params: np.ndarray,
+                  refresh: np.ndarray, bounds: np.ndarray, absolute: float,
+                  cull_fraction: float, min_d2: float,
+                  lux: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Fill ``lux`` (3, H, W) tile by tile with the laws of :func:`illuminance`.
 
-
-def _local_illuminance(light: _CameraLight, data: np.ndarray,
-                       config: LightingConfig) -> np.ndarray:
-    """Illuminance (lux, before colour) of one local light on a set of pixels.
-
-    ``data`` (7, N) holds ``x, y, z, nx, ny, nz, n.P`` of the pixels (rows of
-    :func:`_surface_tiles`). ``r^2`` is summed from the coordinate differences
-    (no cancellation near the light); ``n.(L - P) = n.L - n.P`` and, for a spot of
-    axis ``a``, ``a.P`` come from one (2, 7) x (7, N) product; the intensity is
-    folded into the last factor.
+    ``sky_terms`` (3, 3): the ambient's ``3 w`` (row 0), the up vector in the optical
+    frame (row 1) and ``E_a / 2`` (row 2, first element); ``suns`` (S, 2, 3): per
+    sun, ``-E_d d`` in the optical frame and its ``3 w``. ``params`` (L, 12), brightest
+    light first: position (3), intensity (cd), spot flag, axis / (cos_inner -
+    cos_outer) (3), cos_outer / (cos_inner - cos_outer), ``3 w`` (3). ``refresh`` (L,)
+    marks the lights before which a tile's floor (its smallest colourless total so
+    far) is measured again; ``bounds`` (L, ty, tx) are the per-tile upper bounds, lux.
+    Each tile's geometry is copied into a contiguous scratch array first.
     """
-    lx, ly, lz = (float(v) for v in light.position)
-    spot = light.axis is not None
-    coefficients = np.zeros((2 if spot else 1, 7), dtype=np.float32)
-    coefficients[0, 3:] = (lx, ly, lz, -1.0)
-    if spot:
-        span = light.cos_inner - light.cos_outer
-        scale = 1.0 / span if span > 1e-9 else 1e9
-        axis = [float(v) * scale for v in light.axis]
-        coefficients[1, :3] = axis
-    linear = coefficients @ data
-    x, y, z = data[0], data[1], data[2]
-    diff = np.subtract(x, np.float32(lx))
-    r2 = np.multiply(diff, diff)
-    np.subtract(y, np.float32(ly), out=diff)
-    diff *= diff
-    r2 += diff
-    np.subtract(z, np.float32(lz), out=diff)
-    diff *= diff
-    r2 += diff
-    np.maximum(r2, np.float32(config.min_distance_m**2), out=r2)
-    r = np.sqrt(r2)
-    e = linear[0]
-    np.maximum(e, 0.0, out=e)
-    # max(0, n.l) / r^2 = max(0, n.(L - P)) / r^3
-    r2 *= r
-    e /= r2
-    intensity = light.intensity_cd
-    if not spot:
-        e *= np.float32(intensity)
-        return e
-    # t = (cos(off-axis) - cos_outer) / (cos_inner - cos_outer), cos = a.(P - L) / r
-    t = linear[1]
-    t -= np.float32(axis[0] * lx + axis[1] * ly + axis[2] * lz)
-    t /= r
-    t -= np.float32(light.cos_outer * scale)
-    np.clip(t, 0.0, 1.0, out=t)
-    # I smoothstep(t) = t^2 (3 I - 2 I t)
-    square = np.multiply(t, t, out=r2)
-    t *= np.float32(-2.0 * intensity)
-    t += np.float32(3.0 * intensity)
-    square *= t
-    e *= square
-    return e
-
-
-def _surface_tiles(geometry: SurfaceGeometry) -> np.ndarray:
-    """Tile-major (7, T, TILE * TILE) ``x, y, z, nx, ny, nz, n.P`` of a frame."""
-    tiled = _to_tiles(np.concatenate([geometry.position, geometry.normal]), extra=1)
-    x, y, z, nx, ny, nz, np_dot = tiled
-    np.multiply(nx, x, out=np_dot)
-    np_dot += ny * y
-    np_dot += nz * z
-    return tiled
+    h, w = sky.shape
+    zero, one = np.float32(0.0), np.float32(1.0)
+    half = sky_terms[2, 0]
+    d2 = np.float32(min_d2)
+    tile = np.zeros((7, TILE * TILE), np.float32)
+    acc = np.zeros((4, TILE * TILE), np.float32)
+    for ty in range(bounds.shape[1]):
+        r0, r1 = ty * TILE, min(ty * TILE + TILE, h)
+        for tx in range(bounds.shape[2]):
+            c0, c1 = tx * TILE, min(tx * TILE + TILE, w)
+            cols = c1 - c0
+            n = (r1 - r0) * cols
+            floor = np.inf
+            for r in range(r0, r1):
+                for c in range(c0, c1):
+                    i = (r - r0) * cols + (c - c0)
+                    for k in range(3):
+                        tile[k, i] = position[k, r, c]
+                        tile[3 + k, i] = normal[k, r, c]
+                    tile[6, i] = zero if sky[r, c] else one
+                    e_sky = tile[6, i] * (half + half * (tile[3, i] * sky_terms[1, 0]
+                                                         + tile[4, i] * sky_terms[1, 1]
+                                                         + tile[5, i] * sky_terms[1, 2]))
+                    e_all = e_sky
+                    for k in range(3):
+                        acc[k, i] = e_sky * sky_terms[0, k]
+                    for m in range(suns.shape[0]):
+                        e_sun = tile[6, i] * max(zero, tile[3, i] * suns[m, 0, 0]
+                                                 + tile[4, i] * suns[m, 0, 1]
+                                                 + tile[5, i] * suns[m, 0, 2])
+                        e_all += e_sun
+                        for k in range(3):
+                            acc[k, i] += e_sun * suns[m, 1, k]
+                    acc[3, i] = e_all
+                    if not sky[r, c]:
+                        floor = min(floor, e_all)
+            for j in range(params.shape[0]):
+                if refresh[j] and cull_fraction > 0.0:
+                    floor = np.inf
+                    for i in range(n):
+                        if tile[6, i] > zero:
+                            floor = min(floor, acc[3, i])
+                bound = bounds[j, ty, tx]
+                if bound > 0.0 and bound >= max(absolute, cull_fraction * floor):
+                    _add_light(tile, acc, params[j], d2, n)
+            for r in range(r0, r1):
+                for c in range(c0, c1):
+                    i = (r - r0) * cols + (c - c0)
+                    for k in range(3):
+                        lux[k, r, c] = acc[k, i]
 
 
 def illuminance(
@@ -437,62 +445,43 @@ def illuminance(
     if not (math.isfinite(cull_floor_lux) and cull_floor_lux >= 0.0):
         raise ValueError(f"cull_floor_lux must be >= 0, got {cull_floor_lux!r}")
     h, w = geometry.sky.shape
-    surface = _surface_tiles(geometry)
-    n = surface[3:6]
     up = pose.rotation.T @ np.array([0.0, 0.0, 1.0])
     ambient = environment.ambient
-    suns = [sun for sun in environment.celestial if sun.illuminance_lux > 0.0]
+    sky_terms = np.zeros((3, 3), np.float32)
+    sky_terms[0] = 3.0 * np.asarray(ambient.colour)
+    sky_terms[1] = up
+    sky_terms[2, 0] = 0.5 * ambient.illuminance_lux
+    sun_rows = [(-sun.illuminance_lux * (pose.rotation.T @ np.asarray(sun.direction)),
+                 3.0 * np.asarray(sun.colour))
+                for sun in environment.celestial if sun.illuminance_lux > 0.0]
+    suns = np.array(sun_rows, np.float32).reshape(-1, 2, 3)
     cam_lights = sorted((_to_camera(light, pose) for light in lights
                          if light.intensity_cd > 0.0), key=lambda light: -light.intensity_cd)
-    # One tile-major accumulator per distinct colour.
-    colours = list(dict.fromkeys([ambient.colour] + [sun.colour for sun in suns]
-                                 + [light.colour for light in cam_lights]))
-    slot = {colour: i for i, colour in enumerate(colours)}
-    groups = np.zeros((len(colours), *n.shape[1:]), dtype=np.float32)
-    if ambient.illuminance_lux > 0.0:
-        half = 0.5 * ambient.illuminance_lux
-        e = groups[slot[ambient.colour]]
-        for i in range(3):
-            e += n[i] * np.float32(half * up[i])
-        e += np.float32(half)
-    for sun in suns:
-        d = -sun.illuminance_lux * (pose.rotation.T @ np.asarray(sun.direction))
-        e = n[0] * np.float32(d[0])
-        e += n[1] * np.float32(d[1])
-        e += n[2] * np.float32(d[2])
-        np.maximum(e, 0.0, out=e)
-        groups[slot[sun.colour]] += e
+    tiles = _Tiles(geometry.position[2], geometry.sky, intrinsics)
+    params = np.zeros((len(cam_lights), 12), np.float32)
+    refresh = np.zeros(len(cam_lights), np.bool_)
+    bounds = np.zeros((len(cam_lights), len(tiles.rows), len(tiles.cols)), np.float32)
     if cam_lights:
-        tiles = _Tiles(geometry.position[2], geometry.sky, intrinsics)
-        bounds = tiles.bounds(cam_lights, config).reshape(len(cam_lights), -1)
-        sky = _to_tiles(geometry.sky[None])[0]
-        floor = tiles.minimum(groups.sum(axis=0), sky)
-        absolute = max(config.cull_lux, cull_floor_lux)
+        bounds[:] = tiles.bounds(cam_lights, config)
         refresh_below = cam_lights[0].intensity_cd / 10.0
-        for cam_light, bound in zip(cam_lights, bounds, strict=True):
-            if config.cull_fraction > 0.0 and cam_light.intensity_cd < refresh_below:
-                floor = tiles.minimum(groups.sum(axis=0), sky)
-                refresh_below = cam_light.intensity_cd / 10.0
-            threshold = np.maximum(absolute, config.cull_fraction * floor)
-            keep = np.flatnonzero((bound > 0.0) & (bound >= threshold))
-            if keep.size == 0:
-                continue
-            target = groups[slot[cam_light.colour]]
-            # Batches of tiles small enough for the temporaries to stay in cache.
-            for start in range(0, keep.size, CHUNK_TILES):
-                chunk = keep[start : start + CHUNK_TILES]
-                first, last = int(chunk[0]), int(chunk[-1]) + 1
-                if last - first == chunk.size:  # a run of tiles: a view, no gather
-                    data = surface[:, first:last].reshape(7, -1)
-                    target[first:last] += _local_illuminance(cam_light, data, config).reshape(
-                        chunk.size, -1)
-                else:
-                    data = np.take(surface, chunk, axis=1).reshape(7, -1)
-                    target[chunk] += _local_illuminance(cam_light, data, config).reshape(
-                        chunk.size, -1)
-    # Channel c of colour w gets 3 w_c E: one (3, G) x (G, T TILE^2) product.
-    weights = np.float32(3.0) * np.asarray(colours, dtype=np.float32).T
-    return _from_tiles(weights @ groups.reshape(len(colours), -1), h, w)
+        for j, light in enumerate(cam_lights):
+            if light.intensity_cd < refresh_below:
+                refresh[j] = True
+                refresh_below = light.intensity_cd / 10.0
+            params[j, :3] = light.position
+            params[j, 3] = light.intensity_cd
+            params[j, 9:] = 3.0 * np.asarray(light.colour)
+            if light.axis is not None:
+                span = light.cos_inner - light.cos_outer
+                scale = 1.0 / span if span > 1e-9 else 1e9
+                params[j, 4] = 1.0
+                params[j, 5:8] = np.asarray(light.axis) * scale
+                params[j, 8] = light.cos_outer * scale
+    lux = np.empty((3, h, w), np.float32)
+    _light_kernel(geometry.position, geometry.normal, geometry.sky, sky_terms, suns, params,
+                  refresh, bounds, max(config.cull_lux, cull_floor_lux), config.cull_fraction,
+                  config.min_distance_m**2, lux)
+    return lux
 
 
 def electron_rate(
