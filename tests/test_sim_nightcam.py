@@ -467,3 +467,35 @@ def test_shot_and_read_noise_from_one_bank_pair_are_independent():
     g = config.dn_per_electron(config.gain)
     electrons = (raw.astype(np.float64) - config.black_level_dn) / g
     assert electrons.var() == pytest.approx(400.0 + 20.0**2, rel=0.02)
+
+
+@pytest.mark.parametrize(("du", "dv"), [(4.0, 0.0), (3.0, 0.0), (0.0, -4.0), (3.0, 3.0)])
+@pytest.mark.parametrize("col", [30, 63, 64])
+def test_motion_blur_spreads_a_moving_dot_evenly_along_its_path(du, dv, col):
+    # A dot of energy E under constant image velocity: pixel q samples the rate at
+    # q + s f (N = ceil(L) + 1 taps, s in [-1/2, 1/2]); a tap at distance (ax, ay)
+    # from the dot picks up E (1 - ax)(1 - ay), so the energy is conserved and
+    # spread over the path as the sum of tents at the taps.
+    h, w, row, energy = 40, 140, 20, 1000.0
+    rate = np.zeros((3, h, w), np.float32)
+    rate[:, row, col] = [energy, 2 * energy, 3 * energy]
+    flow = np.zeros((2, h, w), np.float32)
+    flow[0], flow[1] = du, dv
+    blurred, samples = motion_blur(rate, flow, max_samples=16)
+    assert samples == math.ceil(math.hypot(du, dv)) + 1
+    np.testing.assert_allclose(blurred.sum(axis=(1, 2)), [energy, 2 * energy, 3 * energy],
+                               rtol=1e-5)
+    offsets = np.linspace(-0.5, 0.5, samples)
+    rows, cols = np.mgrid[0:h, 0:w]
+    expected = np.zeros((h, w))
+    for s in offsets:
+        ax = np.abs(cols + s * du - col)
+        ay = np.abs(rows + s * dv - row)
+        expected += np.maximum(0.0, 1.0 - ax) * np.maximum(0.0, 1.0 - ay)
+    expected *= energy / samples
+    np.testing.assert_allclose(blurred[0], expected, atol=1e-3)
+    # Along an axis-aligned path at integer steps every pixel of the path gets E / N.
+    if dv == 0.0 and float(du).is_integer():
+        half = int(du) // 2
+        np.testing.assert_allclose(blurred[0, row, col - half:col + half + 1], energy / samples,
+                                   rtol=1e-6)
