@@ -53,7 +53,6 @@ import math
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
-import cv2
 import numba
 import numpy as np
 
@@ -614,6 +613,46 @@ def splat_emitters(
     return count
 
 
+@numba.njit(**_KERNEL)
+def _flow_kernel(position: np.ndarray, sky: np.ndarray, point_velocity: np.ndarray,
+                 v_cam: np.ndarray, w_cam: np.ndarray, exposure_s: float, fx: float, fy: float,
+                 cx: float, cy: float, flow: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Fill ``flow`` (2, H, W) with the law of :func:`exposure_flow`, float32 throughout.
+
+    ``point_velocity`` is (3, H, W) or (3, 1, 1) (static scene: not read). The ray
+    slopes are computed as in :attr:`sim.camera.Intrinsics.rays` and the operations
+    keep numpy's order, so the result equals the array expression bit for bit.
+    """
+    _, h, w = position.shape
+    vx, vy, vz = np.float32(v_cam[0]), np.float32(v_cam[1]), np.float32(v_cam[2])
+    wx, wy, wz = np.float32(w_cam[0]), np.float32(w_cam[1]), np.float32(w_cam[2])
+    moving = point_velocity.shape[1] == h
+    t = np.float32(exposure_s)
+    ffx, ffy = np.float32(fx), np.float32(fy)
+    zero, z_min = np.float32(0.0), np.float32(1e-3)
+    gxs = np.empty(w, np.float32)
+    for c in range(w):
+        gxs[c] = np.float32((c + 0.5 - cx) / fx)
+    for r in range(h):
+        gy = np.float32((r + 0.5 - cy) / fy)
+        for c in range(w):
+            x, y, z = position[0, r, c], position[1, r, c], position[2, r, c]
+            # dP/dt = v_point - v_cam - w x P
+            dx = y * wz - z * wy - vx
+            dy = z * wx - x * wz - vy
+            dz = x * wy - y * wx - vz
+            if moving:
+                dx += point_velocity[0, r, c]
+                dy += point_velocity[1, r, c]
+                dz += point_velocity[2, r, c]
+            # du = fx (dX - X/Z dZ) / Z t, X/Z = gx the ray slope (likewise dv)
+            scale = t / max(z, z_min)
+            u = (dx - gxs[c] * dz) * scale * ffx
+            v = (dy - gy * dz) * scale * ffy
+            flow[0, r, c] = zero if sky[r, c] else u
+            flow[1, r, c] = zero if sky[r, c] else v
+
+
 def exposure_flow(
     geometry: SurfaceGeometry,
     intrinsics: Intrinsics,
@@ -641,37 +680,167 @@ def exposure_flow(
     Returns
     -------
     (2, H, W) float32
-        Displacement ``(du, dv)`` in pixels accumulated over the exposure.
+        Displacement ``(du, dv)`` in pixels accumulated over the exposure:
+        ``du = fx t (dX/dt - (X/Z) dZ/dt) / Z`` (likewise ``dv`` with ``fy``, ``Y``)
+        with ``dP/dt = v_point - v_cam - w x P``, ``Z`` floored at 1 mm; zero on sky
+        pixels. One compiled pass (numba, float32).
     """
-    x, y, z = geometry.position
-    vx, vy, vz = (np.float32(c) for c in camera_velocity)
-    wx, wy, wz = (np.float32(c) for c in camera_angular_velocity)
-    # dP/dt = v_point - v_cam - w x P, component by component in place
-    tmp = np.empty_like(z)
-    rates = []
-    for a, wa, b, wb, v in ((y, wz, z, wy, vx), (z, wx, x, wz, vy), (x, wy, y, wx, vz)):
-        d = np.multiply(a, wa)
-        np.multiply(b, wb, out=tmp)
-        d -= tmp
-        d -= v
-        rates.append(d)
-    dx, dy, dz = rates
-    if point_velocity is not None:
-        dx += point_velocity[0]
-        dy += point_velocity[1]
-        dz += point_velocity[2]
-    # du = fx (dX - X/Z dZ) / Z t with X/Z = gx, the ray slope (likewise dv)
-    gx, gy = intrinsics.rays
-    inv_z = np.maximum(z, np.float32(1e-3))
-    np.divide(np.float32(exposure_s), inv_z, out=inv_z)
-    flow = np.empty((2, *z.shape), dtype=np.float32)
-    for out, d, g, f in ((flow[0], dx, gx, intrinsics.fx), (flow[1], dy, gy, intrinsics.fy)):
-        np.multiply(g, dz, out=out)
-        np.subtract(d, out, out=out)
-        out *= inv_z
-        out *= np.float32(f)
-    np.copyto(flow, np.float32(0.0), where=geometry.sky[None])
+    position = geometry.position
+    h, w = position.shape[1:]
+    moving = (np.zeros((3, 1, 1), np.float32) if point_velocity is None
+              else np.ascontiguousarray(point_velocity, dtype=np.float32))
+    flow = np.empty((2, h, w), dtype=np.float32)
+    _flow_kernel(np.ascontiguousarray(position, dtype=np.float32),
+                 np.ascontiguousarray(geometry.sky, dtype=np.bool_), moving,
+                 np.asarray(camera_velocity, dtype=np.float64),
+                 np.asarray(camera_angular_velocity, dtype=np.float64), float(exposure_s),
+                 float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx),
+                 float(intrinsics.cy), flow)
     return flow
+
+
+#: Pixels of a row segment that :func:`motion_blur` samples with one shared offset.
+BLUR_SEGMENT = 64
+
+
+@numba.njit(inline="always", **_KERNEL)
+def _outside(tx: np.ndarray, ty: np.ndarray, fox: np.float32, foy: np.float32,
+             span: np.float32) -> bool:  # pragma: no cover - compiled
+    """Whether any ``(tx, ty)`` lies outside ``[fox, fox + span) x [foy, foy + span)``."""
+    bad = False
+    for k in range(tx.size):
+        ax, ay = tx[k] - fox, ty[k] - foy
+        bad |= (ax < 0) | (ax >= span) | (ay < 0) | (ay >= span)
+    return bad
+
+
+@numba.njit(inline="always", **_KERNEL)
+def _add_cell(plane: np.ndarray, start: int, w: int, tx: np.ndarray, ty: np.ndarray,
+              fox: np.float32, foy: np.float32, acc: np.ndarray) -> None:  # pragma: no cover
+    """Add to ``acc[k]`` the bilinear sample in the 2 x 2 cell at flat index ``start + k``."""
+    n = tx.size
+    top = plane[start:start + n + 1]
+    bottom = plane[start + w:start + w + n + 1]
+    for k in range(n):
+        fx = tx[k] - fox
+        fy = ty[k] - foy
+        t = top[k] + fx * (top[k + 1] - top[k])
+        b = bottom[k] + fx * (bottom[k + 1] - bottom[k])
+        acc[k] += t + fy * (b - t)
+
+
+@numba.njit(inline="always", **_KERNEL)
+def _add_tent(plane: np.ndarray, start: int, w: int, tx: np.ndarray, ty: np.ndarray,
+              fox: np.float32, foy: np.float32, acc: np.ndarray) -> None:  # pragma: no cover
+    """Add the bilinear sample as a tent-weighted 3 x 3 sum at flat index ``start + k``."""
+    n = tx.size
+    zero, unit = np.float32(0.0), np.float32(1.0)
+    r0 = plane[start:start + n + 2]
+    r1 = plane[start + w:start + w + n + 2]
+    r2 = plane[start + 2 * w:start + 2 * w + n + 2]
+    for k in range(n):
+        ax, ay = tx[k] - fox, ty[k] - foy
+        wx0 = max(zero, unit - ax)
+        wx2 = max(zero, ax - unit)
+        wx1 = unit - wx0 - wx2
+        wy0 = max(zero, unit - ay)
+        wy2 = max(zero, ay - unit)
+        wy1 = unit - wy0 - wy2
+        acc[k] += (wy0 * (wx0 * r0[k] + wx1 * r0[k + 1] + wx2 * r0[k + 2])
+                   + wy1 * (wx0 * r1[k] + wx1 * r1[k + 1] + wx2 * r1[k + 2])
+                   + wy2 * (wx0 * r2[k] + wx1 * r2[k + 1] + wx2 * r2[k + 2]))
+
+
+@numba.njit(inline="always", **_KERNEL)
+def _bilinear(plane: np.ndarray, x: np.float32, y: np.float32, xmax: np.uint64,
+              ymax: np.uint64, stride: np.uint64) -> np.float32:  # pragma: no cover
+    """Bilinear sample of a flat plane at ``(x, y)``, already clamped to the image."""
+    xi = min(np.uint64(x), xmax)
+    yi = min(np.uint64(y), ymax)
+    fx = x - np.float32(xi)
+    fy = y - np.float32(yi)
+    j = yi * stride + xi
+    k = j + stride
+    one = np.uint64(1)
+    t = plane[j] + fx * (plane[j + one] - plane[j])
+    b = plane[k] + fx * (plane[k + one] - plane[k])
+    return t + fy * (b - t)
+
+
+@numba.njit(**_KERNEL)
+def _blur_kernel(rate: np.ndarray, flow: np.ndarray, offsets: np.ndarray,
+                 out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Average of bilinear samples of ``rate`` at ``p + s flow(p)``, ``s`` in ``offsets``.
+
+    ``rate`` (3, H, W) C-contiguous, H, W >= 2. Coordinates are clamped to
+    ``[0, W - 1] x [0, H - 1]`` (``BORDER_REPLICATE``). Per row and sample, each
+    segment of :data:`BLUR_SEGMENT` pixels whose samples all fall in one 2 x 2
+    cell offset (or one 3 x 3 window: tent weights) is read from contiguous memory
+    (vectorised); other segments are sampled pixel by pixel. All paths give the
+    same bilinear sample up to float32 round-off.
+    """
+    _, h, w = rate.shape
+    p0, p1, p2 = rate[0].ravel(), rate[1].ravel(), rate[2].ravel()
+    du, dv = flow[0], flow[1]
+    zero, unit, two = np.float32(0.0), np.float32(1.0), np.float32(2.0)
+    wm1, hm1 = np.float32(w - 1), np.float32(h - 1)
+    xmax, ymax, stride = np.uint64(w - 2), np.uint64(h - 2), np.uint64(w)
+    inv = np.float32(1.0 / offsets.size)
+    tx = np.empty(w, np.float32)  # sample column minus the pixel column
+    ty = np.empty(w, np.float32)  # sample row
+    a0, a1, a2 = np.empty(w, np.float32), np.empty(w, np.float32), np.empty(w, np.float32)
+    cols = np.arange(w).astype(np.float32)
+    for r in range(h):
+        fr = np.float32(r)
+        a0[:] = 0.0
+        a1[:] = 0.0
+        a2[:] = 0.0
+        for i in range(offsets.size):
+            s = offsets[i]
+            for c in range(w):
+                tx[c] = min(max(cols[c] + s * du[r, c], zero), wm1) - cols[c]
+                ty[c] = min(max(fr + s * dv[r, c], zero), hm1)
+            for c0 in range(0, w, BLUR_SEGMENT):
+                c1 = min(c0 + BLUR_SEGMENT, w)
+                sx, sy = tx[c0:c1], ty[c0:c1]
+                fox, foy = np.floor(sx[0]), np.floor(sy[0])
+                ox, oy = int(fox), int(foy)
+                if (ox + c0 >= 0 and ox + c1 <= w - 1 and oy <= h - 2
+                        and not _outside(sx, sy, fox, foy, unit)):
+                    start = oy * w + ox + c0
+                    _add_cell(p0, start, w, sx, sy, fox, foy, a0[c0:c1])
+                    _add_cell(p1, start, w, sx, sy, fox, foy, a1[c0:c1])
+                    _add_cell(p2, start, w, sx, sy, fox, foy, a2[c0:c1])
+                    continue
+                fox, foy = np.floor(sx.min()), np.floor(sy.min())
+                ox, oy = int(fox), int(foy)
+                if (ox + c0 >= 0 and ox + c1 <= w - 2 and oy <= h - 3
+                        and not _outside(sx, sy, fox, foy, two)):
+                    start = oy * w + ox + c0
+                    _add_tent(p0, start, w, sx, sy, fox, foy, a0[c0:c1])
+                    _add_tent(p1, start, w, sx, sy, fox, foy, a1[c0:c1])
+                    _add_tent(p2, start, w, sx, sy, fox, foy, a2[c0:c1])
+                    continue
+                for c in range(c0, c1):
+                    x, y = tx[c] + cols[c], ty[c]
+                    a0[c] += _bilinear(p0, x, y, xmax, ymax, stride)
+                    a1[c] += _bilinear(p1, x, y, xmax, ymax, stride)
+                    a2[c] += _bilinear(p2, x, y, xmax, ymax, stride)
+        for c in range(w):
+            out[0, r, c] = a0[c] * inv
+            out[1, r, c] = a1[c] * inv
+            out[2, r, c] = a2[c] * inv
+
+
+@numba.njit(**_KERNEL)
+def _longest_squared(flow: np.ndarray) -> np.float32:  # pragma: no cover - compiled
+    """Largest ``du^2 + dv^2`` of a (2, H, W) flow."""
+    best = np.float32(0.0)
+    du, dv = flow[0], flow[1]
+    for r in range(du.shape[0]):
+        for c in range(du.shape[1]):
+            best = max(best, du[r, c] * du[r, c] + dv[r, c] * dv[r, c])
+    return best
 
 
 def motion_blur(rate: np.ndarray, flow: np.ndarray, max_samples: int) -> tuple[np.ndarray, int]:
@@ -688,22 +857,24 @@ def motion_blur(rate: np.ndarray, flow: np.ndarray, max_samples: int) -> tuple[n
     Returns
     -------
     (blurred (3, H, W) float32, samples used)
-        With one sample (path shorter than half a pixel) the input is returned.
+        ``N = min(max(2, ceil(L) + 1), max_samples)`` bilinear samples at ``p + s f(p)``,
+        ``s`` evenly spaced in ``[-1/2, 1/2]``, ``L`` the longest path (pixels), the
+        image border replicated (coordinates clamped to the image). With one sample
+        (``L < 1/2``) the input is returned. One compiled pass (numba).
     """
-    longest = float(np.sqrt(np.max(flow[0] ** 2 + flow[1] ** 2))) if flow.size else 0.0
+    flow = np.ascontiguousarray(flow, dtype=np.float32)
+    longest = math.sqrt(float(_longest_squared(flow))) if flow.size else 0.0
     if longest < 0.5:
         return rate, 1
     samples = int(min(max(2, math.ceil(longest) + 1), max_samples))
-    h, w = rate.shape[1:]
-    base_x, base_y = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    out = np.zeros_like(rate)
-    for s in np.linspace(-0.5, 0.5, samples, dtype=np.float32):
-        map_x, map_y = base_x + s * flow[0], base_y + s * flow[1]
-        for c in range(3):
-            out[c] += cv2.remap(rate[c], map_x, map_y, cv2.INTER_LINEAR,
-                                borderMode=cv2.BORDER_REPLICATE)
-    out *= np.float32(1.0 / samples)
-    return out, samples
+    src = np.ascontiguousarray(rate, dtype=np.float32)
+    h, w = src.shape[1:]
+    if h < 2 or w < 2:  # the kernel reads 2 x 2 cells: replicate a 1-pixel image edge
+        src = np.pad(src, ((0, 0), (0, int(h < 2)), (0, int(w < 2))), mode="edge")
+        flow = np.pad(flow, ((0, 0), (0, int(h < 2)), (0, int(w < 2))), mode="edge")
+    out = np.empty_like(src)
+    _blur_kernel(src, flow, np.linspace(-0.5, 0.5, samples, dtype=np.float32), out)
+    return out[:, :h, :w], samples
 
 
 @dataclass(frozen=True)
