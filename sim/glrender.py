@@ -40,6 +40,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import pybullet as p
 
@@ -50,6 +51,12 @@ if TYPE_CHECKING:
     from sim.camera import CameraPose, Intrinsics
 
 LOG = logging.getLogger(__name__)
+
+_MASK_ON, _MASK_OFF = (True,) * 4, (False,) * 4
+
+#: Side of the square cells, metres, into which large meshes are split so that the
+#: cells outside the view frustum are not drawn.
+CHUNK_M = 30.0
 
 
 _VERTEX = """
@@ -188,6 +195,82 @@ def _matrix(position: object, quaternion: object) -> np.ndarray:
     return m
 
 
+def _chunks(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sort a mesh's triangles into :data:`CHUNK_M` cells of the mesh's x-y plane.
+
+    Returns the reordered (M * 3,) int32 indices, the (C, 2) first index and index
+    count of each cell's run, and the (C, 8, 3) corners of each cell's bounding box.
+    """
+    tris = np.asarray(mesh.indices, dtype=np.int64)
+    centres = mesh.vertices[tris].mean(axis=1)
+    cells = np.floor(centres[:, :2] / CHUNK_M).astype(np.int64)
+    _, label = np.unique(cells, axis=0, return_inverse=True)
+    label = label.ravel()
+    order = np.argsort(label, kind="stable")
+    tris, label = tris[order], label[order]
+    starts = np.flatnonzero(np.r_[True, label[1:] != label[:-1]])
+    counts = np.diff(np.r_[starts, len(label)])
+    corners = []
+    for start, count in zip(starts, counts, strict=True):
+        points = mesh.vertices[tris[start:start + count].ravel()]
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        corners.append([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    ranges = np.stack([3 * starts, 3 * counts], axis=1)
+    return tris.astype(np.int32).ravel(), ranges, np.asarray(corners, dtype=float)
+
+
+def _in_frustum(corners: np.ndarray, model: np.ndarray, pose: CameraPose,
+                intrinsics: Intrinsics, near_m: float, far_m: float) -> np.ndarray:
+    """(C,) bool: which boxes (C, 8, 3, local frame) may reach the view (conservative).
+
+    A box is out when all its corners lie beyond one plane of the frustum (near,
+    far, or one of the four planes through the image borders).
+    """
+    world = corners @ model[:3, :3].T + model[:3, 3]
+    cam = (world - pose.position) @ pose.rotation
+    x, y, z = cam[..., 0], cam[..., 1], cam[..., 2]
+    left = -intrinsics.cx / intrinsics.fx
+    right = (intrinsics.width - intrinsics.cx) / intrinsics.fx
+    top = -intrinsics.cy / intrinsics.fy
+    bottom = (intrinsics.height - intrinsics.cy) / intrinsics.fy
+    out = ((z < near_m).all(axis=1) | (z > far_m).all(axis=1)
+           | (x < left * z).all(axis=1) | (x > right * z).all(axis=1)
+           | (y < top * z).all(axis=1) | (y > bottom * z).all(axis=1))
+    return ~out
+
+
+@numba.njit(cache=True, nogil=True)
+def _unpack(albedo_rgba: np.ndarray, normal_depth: np.ndarray, body: np.ndarray,
+            gx: np.ndarray, gy: np.ndarray, far_m: np.float32, albedo: np.ndarray,
+            normal: np.ndarray, position: np.ndarray, depth: np.ndarray,
+            segmentation: np.ndarray, sky: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Unpack the read-back targets into planes, in one pass.
+
+    ``albedo_rgba`` (H, W, 4) uint8, ``normal_depth`` (H, W, 4) float32 and ``body``
+    (H, W) int32 (body id + 1, 0 on sky) become albedo (3, H, W) in [0, 1], optical-
+    frame normals (3, H, W), positions ``(gx z, gy z, z)`` (3, H, W), depth (H, W,
+    ``far`` on sky), segmentation (H, W, -1 on sky) and the sky mask. Sky pixels get
+    albedo and normal 0 (their targets are not cleared between frames).
+    """
+    h, w = body.shape
+    scale = np.float32(1.0 / 255.0)
+    zero = np.float32(0.0)
+    for r in range(h):
+        for c in range(w):
+            is_sky = body[r, c] == 0
+            sky[r, c] = is_sky
+            segmentation[r, c] = body[r, c] - 1
+            z = far_m if is_sky else normal_depth[r, c, 3]
+            depth[r, c] = z
+            position[0, r, c] = gx[r, c] * z
+            position[1, r, c] = gy[r, c] * z
+            position[2, r, c] = z
+            for k in range(3):
+                albedo[k, r, c] = zero if is_sky else albedo_rgba[r, c, k] * scale
+                normal[k, r, c] = zero if is_sky else normal_depth[r, c, k]
+
+
 @dataclass
 class _Draw:
     body: int
@@ -196,6 +279,8 @@ class _Draw:
     colour: tuple[float, float, float, float]
     local: np.ndarray  # (4, 4) visual frame in the body frame
     buffers: tuple  # the vertex and index buffers the vertex array draws from
+    ranges: np.ndarray  # (C, 2) int: first index and index count of each chunk
+    corners: np.ndarray  # (C, 8, 3) float: each chunk's bounding-box corners, visual frame
 
 
 class GLRenderer:
@@ -295,13 +380,14 @@ class GLRenderer:
                     continue  # sim.assets.hidden_visual: collision-only bodies
                 texture = self._texture(self.assets.body_textures.get(body, -1))
                 data = np.hstack([mesh.vertices, mesh.normals, mesh.uvs]).astype(np.float32)
+                indices, ranges, corners = _chunks(mesh)
                 vbo = self._ctx.buffer(data.tobytes())
-                ibo = self._ctx.buffer(np.asarray(mesh.indices, dtype=np.int32).tobytes())
+                ibo = self._ctx.buffer(indices.tobytes())
                 vao = self._ctx.vertex_array(self._program,
                                              [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")],
                                              index_buffer=ibo, index_element_size=4)
                 self._draws.append(_Draw(body, vao, texture, rgba, _matrix(shape[5], shape[6]),
-                                         (vbo, ibo)))
+                                         (vbo, ibo), ranges, corners))
         self._bodies = bodies
 
     def _models(self) -> list[np.ndarray]:
@@ -360,35 +446,51 @@ class GLRenderer:
         ctx.viewport = (0, 0, w, h)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)
-        self._fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # sky: every target 0 (see _read)
+        # Only the body ids (0: sky) and the depth need clearing; _read fills the
+        # other targets' sky pixels.
+        self._fbo.color_mask = (_MASK_OFF, _MASK_OFF, _MASK_ON)
+        self._fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self._fbo.color_mask = (_MASK_ON, _MASK_ON, _MASK_ON)
+        # Visible chunks nearest first, so that the depth test rejects hidden
+        # fragments before they are shaded.
+        chunks = []
         for draw, model in zip(self._draws, self._models(), strict=True):
-            prog["model"].write(np.ascontiguousarray(model.T, dtype=np.float32).tobytes())
-            prog["colour"].value = draw.colour
-            prog["body"].value = draw.body
-            draw.texture.use(0)
-            draw.vao.render()
+            seen = np.flatnonzero(_in_frustum(draw.corners, model, pose, intrinsics, near_m,
+                                              far_m))
+            centres = draw.corners[seen].mean(axis=1) @ model[:3, :3].T + model[:3, 3]
+            distances = np.linalg.norm(centres - pose.position, axis=1)
+            chunks.extend(zip(distances.tolist(), [(draw, model)] * len(seen), seen.tolist(),
+                              strict=True))
+        chunks.sort(key=lambda chunk: chunk[0])
+        current = None
+        for _, (draw, model), index in chunks:
+            if draw is not current:
+                prog["model"].write(np.ascontiguousarray(model.T, dtype=np.float32).tobytes())
+                prog["colour"].value = draw.colour
+                prog["body"].value = draw.body
+                draw.texture.use(0)
+                current = draw
+            first, count = draw.ranges[index]
+            draw.vao.render(vertices=int(count), first=int(first))
         return self._read(intrinsics, far_m)
 
     def _read(self, intrinsics: Intrinsics, far_m: float) -> RenderBuffers:
-        """Read the targets back; sky pixels (cleared to 0, body slot 0) get depth ``far``."""
+        """Read the targets back and unpack them into planes (see :func:`_unpack`)."""
         fbo = self._fbo
         fbo.read_into(self._buf_albedo, components=4, attachment=0, dtype="f1")
         fbo.read_into(self._buf_nd, components=4, attachment=1, dtype="f4")
         fbo.read_into(self._buf_seg, components=1, attachment=2, dtype="i4")
-        segmentation = self._buf_seg - np.int32(1)  # the shader writes body + 1
-        sky = segmentation < 0
-        albedo = self._buf_albedo[:, :, :3].transpose(2, 0, 1).astype(np.float32)
-        albedo *= np.float32(1.0 / 255.0)
-        nd = self._buf_nd.transpose(2, 0, 1)
-        depth = nd[3].copy()
-        np.copyto(depth, np.float32(far_m), where=sky)
+        h, w = self.height, self.width
+        albedo = np.empty((3, h, w), np.float32)
+        normal = np.empty((3, h, w), np.float32)
+        position = np.empty((3, h, w), np.float32)
+        depth = np.empty((h, w), np.float32)
+        segmentation = np.empty((h, w), np.int32)
+        sky = np.empty((h, w), np.bool_)
         gx, gy = intrinsics.rays
-        position = np.empty((3, self.height, self.width), np.float32)
-        np.multiply(gx, depth, out=position[0])
-        np.multiply(gy, depth, out=position[1])
-        position[2] = depth
-        geometry = SurfaceGeometry(position=position, normal=np.ascontiguousarray(nd[:3]),
-                                   sky=sky)
+        _unpack(self._buf_albedo, self._buf_nd, self._buf_seg, gx, gy, np.float32(far_m),
+                albedo, normal, position, depth, segmentation, sky)
+        geometry = SurfaceGeometry(position=position, normal=normal, sky=sky)
         return RenderBuffers(albedo=albedo, depth_m=depth, segmentation=segmentation,
                              geometry=geometry, renderer="gl")
 
