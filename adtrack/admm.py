@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.fft
 
@@ -27,12 +28,13 @@ from adtrack.config import TrackerConfig
 class _Admm:
     """State of one filter's ADMM: spectra ``g``, ``h``, multiplier ``l``, penalty, buffers.
 
-    All ``(C, rows, cols//2+1)`` arrays are allocated once per training and
-    updated in place.
+    ``x``, ``g``, ``l`` are ``(C, rows, cols//2+1)`` complex64; ``h`` and the h-step
+    buffer ``work`` are stored grid row first, ``(rows, C, cols//2+1)``, so that the
+    row transforms of the h-step are single matrix products.  All are allocated
+    once per training and updated in place.
     """
 
     x: np.ndarray
-    x_conj: np.ndarray
     sxx: np.ndarray
     g: np.ndarray
     h: np.ndarray
@@ -44,8 +46,10 @@ class _Admm:
     @classmethod
     def start(cls, x: np.ndarray, penalty: float, regulariser: float) -> _Admm:
         sxx = (x.real**2 + x.imag**2).sum(axis=0)
-        g, h, l, work = (np.zeros_like(x) for _ in range(4))
-        return cls(x, x.conj(), sxx, g, h, l, work, penalty, regulariser)
+        g, l = np.zeros_like(x), np.zeros_like(x)
+        rows_first = (x.shape[1], x.shape[0], x.shape[2])
+        h, work = np.zeros(rows_first, x.dtype), np.zeros(rows_first, x.dtype)
+        return cls(x, sxx, g, h, l, work, penalty, regulariser)
 
 
 class DualFilterTrainer:
@@ -150,48 +154,142 @@ class DualFilterTrainer:
         cfg = self.config
         cells = self.cells
         mu = f.penalty
-        work = f.work
         # g-step (Sherman-Morrison per frequency), written with a = h - l/mu:
         # g = a + x (y/(T mu) - (S_xx y/(T mu) + sum_c conj(x) a) / (S_xx + T mu)).
-        # g holds a first, then becomes the result.
-        a = np.multiply(f.l, -1.0 / mu, out=f.g)
-        a += f.h
-        s = np.multiply(f.x_conj, a, out=work).sum(axis=0)
-        y_scaled = self.label_f * (1.0 / (cells * mu))
-        coef = y_scaled - (f.sxx * y_scaled + s) / (f.sxx + cells * mu)
-        f.g += np.multiply(f.x, coef, out=work)
+        _g_step(f.x, f.sxx, f.h, f.l, self.label_f, -1.0 / mu, 1.0 / (cells * mu),
+                cells * mu, f.g)
         f.penalty = min(cfg.admm_penalty_growth * mu, cfg.admm_penalty_max)
         if last and not h_read_later:
             return
         # h-step: cropped inverse transform, coupled to the other filter's h.
         coupling = self.coupling if other is not None else 0.0
-        rhs = np.multiply(f.g, mu, out=work)
-        rhs += f.l
-        if coupling:
-            rhs += (coupling / cells) * other.h
+        rhs = _h_rhs(f.g, f.l, other.h if coupling else f.h, mu, coupling / cells, f.work)
         factor = cells / (mu * cells + coupling + f.regulariser)
         self._project(rhs, factor, out=f.h)
         if last:
             return
-        # Multiplier: l += penalty (g - h).
-        step = np.subtract(f.g, f.h, out=work)
-        step *= multiplier_penalty
-        f.l += step
+        _multiplier_step(f.g, f.h, multiplier_penalty, f.l)
 
     def _project(self, spectrum: np.ndarray, factor: float, out: np.ndarray) -> None:
         """``out = rfft2(P(factor * irfft2(spectrum)))``: keep the centred support, zero elsewhere.
 
-        Only the support rows are transformed back and forth along the
-        columns; the row transforms are products with small DFT matrices.
+        ``spectrum`` and ``out`` are ``(rows, C, cols//2+1)`` complex64 (grid row
+        first).  Only the support rows are transformed back and forth along the
+        columns; the row transforms are single products with small DFT matrices
+        over all channels, ``(support x rows) @ (rows x C*freqs)`` and back.
         """
-        rows = np.matmul(self._inverse_rows, spectrum)
+        n_rows, channels, freqs = spectrum.shape
+        stacked = spectrum.reshape(n_rows, channels * freqs)
+        rows = (self._inverse_rows @ stacked).reshape(-1, channels, freqs)
         spatial = scipy.fft.irfft(rows, n=self.grid_hw[1], axis=2, workers=1)
-        cropped = np.zeros_like(spatial)
         cols = self.support_cols
-        cropped[:, :, cols] = spatial[:, :, cols] * np.float32(factor)
+        cropped = np.zeros_like(spatial)
+        np.multiply(spatial[:, :, cols], np.float32(factor), out=cropped[:, :, cols])
         half = scipy.fft.rfft(cropped, axis=2, workers=1)
-        # One GEMM over all channels: (rows x support) @ (support x channels*freqs).
-        n_support, channels, freqs = half.shape[1], half.shape[0], half.shape[2]
-        stacked = half.transpose(1, 0, 2).reshape(n_support, channels * freqs)
-        full = self._forward_rows @ stacked
-        out[:] = full.reshape(self.grid_hw[0], channels, freqs).transpose(1, 0, 2)
+        np.matmul(self._forward_rows, half.reshape(-1, channels * freqs),
+                  out=out.reshape(n_rows, channels * freqs))
+
+
+# ------------------------------------------------------------------- compiled steps
+#
+# The element-wise steps fused into single passes over the complex64 spectra, in
+# numpy's float32 arithmetic: a complex product rounds as numpy's SIMD loop does
+# (:func:`_cmul`), a division by a real ``d`` multiplies by ``1 / d`` (numpy's complex
+# division by ``d + 0j``), sums over channels run in channel order.
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _fma32(a: float, b: float, c: float) -> np.float32:  # pragma: no cover - compiled
+    """``round32(a * b + c)`` for float32 values: the product is exact in float64."""
+    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cmul(ar: float, ai: float, br: float, bi: float) -> tuple:  # pragma: no cover - compiled
+    """Complex64 product ``(ar + i ai)(br + i bi)`` rounded as numpy's (fused multiply-add)."""
+    return _fma32(ar, br, -np.float32(ai * bi)), _fma32(ar, bi, np.float32(ai * br))
+
+
+@numba.njit(cache=True, nogil=True)
+def _g_step(
+    x: np.ndarray, sxx: np.ndarray, h: np.ndarray, l: np.ndarray, label: np.ndarray,
+    neg_inv_mu: float, label_scale: float, t_mu: float, g: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """g-step of one filter, written into ``g`` (C, rows, freqs) complex64.
+
+    ``a = h + l * (-1/mu)``; ``s = sum_c conj(x) a``; ``y = label / (T mu)``;
+    ``coef = y - (S_xx y + s) / (S_xx + T mu)``; ``g = a + x coef``.  ``sxx`` and
+    ``label`` are (rows, freqs) float32 / complex64; ``t_mu = T mu``.
+    """
+    channels, rows, freqs = x.shape
+    m = np.float32(neg_inv_mu)
+    ys = np.float32(label_scale)
+    tm = np.float32(t_mu)
+    s_re = np.empty(freqs, np.float32)
+    s_im = np.empty(freqs, np.float32)
+    for r in range(rows):  # one grid row at a time: its (C, freqs) slices stay in cache
+        s_re[:] = 0.0
+        s_im[:] = 0.0
+        for c in range(channels):
+            for k in range(freqs):
+                a_re = np.float32(l[c, r, k].real * m) + h[r, c, k].real
+                a_im = np.float32(l[c, r, k].imag * m) + h[r, c, k].imag
+                g[c, r, k] = complex(a_re, a_im)
+                p_re, p_im = _cmul(x[c, r, k].real, -x[c, r, k].imag, a_re, a_im)
+                s_re[k] += p_re
+                s_im[k] += p_im
+        for k in range(freqs):
+            d = sxx[r, k]
+            y_re = np.float32(label[r, k].real * ys)
+            y_im = np.float32(label[r, k].imag * ys)
+            scl = np.float32(1.0) / np.float32(d + tm)
+            s_re[k] = y_re - np.float32((np.float32(d * y_re) + s_re[k]) * scl)
+            s_im[k] = y_im - np.float32((np.float32(d * y_im) + s_im[k]) * scl)
+        for c in range(channels):
+            for k in range(freqs):
+                p_re, p_im = _cmul(x[c, r, k].real, x[c, r, k].imag, s_re[k], s_im[k])
+                g[c, r, k] = complex(g[c, r, k].real + p_re, g[c, r, k].imag + p_im)
+
+
+@numba.njit(cache=True, nogil=True)
+def _h_rhs(
+    g: np.ndarray, l: np.ndarray, other_h: np.ndarray, mu: float, coupling_per_cell: float,
+    out: np.ndarray,
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Right-hand side of the h-step, ``g mu + l + (coupling / T) h_other``, into ``out``.
+
+    ``g``, ``l`` are (C, rows, freqs) complex64; ``other_h`` and ``out`` (rows, C, freqs)
+    complex64.  The last term is skipped when ``coupling_per_cell == 0``.  Returns ``out``.
+    """
+    m = np.float32(mu)
+    w = np.float32(coupling_per_cell)
+    coupled = coupling_per_cell != 0.0
+    channels, rows, freqs = g.shape
+    for r in range(rows):
+        for c in range(channels):
+            for k in range(freqs):
+                re = np.float32(g[c, r, k].real * m) + l[c, r, k].real
+                im = np.float32(g[c, r, k].imag * m) + l[c, r, k].imag
+                if coupled:
+                    re += np.float32(other_h[r, c, k].real * w)
+                    im += np.float32(other_h[r, c, k].imag * w)
+                out[r, c, k] = complex(re, im)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _multiplier_step(
+    g: np.ndarray, h: np.ndarray, penalty: float, l: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """Multiplier update ``l += penalty * (g - h)`` in place.
+
+    ``g``, ``l`` are (C, rows, freqs) complex64, ``h`` (rows, C, freqs) complex64.
+    """
+    p = np.float32(penalty)
+    channels, rows, freqs = g.shape
+    for r in range(rows):
+        for c in range(channels):
+            for k in range(freqs):
+                d_re = np.float32(g[c, r, k].real - h[r, c, k].real) * p
+                d_im = np.float32(g[c, r, k].imag - h[r, c, k].imag) * p
+                l[c, r, k] = complex(l[c, r, k].real + d_re, l[c, r, k].imag + d_im)
