@@ -2,7 +2,7 @@
 
 This is the HOG variant of the ADTrack MATLAB code (``fhog(single(im), 4)``, channels 1..31),
 which calls the toolbox's ``gradientMex`` (version 3.30) with ``softBin = -1``. Re-implemented
-from the algorithm, vectorised in numpy:
+from the algorithm, one image at a time in a numba-compiled kernel (:func:`_fhog_image`):
 
 1. **Gradient.** Per colour channel, central differences ``(I[x+1] - I[x-1]) / 2`` along rows
    and columns, one-sided ``I[1] - I[0]`` and ``I[-1] - I[-2]`` on the first/last row and
@@ -48,13 +48,11 @@ P. Dollár, "Piotr's Computer Vision Matlab Toolbox", v3.30, ``channels/fhog.m``
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
-import cv2
+import numba
 import numpy as np
-import numpy.typing as npt
 
 __all__ = ["fhog", "fhog_batch", "fhog_num_channels"]
 
@@ -64,9 +62,7 @@ _ACOS_STEPS = 10000  # acos table resolution: angle = acos(trunc(1e4 * cos) / 1e
 _ACOS_MARGIN = 10  # table slack for |cos| slightly above 1
 _TEXTURE_WEIGHT = np.float32(0.2357)  # ~ 1 / sqrt(18), hard-coded in the toolbox
 _BORDER_GAIN = 8.0 / 7.0  # toolbox factor for border cells (exact for cell_size 4)
-_DIFF_KERNEL = np.array([[-0.5, 0.0, 0.5]], np.float32)  # central difference, anchor centre
-_TINY = 1e-10  # gradientMex clamps 1 / |g| at 1e10
-_HALF4 = np.full(4, 0.5, np.float32)  # orientation value = 0.5 * sum over the 4 blocks
+_TINY = np.float32(1e-10)  # gradientMex clamps 1 / |g| at 1e10
 _NEG_KEY = 1 << 15  # orientation-key offset for gy < 0 (table half size > 2 * 10010 + 1)
 
 
@@ -149,64 +145,34 @@ def _fhog(images: np.ndarray, cell_size: int, n_orients: int, clip: float) -> np
         raise ValueError(
             f"image size must be at least 2 x 2 cells of {cell_size} px, got {height} x {width}"
         )
-    layout = _layout(images.shape[0], height, width, cell_size)
-    if images.shape[0] == 0:
-        return np.zeros((0, layout.hb, layout.wb, 3 * n_orients + 4), np.float32)
-    work = _WORKSPACE
-    gx, gy, mag = _max_gradient(images, work)
-    bins = _orientation_bins(gx, gy, mag, n_orients, work)
-    hist = _cell_histograms(mag, bins, layout, images.shape[0], 2 * n_orients, work)
-    return _normalise(hist, layout, n_orients, cell_size, clip, work)
+    layout = _layout(height, width, cell_size)
+    batch = images if images.ndim == 4 else images[..., np.newaxis]
+    out = np.empty((images.shape[0], layout.hb, layout.wb, 3 * n_orients + 4), np.float32)
+    for i in range(images.shape[0]):
+        _fhog_image(
+            batch[i], cell_size, n_orients, clip, np.float32(1e-4 / 4 / cell_size**4),
+            layout.base, layout.weight, layout.blocks, _orientation_table(n_orients), out[i],
+        )
+    return out
 
 
 # --------------------------------------------------------------------------- helpers
 
 
-class _Workspace(threading.local):
-    """Per-thread scratch arrays, reused across calls by (name, shape, dtype).
-
-    Fresh arrays of a few hundred kB are page-faulted anew on every call (the allocator
-    hands them back to the OS), which costs about as much as the arithmetic on them.
-    Arrays above ``max_bytes`` (large images, where that overhead is relatively small)
-    are not kept; at most ``max_arrays`` are, the oldest evicted first.
-    """
-
-    max_arrays = 96
-    max_bytes = 4 << 20
-
-    def __init__(self) -> None:
-        self.arrays: dict[tuple[str, tuple[int, ...], str], np.ndarray] = {}
-
-    def get(self, name: str, shape: tuple[int, ...], dtype: npt.DTypeLike) -> np.ndarray:
-        key = (name, shape, np.dtype(dtype).str)
-        array = self.arrays.get(key)
-        if array is None:
-            array = np.empty(shape, dtype)
-            if array.nbytes <= self.max_bytes:
-                if len(self.arrays) >= self.max_arrays:
-                    self.arrays.pop(next(iter(self.arrays)))
-                self.arrays[key] = array
-        return array
-
-
-_WORKSPACE = _Workspace()
-
-
 @dataclass(frozen=True)
 class _Layout:
-    """Precomputed bilinear scatter of pixels into cells for one (N, H, W, cell) shape.
+    """Precomputed bilinear scatter of pixels into cells for one (H, W, cell) image shape.
 
-    Pixels are in the order of the side-by-side image of :func:`_max_gradient`, (H, N, W)
-    row-major. ``base[k, p]`` is the index ``image * hb * wb + cell`` (cell row-major) of
-    the k-th of the 4 cells pixel ``p`` votes into and ``weight[k, p]`` its bilinear weight
+    Pixels are in row-major (H, W) order. ``base[k, p]`` is the index (row-major) of the
+    k-th of the 4 cells pixel ``p`` votes into and ``weight[k, p]`` its bilinear weight
     divided by ``cell_size**2``, times the toolbox's 8/7 factors of border cells (0 for
     cells outside the grid and for ignored pixels).
 
-    ``blocks[c, m]`` is the flat index ``image * (hb - 1) * (wb - 1) + block`` of the c-th
-    2 x 2 block normalising cell ``m`` (flat, image-major): the blocks whose top-left cell
-    is (y, x), (y - 1, x), (y, x - 1), (y - 1, x - 1), i.e. lower-right, upper-right,
-    lower-left, upper-left of the cell, clamped to the grid as gradientMex pads its block
-    grid by edge replication.
+    ``blocks[c, m]`` is the flat index of the c-th 2 x 2 block (of the ``(hb - 1) x
+    (wb - 1)`` block grid) normalising cell ``m``: the blocks whose top-left cell is (y, x),
+    (y - 1, x), (y, x - 1), (y - 1, x - 1), i.e. lower-right, upper-right, lower-left,
+    upper-left of the cell, clamped to the grid as gradientMex pads its block grid by
+    edge replication.
     """
 
     hb: int
@@ -216,8 +182,8 @@ class _Layout:
     blocks: np.ndarray
 
 
-@lru_cache(maxsize=16)
-def _layout(n_images: int, height: int, width: int, cell_size: int) -> _Layout:
+@lru_cache(maxsize=32)
+def _layout(height: int, width: int, cell_size: int) -> _Layout:
     hb, wb = height // cell_size, width // cell_size
 
     def axis_weights(n_pixels: int, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
@@ -235,38 +201,26 @@ def _layout(n_images: int, height: int, width: int, cell_size: int) -> _Layout:
     cx, wx = axis_weights(width, wb)
     # The 4 (row cell, col cell) combinations (k = 2 * row choice + col choice), each
     # over pixels (y, x).
-    cell = (cy[:, None, :, None] * wb + cx[None, :, None, :]).reshape(4, height, 1, width)
-    weight = (wy[:, None, :, None] * wx[None, :, None, :]).reshape(4, height, 1, width)
+    cell = (cy[:, None, :, None] * wb + cx[None, :, None, :]).reshape(4, height * width)
+    weight = (wy[:, None, :, None] * wx[None, :, None, :]).reshape(4, height * width)
     gain_y = np.ones(hb)
     gain_y[[0, -1]] *= _BORDER_GAIN
     gain_x = np.ones(wb)
     gain_x[[0, -1]] *= _BORDER_GAIN
     weight = weight * (gain_y[:, None] * gain_x[None, :]).ravel()[cell] / cell_size**2
-    image = np.arange(n_images).reshape(1, 1, n_images, 1)
-    n_pixels = height * n_images * width
     y, x = np.arange(hb)[:, None], np.arange(wb)[None, :]
     blocks = [
         np.clip(y - dy, 0, hb - 2) * (wb - 1) + np.clip(x - dx, 0, wb - 2)
         for dy, dx in ((0, 0), (1, 0), (0, 1), (1, 1))
     ]
-    block_image = np.arange(n_images).reshape(1, n_images, 1, 1) * ((hb - 1) * (wb - 1))
     arrays = (
-        (cell + image * (hb * wb)).reshape(4, n_pixels).astype(np.intp),
-        np.broadcast_to(weight, (4, height, n_images, width))
-        .reshape(4, n_pixels)
-        .astype(np.float32),
-        (np.stack(blocks)[:, None] + block_image).reshape(4, -1).astype(np.intp),
+        cell.astype(np.intp),
+        weight.astype(np.float32),
+        np.stack(blocks).reshape(4, -1).astype(np.intp),
     )
     for array in arrays:
         array.flags.writeable = False
     return _Layout(hb, wb, *arrays)
-
-
-@lru_cache(maxsize=8)
-def _texture_weights(n_bins: int) -> np.ndarray:
-    weights = np.full(n_bins, _TEXTURE_WEIGHT, np.float32)
-    weights.flags.writeable = False
-    return weights
 
 
 @lru_cache(maxsize=8)
@@ -296,152 +250,120 @@ def _orientation_table(n_orients: int) -> np.ndarray:
     return bins
 
 
-def _max_gradient(
-    images: np.ndarray, work: _Workspace
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Gradient of the strongest channel at each pixel.
+@numba.njit(cache=True, nogil=True)
+def _neighbours(n: int) -> tuple:  # pragma: no cover - compiled
+    """Per index of an axis of length ``n >= 2``: the two pixels differenced and the scale.
 
-    images (N, H, W[, C]) uint8/float32 -> gx, gy, magnitude, each (H, N * W) float32
-    (workspace arrays): the N images side by side.
+    Returns ``(lo, hi, scale)``: (intp, intp, float32) arrays of length ``n``, the central
+    difference ``(I[i + 1] - I[i - 1]) / 2`` inside, ``I[1] - I[0]`` and ``I[-1] - I[-2]``
+    at the ends.
     """
-    n_images, height, width = images.shape[:3]
-    n_chan = images.shape[3] if images.ndim == 4 else 1
-    # Planar channels, images side by side, channels stacked: one (C * H, N * W) image,
-    # so that cv2 works on long rows however small the images. Where the filters straddle
-    # two images or channels, the values are overwritten below by each image's one-sided
-    # differences of its first/last row and column.
-    planes = work.get("planes", (n_chan, height, n_images, width), np.float32)
-    np.copyto(planes, images.reshape(n_images, height, width, n_chan).transpose(3, 1, 0, 2))
-    wide = planes.reshape(n_chan * height, n_images * width)
-    shape = wide.shape
-    border = cv2.BORDER_REPLICATE
-    gx = cv2.filter2D(
-        wide, cv2.CV_32F, _DIFF_KERNEL, dst=work.get("gx", shape, np.float32), borderType=border
-    )
-    gy = cv2.filter2D(
-        wide, cv2.CV_32F, _DIFF_KERNEL.T, dst=work.get("gy", shape, np.float32), borderType=border
-    )
-    gx4 = gx.reshape(planes.shape)
-    gy4 = gy.reshape(planes.shape)
-    np.subtract(planes[..., 1], planes[..., 0], out=gx4[..., 0])
-    np.subtract(planes[..., -1], planes[..., -2], out=gx4[..., -1])
-    np.subtract(planes[:, 1], planes[:, 0], out=gy4[:, 0])
-    np.subtract(planes[:, -1], planes[:, -2], out=gy4[:, -1])
-    # Squared magnitudes in float32 as gradientMex (numpy, not cv2.magnitude, whose
-    # approximate square root is not a function of gx^2 + gy^2 alone and would break ties).
-    mag2 = np.multiply(gx, gx, out=work.get("mag2", shape, np.float32))
-    mag2 += np.multiply(gy, gy, out=work.get("gy2", shape, np.float32))
-    plane = (height, n_images * width)
-    gx, gy, mag2 = (a.reshape(n_chan, *plane) for a in (gx, gy, mag2))
-    mag = work.get("mag", plane, np.float32)
-    if n_chan == 1:
-        return gx[0], gy[0], np.sqrt(mag2[0], out=mag)
-    # Channel c replaces the best so far only where strictly larger (the first wins ties).
-    best = work.get("best", plane, np.float32)
-    best_gx = work.get("best_gx", plane, np.float32)
-    best_gy = work.get("best_gy", plane, np.float32)
-    larger = work.get("larger", plane, np.uint8)
-    np.copyto(best, mag2[0])
-    np.copyto(best_gx, gx[0])
-    np.copyto(best_gy, gy[0])
-    for c in range(1, n_chan):
-        cv2.compare(mag2[c], best, cv2.CMP_GT, dst=larger)
-        cv2.max(best, mag2[c], dst=best)
-        cv2.copyTo(gx[c], larger, dst=best_gx)
-        cv2.copyTo(gy[c], larger, dst=best_gy)
-    return best_gx, best_gy, np.sqrt(best, out=mag)
+    lo = np.arange(n) - 1
+    hi = np.arange(n) + 1
+    scale = np.full(n, np.float32(0.5))
+    lo[0], hi[0], scale[0] = 0, 1, 1.0
+    lo[n - 1], hi[n - 1], scale[n - 1] = n - 2, n - 1, 1.0
+    return lo, hi, scale
 
 
-def _orientation_bins(
-    gx: np.ndarray, gy: np.ndarray, mag: np.ndarray, n_orients: int, work: _Workspace
-) -> np.ndarray:
-    """Nearest sensitive-orientation bin (intp, workspace array) of each pixel.
+@numba.njit(cache=True, nogil=True)
+def _fhog_image(
+    image: np.ndarray, cell: int, n_orients: int, clip: float, eps: float,
+    base: np.ndarray, weight: np.ndarray, blocks: np.ndarray, table: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """fHOG of one ``(H, W, C)`` uint8/float32 image into ``out`` ``(hb, wb, 3n + 4)`` float32.
 
-    Arrays are (H, N * W) float32. The table key is ``trunc(1e4 * gx / |g|) + 10010``, plus
-    ``_NEG_KEY`` where ``gy < 0``. gradientMex clamps ``1 / |g|`` at 1e10; a zero gradient
-    (where ``gx = 0``) gets the key of ``t = 0``.
+    Steps 1-5 of the module docstring, in float32 as gradientMex: the strongest
+    channel's gradient (first on ties), the orientation key
+    ``trunc(1e4 gx / max(|g|, 1e-10)) + 10010`` (``+ _NEG_KEY`` for ``gy < 0``) looked up
+    in ``table`` (:func:`_orientation_table`), the bilinear votes ``|g| * weight[k, p]``
+    of the ``_Layout`` arrays ``base``/``weight``/``blocks`` added cell by cell in
+    (k, pixel) order, and the block normalisation with ``eps`` and ``clip``.
     """
-    shape = gx.shape
-    ratio = cv2.max(mag, _TINY, dst=work.get("ratio", shape, np.float32))
-    cv2.divide(gx, ratio, dst=ratio, scale=float(_ACOS_STEPS))
-    np.trunc(ratio, out=ratio)  # as the C cast to int; the offsets below stay exact
-    negative = cv2.compare(gy, 0.0, cv2.CMP_LT, dst=work.get("negative", shape, np.uint8))
-    cv2.add(ratio, float(_ACOS_STEPS + _ACOS_MARGIN), dst=ratio)
-    cv2.add(ratio, float(_NEG_KEY), dst=ratio, mask=negative)
-    key = work.get("key", shape, np.intp)
-    np.copyto(key, ratio, casting="unsafe")
-    return _orientation_table(n_orients).take(key, out=work.get("bins", shape, np.intp))
+    height, width = image.shape[0], image.shape[1]
+    hb, wb = out.shape[0], out.shape[1]
+    n_cells = hb * wb
+    n_bins, n_hist = 2 * n_orients, 3 * n_orients
+    half = np.float32(0.5)
+    mag = np.empty(height * width, np.float32)
+    bins = np.empty(height * width, np.intp)
+    y0, y1, sy = _neighbours(height)
+    for y in range(height):
+        # One-sided differences on the first and last column, central ones inside.
+        _pixel_gradient(image, y, y0[y], y1[y], sy[y], 0, 0, 1, np.float32(1.0), table, mag, bins)
+        for x in range(1, width - 1):
+            _pixel_gradient(image, y, y0[y], y1[y], sy[y], x, x - 1, x + 1, half, table, mag, bins)
+        _pixel_gradient(image, y, y0[y], y1[y], sy[y], width - 1, width - 2, width - 1,
+                        np.float32(1.0), table, mag, bins)
+    hist = np.zeros((n_hist, n_cells), np.float32)
+    for k in range(4):
+        for p in range(height * width):
+            hist[bins[p], base[k, p]] += mag[p] * weight[k, p]
+    energy = np.zeros(n_cells, np.float32)
+    for o in range(n_orients):
+        for m in range(n_cells):
+            v = hist[o, m] + hist[o + n_orients, m]
+            hist[n_bins + o, m] = v
+            energy[m] += v * v
+    norm = np.empty((hb - 1) * (wb - 1), np.float32)
+    for by in range(hb - 1):
+        for bx in range(wb - 1):
+            m = by * wb + bx
+            total = ((energy[m] + energy[m + wb]) + energy[m + 1]) + energy[m + wb + 1]
+            norm[by * (wb - 1) + bx] = np.float32(1.0) / np.sqrt(total + np.float32(eps))
+    limit = np.float32(clip)
+    clipped = np.empty((4, n_hist, wb), np.float32)
+    texture = np.empty(wb, np.float32)
+    for row in range(hb):  # a row of cells at a time, the inner loops over its cells
+        first = row * wb
+        for b in range(4):
+            for o in range(n_hist):
+                for col in range(wb):
+                    factor = norm[blocks[b, first + col]]
+                    clipped[b, o, col] = min(hist[o, first + col] * factor, limit)
+        for o in range(n_hist):
+            for col in range(wb):
+                total = ((clipped[0, o, col] + clipped[1, o, col]) + clipped[2, o, col])
+                out[row, col, o] = half * (total + clipped[3, o, col])
+        for b in range(4):
+            texture[:] = 0.0
+            for o in range(n_bins):
+                for col in range(wb):
+                    # Fused multiply-add in bin order, as the BLAS product this replaced
+                    # (the float32 product is exact in float64).
+                    texture[col] = np.float32(
+                        np.float64(_TEXTURE_WEIGHT) * np.float64(clipped[b, o, col])
+                        + np.float64(texture[col])
+                    )
+            for col in range(wb):
+                out[row, col, n_hist + b] = texture[col]
 
 
-def _cell_histograms(
-    mag: np.ndarray,
-    bins: np.ndarray,
-    layout: _Layout,
-    n_images: int,
-    n_bins: int,
-    work: _Workspace,
-) -> np.ndarray:
-    """Bilinear cell histograms (n_bins, N * hb * wb) float32, channels first.
+@numba.njit(cache=True, nogil=True, inline="always")
+def _pixel_gradient(
+    image: np.ndarray, y: int, y0: int, y1: int, sy: float, x: int, x0: int, x1: int,
+    sx: float, table: np.ndarray, mag: np.ndarray, bins: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Magnitude and sensitive bin of pixel ``(y, x)`` of ``image`` (H, W, C), into flat arrays.
 
-    ``mag`` and ``bins`` are per-pixel magnitudes and sensitive bins in the pixel order of
-    ``layout``; ``bins`` is overwritten. Accumulates in float32, as the toolbox.
+    ``gx = (I[y, x1] - I[y, x0]) * sx`` and ``gy = (I[y1, x] - I[y0, x]) * sy`` per channel
+    in float32; the channel of the strictly largest ``gx^2 + gy^2`` wins (the first on
+    ties).  The orientation key is ``trunc(1e4 gx / max(|g|, 1e-10)) + 10010``, plus
+    ``_NEG_KEY`` where ``gy < 0``, looked up in ``table`` (:func:`_orientation_table`).
     """
-    size = n_images * layout.hb * layout.wb
-    key = bins.reshape(-1)
-    key *= size  # flat output index: bin * (N * cells) + image * cells + cell
-    mag = mag.reshape(-1)
-    index = work.get("index", key.shape, np.intp)
-    votes = work.get("votes", mag.shape, np.float32)
-    hist = work.get("hist", (n_bins, size), np.float32)
-    hist.fill(0.0)
-    flat = hist.reshape(-1)
-    for k in range(4):  # the 4 cells each pixel votes into
-        np.add(key, layout.base[k], out=index)
-        np.multiply(mag, layout.weight[k], out=votes)
-        np.add.at(flat, index, votes)
-    return hist
-
-
-def _normalise(
-    hist: np.ndarray,
-    layout: _Layout,
-    n_orients: int,
-    cell_size: int,
-    clip: np.float32,
-    work: _Workspace,
-) -> np.ndarray:
-    """Block-normalised, clipped fHOG channels (N, hb, wb, 3n + 4) float32 (a new array).
-
-    ``hist`` is (2n, N * hb * wb), sensitive bins first, as from :func:`_cell_histograms`.
-    """
-    hb, wb = layout.hb, layout.wb
-    n_bins, size = hist.shape
-    n_images = size // (hb * wb)
-    n_hist = 3 * n_orients
-    histograms = work.get("histograms", (n_hist, size), np.float32)
-    np.copyto(histograms[:n_bins], hist)
-    insensitive = histograms[n_bins:]
-    np.add(histograms[:n_orients], histograms[n_orients:n_bins], out=insensitive)
-    energy = np.einsum("km,km->m", insensitive, insensitive).reshape(n_images, hb, wb)
-    block = energy[:, :-1, :-1] + energy[:, 1:, :-1]
-    block += energy[:, :-1, 1:]
-    block += energy[:, 1:, 1:]
-    block += np.float32(1e-4 / 4 / cell_size**4)
-    np.sqrt(block, out=block)
-    np.divide(np.float32(1.0), block, out=block)
-    factors = block.reshape(-1).take(layout.blocks).reshape(4, 1, size)
-    clipped = work.get("clipped", (4, n_hist, size), np.float32)
-    np.multiply(histograms, factors, out=clipped)
-    flat = clipped.reshape(4 * n_hist, size)
-    cv2.min(flat, float(clip), dst=flat)
-    channels = work.get("channels", (n_hist + 4, size), np.float32)
-    # Orientation channels: half the sum over the 4 blocks; texture channels: 0.2357 times
-    # the sum over the sensitive bins, per block.
-    np.matmul(_HALF4, clipped.reshape(4, n_hist * size), out=channels[:n_hist].reshape(-1))
-    np.matmul(_texture_weights(n_bins), clipped[:, :n_bins], out=channels[n_hist:])
-    out = np.empty((n_images, hb, wb, n_hist + 4), np.float32)
-    np.copyto(out.reshape(size, n_hist + 4), channels.T)
-    return out
+    best, best_gx, best_gy = np.float32(-1.0), np.float32(0.0), np.float32(0.0)
+    for c in range(image.shape[2]):
+        gx = (np.float32(image[y, x1, c]) - np.float32(image[y, x0, c])) * sx
+        gy = (np.float32(image[y1, x, c]) - np.float32(image[y0, x, c])) * sy
+        m2 = gx * gx + gy * gy
+        if m2 > best:
+            best, best_gx, best_gy = m2, gx, gy
+    p = y * image.shape[1] + x
+    mag[p] = np.sqrt(best)
+    ratio = np.float32(best_gx * np.float32(_ACOS_STEPS)) / max(mag[p], _TINY)
+    key = int(ratio) + _ACOS_STEPS + _ACOS_MARGIN + (_NEG_KEY if best_gy < 0 else 0)
+    bins[p] = table[key]
 
 
 # ------------------------------------------------------------------------ validation
