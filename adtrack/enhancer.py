@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 #: Luminance weights of the reference ``get_illuminance`` (Rec. 601).
@@ -81,19 +82,82 @@ def enhance(patch: np.ndarray, delta: float = LOG_DELTA) -> Enhanced:
     Follows the reference arithmetic: luminance and gain in float64, the
     per-channel product in float32, ``im2uint8`` rounding half away from
     zero.  Where ``Lw == 0`` the gain is 0, so an all-black patch stays black
-    and no NaN appears; a uniform patch has gain 1.
+    and no NaN appears; a uniform patch has gain 1.  The logarithms and the
+    mean are numpy's (its SIMD ``log``); the per-pixel steps around them are
+    compiled (:func:`_luminance_u8`, :func:`_apply_gain`).
     """
-    original = patch.astype(np.float64) * (1.0 / 255.0)
-    lw = luminance(original)
+    planes = patch if patch.ndim == 3 else patch[:, :, np.newaxis]
+    lw = _luminance_u8(planes)
     lw_max = float(lw.max())
     la = float(np.exp(np.mean(np.log(delta + lw))))
     denominator = np.log(lw_max / la + 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gain = np.log(lw / la + 1.0) / denominator / lw
-    gain[lw == 0] = 0.0
-    original32 = original.astype(np.float32)
-    gain32 = gain.astype(np.float32)
-    enhanced = original32 * (gain32[..., None] if patch.ndim == 3 else gain32)
-    image = np.floor(np.clip(enhanced * np.float32(255.0), 0.0, 255.0) + np.float32(0.5))
-    delta = luminance((enhanced - original32).astype(np.float64))
-    return Enhanced(image=image.astype(np.uint8), delta=delta, log_average=la)
+    log_gain = np.log(lw / la + 1.0)
+    image, change = _apply_gain(planes, lw, log_gain, denominator)
+    return Enhanced(
+        image=image if patch.ndim == 3 else image[:, :, 0], delta=change, log_average=la
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _luminance_u8(planes: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``Lw`` (H, W) float64 of ``(H, W, C)`` uint8 planes, ``C`` 3 (Rec. 601) or 1, in [0, 1].
+
+    As :func:`luminance` of ``planes * (1 / 255)`` in float64: ``(R w0 + G w1) + B w2``.
+    """
+    height, width, channels = planes.shape
+    w0, w1, w2 = LUMA_WEIGHTS[0], LUMA_WEIGHTS[1], LUMA_WEIGHTS[2]
+    unit = 1.0 / 255.0
+    lw = np.empty((height, width))
+    for y in range(height):
+        for x in range(width):
+            if channels == 1:
+                lw[y, x] = planes[y, x, 0] * unit
+            else:
+                red, green, blue = (planes[y, x, 0] * unit, planes[y, x, 1] * unit,
+                                    planes[y, x, 2] * unit)
+                lw[y, x] = (red * w0 + green * w1) + blue * w2
+    return lw
+
+
+@numba.njit(cache=True, nogil=True)
+def _apply_gain(
+    planes: np.ndarray, lw: np.ndarray, log_gain: np.ndarray, denominator: float
+) -> tuple:  # pragma: no cover - compiled
+    """Enhanced ``(H, W, C)`` uint8 planes and the change map ``(H, W)`` float64.
+
+    ``gain = log_gain / denominator / Lw`` (0 where ``Lw == 0``) in float64, then in
+    float32 ``E = single(I / 255) * single(gain)`` and ``floor(clip(255 E, 0, 255) + 0.5)``;
+    the change map is the luminance of ``double(E - single(I / 255))``.
+    """
+    height, width, channels = planes.shape
+    w0, w1, w2 = LUMA_WEIGHTS[0], LUMA_WEIGHTS[1], LUMA_WEIGHTS[2]
+    image = np.empty((height, width, channels), np.uint8)
+    change = np.empty((height, width))
+    for y in range(height):
+        for x in range(width):
+            level = lw[y, x]
+            gain = np.float32(0.0 if level == 0 else log_gain[y, x] / denominator / level)
+            if channels == 1:
+                change[y, x] = _enhance_value(planes, image, y, x, 0, gain)
+            else:
+                red = _enhance_value(planes, image, y, x, 0, gain)
+                green = _enhance_value(planes, image, y, x, 1, gain)
+                blue = _enhance_value(planes, image, y, x, 2, gain)
+                change[y, x] = (red * w0 + green * w1) + blue * w2
+    return image, change
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _enhance_value(
+    planes: np.ndarray, image: np.ndarray, y: int, x: int, c: int, gain: np.float32
+) -> float:  # pragma: no cover - compiled
+    """Enhance one value: write ``floor(clip(255 E, 0, 255) + 0.5)`` to ``image``, return ``E - I``.
+
+    ``E = single(I / 255) * gain`` in float32; the difference is returned in float64.
+    The rounding argument is at least 0.5, so truncation is the floor.
+    """
+    original = np.float32(planes[y, x, c] * (1.0 / 255.0))
+    enhanced = original * gain
+    scaled = min(max(enhanced * np.float32(255.0), np.float32(0.0)), np.float32(255.0))
+    image[y, x, c] = np.uint8(int(scaled + np.float32(0.5)))
+    return np.float64(enhanced - original)
