@@ -9,7 +9,9 @@ wall-clock time, and the mean milliseconds per frame of each stage
     python benchmarks/bench_tracker.py [--presets adtrack,bacf] [--frames 200]
 
 Figures are wall-clock on one thread; on a shared machine compare ratios
-within one run rather than absolute numbers across runs.
+within one run rather than absolute numbers across runs.  Each preset first
+tracks a few frames untimed, so loading numba's compiled kernels from their
+cache (or compiling them, on the very first run) stays out of the figures.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from adtrack.eval.datasets import load_otb_sequence, read_frame  # noqa: E402
 from adtrack.tracker import STAGES  # noqa: E402
 
 SEQUENCES = Path(__file__).resolve().parents[2] / "shared" / "data" / "sequences"
+WARMUP_FRAMES = 10
 
 
 def run(name: str, frames: list[np.ndarray], box: np.ndarray) -> tuple[float, float, dict]:
@@ -66,6 +69,7 @@ def main() -> None:
     for name in args.presets.split(","):
         frames_total, cpu_total, wall_total = 0, 0.0, 0.0
         stage_sum = dict.fromkeys(STAGES, 0.0)
+        run(name, data[0][1][:WARMUP_FRAMES], data[0][2])
         for _, frames, box in data:
             cpu, wall, stages = run(name, frames, box)
             frames_total += len(frames)
