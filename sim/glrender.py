@@ -319,6 +319,7 @@ class GLRenderer:
         self._fbo = ctx.framebuffer(color_attachments=self._targets,
                                     depth_attachment=self._depth)
         self._white = ctx.texture((1, 1), 4, data=bytes([255, 255, 255, 255]))
+        self._commands = ctx.buffer(reserve=20, dynamic=True)  # sized in _scan
         self._gl_textures: dict[int, object] = {}
         self._draws: list[_Draw] = []
         self._bodies: tuple[int, ...] = ()
@@ -389,6 +390,9 @@ class GLRenderer:
                 self._draws.append(_Draw(body, vao, texture, rgba, _matrix(shape[5], shape[6]),
                                          (vbo, ibo), ranges, corners))
         self._bodies = bodies
+        most = max((len(draw.ranges) for draw in self._draws), default=1)
+        if self._commands.size < 20 * most:
+            self._commands = self._ctx.buffer(reserve=20 * most, dynamic=True)
 
     def _models(self) -> list[np.ndarray]:
         """(4, 4) model matrix of every draw, from its body's pose now."""
@@ -451,27 +455,31 @@ class GLRenderer:
         self._fbo.color_mask = (_MASK_OFF, _MASK_OFF, _MASK_ON)
         self._fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self._fbo.color_mask = (_MASK_ON, _MASK_ON, _MASK_ON)
-        # Visible chunks nearest first, so that the depth test rejects hidden
-        # fragments before they are shaded.
-        chunks = []
+        # Bodies nearest first, and within each its visible chunks nearest first, so
+        # that the depth test rejects hidden fragments before they are shaded; one
+        # indirect multi-draw call per body.
+        batches = []
         for draw, model in zip(self._draws, self._models(), strict=True):
             seen = np.flatnonzero(_in_frustum(draw.corners, model, pose, intrinsics, near_m,
                                               far_m))
+            if seen.size == 0:
+                continue
             centres = draw.corners[seen].mean(axis=1) @ model[:3, :3].T + model[:3, 3]
             distances = np.linalg.norm(centres - pose.position, axis=1)
-            chunks.extend(zip(distances.tolist(), [(draw, model)] * len(seen), seen.tolist(),
-                              strict=True))
-        chunks.sort(key=lambda chunk: chunk[0])
-        current = None
-        for _, (draw, model), index in chunks:
-            if draw is not current:
-                prog["model"].write(np.ascontiguousarray(model.T, dtype=np.float32).tobytes())
-                prog["colour"].value = draw.colour
-                prog["body"].value = draw.body
-                draw.texture.use(0)
-                current = draw
-            first, count = draw.ranges[index]
-            draw.vao.render(vertices=int(count), first=int(first))
+            order = np.argsort(distances, kind="stable")
+            batches.append((float(distances[order[0]]), draw, model, seen[order]))
+        batches.sort(key=lambda batch: batch[0])
+        for _, draw, model, chunks in batches:
+            prog["model"].write(np.ascontiguousarray(model.T, dtype=np.float32).tobytes())
+            prog["colour"].value = draw.colour
+            prog["body"].value = draw.body
+            draw.texture.use(0)
+            commands = np.zeros((chunks.size, 5), np.uint32)  # count, instances, first, 0, 0
+            commands[:, 0] = draw.ranges[chunks, 1]
+            commands[:, 1] = 1
+            commands[:, 2] = draw.ranges[chunks, 0]
+            self._commands.write(commands.tobytes())
+            draw.vao.render_indirect(self._commands, count=chunks.size)
         return self._read(intrinsics, far_m)
 
     def _read(self, intrinsics: Intrinsics, far_m: float) -> RenderBuffers:
