@@ -239,62 +239,67 @@ def _spot_factor(cos_angle: np.ndarray, cos_inner: float, cos_outer: float) -> n
     return t * t * (np.float32(3.0) - np.float32(2.0) * t)
 
 
-class _Tiles:
-    """Per-tile bounds of the surface points (sky excluded), for light culling."""
+@numba.njit(cache=True, nogil=True)
+def _tile_bounds(z: np.ndarray, sky: np.ndarray, col_slopes: np.ndarray,
+                 row_slopes: np.ndarray, position: np.ndarray, intensity: np.ndarray,
+                 axis: np.ndarray, outer_rad: np.ndarray, min_distance_m: float,
+                 bounds: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Upper bounds ``bounds`` (L, ty, tx) of each light's illuminance on each tile, lux.
 
-    def __init__(self, depth: np.ndarray, sky: np.ndarray, intrinsics: Intrinsics) -> None:
-        h, w = depth.shape
-        self.rows = np.arange(0, h, TILE)
-        self.cols = np.arange(0, w, TILE)
-        self.shape = (h, w)
-        self.sky = sky
-        z = np.where(sky, np.float32(np.nan), depth)
-        z_lo = np.fmin.reduceat(np.fmin.reduceat(z, self.rows, axis=0), self.cols,
-                                axis=1).astype(np.float64)
-        z_hi = np.fmax.reduceat(np.fmax.reduceat(z, self.rows, axis=0), self.cols,
-                                axis=1).astype(np.float64)
-        self.empty = np.isnan(z_lo)  # all-sky tiles
-        z_lo[self.empty] = 1.0
-        z_hi[self.empty] = 1.0
-        # Ray slopes at the tile edges; X = gx z and Y = gy z are bilinear in (slope, z),
-        # so their extremes over the tile are at the corners.
-        col_edges = np.append(self.cols, w).astype(np.float64)
-        row_edges = np.append(self.rows, h).astype(np.float64)
-        gx = (col_edges - intrinsics.cx) / intrinsics.fx
-        gy = (row_edges - intrinsics.cy) / intrinsics.fy
-        gx_lo, gx_hi = gx[None, :-1], gx[None, 1:]
-        gy_lo, gy_hi = gy[:-1, None], gy[1:, None]
-        xs = np.stack([gx_lo * z_lo, gx_lo * z_hi, gx_hi * z_lo, gx_hi * z_hi])
-        ys = np.stack([gy_lo * z_lo, gy_lo * z_hi, gy_hi * z_lo, gy_hi * z_hi])
-        self.lo = np.stack([xs.min(axis=0), ys.min(axis=0), z_lo])
-        self.hi = np.stack([xs.max(axis=0), ys.max(axis=0), z_hi])
-        self.centre = 0.5 * (self.lo + self.hi)
-        self.radius = 0.5 * np.sqrt(np.sum((self.hi - self.lo) ** 2, axis=0))
-
-    def bounds(self, lights: list[_CameraLight], config: LightingConfig) -> np.ndarray:
-        """Upper bounds (L, ty, tx) of each light's illuminance on each tile, lux.
-
-        ``I / r_min^2`` (``r_min`` the distance from the light to the tile's box),
-        and 0 where a spot's cone misses the tile's bounding sphere or the tile is sky.
-        """
-        pos = np.array([light.position for light in lights])[:, :, None, None]
-        intensity = np.array([light.intensity_cd for light in lights])[:, None, None]
-        nearest = np.clip(pos, self.lo, self.hi)
-        r_min = np.sqrt(np.sum((pos - nearest) ** 2, axis=1))
-        r_min = np.maximum(r_min, config.min_distance_m)
-        bound = intensity / (r_min * r_min)
-        spots = [i for i, light in enumerate(lights) if light.axis is not None]
-        if spots:
-            axis = np.array([lights[i].axis for i in spots])
-            outer = np.arccos([lights[i].cos_outer for i in spots])[:, None, None]
-            v = self.centre - pos[spots]
-            dist = np.maximum(np.sqrt(np.sum(v * v, axis=1)), 1e-12)
-            cos_v = np.einsum("li,lijk->ljk", axis, v) / dist
-            angle = np.arccos(np.clip(cos_v, -1.0, 1.0))
-            half = np.arcsin(np.clip(self.radius / dist, 0.0, 1.0))
-            bound[spots] *= (dist <= self.radius) | (angle - half < outer)
-        bound[:, self.empty] = 0.0
-        return bound
+    A tile's surface points (sky excluded) lie in the box spanned by its depth range
+    and its edge rays (``X = gx z`` and ``Y = gy z`` are bilinear in the ray slope
+    and ``z``, so their extremes are at the corners; ``col_slopes`` (tx + 1,) and
+    ``row_slopes`` (ty + 1,) are the slopes of the tile edges). The bound is ``I /
+    r_min^2`` (``r_min`` the distance from the light to that box, floored at
+    ``min_distance_m``), and 0 where a spot's cone (``outer_rad`` > 0; lights in the
+    optical frame, ``axis`` unit) misses the box's bounding sphere or the tile is
+    all sky.
+    """
+    h, w = z.shape
+    ty_count, tx_count = bounds.shape[1], bounds.shape[2]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for ty in range(ty_count):
+        r0, r1 = ty * TILE, min(ty * TILE + TILE, h)
+        for tx in range(tx_count):
+            c0, c1 = tx * TILE, min(tx * TILE + TILE, w)
+            z_lo, z_hi = np.inf, -np.inf
+            for r in range(r0, r1):
+                for c in range(c0, c1):
+                    if not sky[r, c]:
+                        z_lo = min(z_lo, np.float64(z[r, c]))
+                        z_hi = max(z_hi, np.float64(z[r, c]))
+            if z_lo > z_hi:
+                for j in range(bounds.shape[0]):
+                    bounds[j, ty, tx] = 0.0
+                continue
+            gx0, gx1 = col_slopes[tx], col_slopes[tx + 1]
+            gy0, gy1 = row_slopes[ty], row_slopes[ty + 1]
+            lo[0] = min(gx0 * z_lo, gx0 * z_hi, gx1 * z_lo, gx1 * z_hi)
+            hi[0] = max(gx0 * z_lo, gx0 * z_hi, gx1 * z_lo, gx1 * z_hi)
+            lo[1] = min(gy0 * z_lo, gy0 * z_hi, gy1 * z_lo, gy1 * z_hi)
+            hi[1] = max(gy0 * z_lo, gy0 * z_hi, gy1 * z_lo, gy1 * z_hi)
+            lo[2], hi[2] = z_lo, z_hi
+            radius = 0.5 * math.sqrt((hi[0] - lo[0]) ** 2 + (hi[1] - lo[1]) ** 2
+                                     + (hi[2] - lo[2]) ** 2)
+            for j in range(bounds.shape[0]):
+                r2 = 0.0
+                for k in range(3):
+                    nearest = min(max(position[j, k], lo[k]), hi[k])
+                    r2 += (position[j, k] - nearest) ** 2
+                r_min = max(math.sqrt(r2), min_distance_m)
+                bound = intensity[j] / (r_min * r_min)
+                if outer_rad[j] > 0.0:
+                    v0 = 0.5 * (lo[0] + hi[0]) - position[j, 0]
+                    v1 = 0.5 * (lo[1] + hi[1]) - position[j, 1]
+                    v2 = 0.5 * (lo[2] + hi[2]) - position[j, 2]
+                    dist = max(math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), 1e-12)
+                    cos_v = (axis[j, 0] * v0 + axis[j, 1] * v1 + axis[j, 2] * v2) / dist
+                    angle = math.acos(min(max(cos_v, -1.0), 1.0))
+                    half = math.asin(min(max(radius / dist, 0.0), 1.0))
+                    if not (dist <= radius or angle - half < outer_rad[j]):
+                        bound = 0.0
+                bounds[j, ty, tx] = bound
 
 
 #: Compiler settings of the lighting kernels: IEEE arithmetic on finite inputs
@@ -456,26 +461,36 @@ def illuminance(
     suns = np.array(sun_rows, np.float32).reshape(-1, 2, 3)
     cam_lights = sorted((_to_camera(light, pose) for light in lights
                          if light.intensity_cd > 0.0), key=lambda light: -light.intensity_cd)
-    tiles = _Tiles(geometry.position[2], geometry.sky, intrinsics)
-    params = np.zeros((len(cam_lights), 12), np.float32)
-    refresh = np.zeros(len(cam_lights), np.bool_)
-    bounds = np.zeros((len(cam_lights), len(tiles.rows), len(tiles.cols)), np.float32)
-    if cam_lights:
-        bounds[:] = tiles.bounds(cam_lights, config)
-        refresh_below = cam_lights[0].intensity_cd / 10.0
-        for j, light in enumerate(cam_lights):
-            if light.intensity_cd < refresh_below:
-                refresh[j] = True
-                refresh_below = light.intensity_cd / 10.0
-            params[j, :3] = light.position
-            params[j, 3] = light.intensity_cd
-            params[j, 9:] = 3.0 * np.asarray(light.colour)
-            if light.axis is not None:
-                span = light.cos_inner - light.cos_outer
-                scale = 1.0 / span if span > 1e-9 else 1e9
-                params[j, 4] = 1.0
-                params[j, 5:8] = np.asarray(light.axis) * scale
-                params[j, 8] = light.cos_outer * scale
+    count = len(cam_lights)
+    params = np.zeros((count, 12), np.float32)
+    refresh = np.zeros(count, np.bool_)
+    position = np.array([light.position for light in cam_lights], np.float64).reshape(-1, 3)
+    intensity = np.array([light.intensity_cd for light in cam_lights], np.float64)
+    axis = np.zeros((count, 3))
+    outer = np.zeros(count)
+    refresh_below = cam_lights[0].intensity_cd / 10.0 if cam_lights else 0.0
+    for j, light in enumerate(cam_lights):
+        if light.intensity_cd < refresh_below:
+            refresh[j] = True
+            refresh_below = light.intensity_cd / 10.0
+        params[j, 9:] = 3.0 * np.asarray(light.colour)
+        if light.axis is not None:
+            span = light.cos_inner - light.cos_outer
+            scale = 1.0 / span if span > 1e-9 else 1e9
+            params[j, 4] = 1.0
+            params[j, 5:8] = np.asarray(light.axis) * scale
+            params[j, 8] = light.cos_outer * scale
+            axis[j] = light.axis
+            outer[j] = math.acos(light.cos_outer)
+    params[:, :3] = position
+    params[:, 3] = intensity
+    bounds = np.empty((count, -(-h // TILE), -(-w // TILE)), np.float32)
+    col_edges = np.minimum(np.arange(bounds.shape[2] + 1) * TILE, w).astype(np.float64)
+    row_edges = np.minimum(np.arange(bounds.shape[1] + 1) * TILE, h).astype(np.float64)
+    _tile_bounds(geometry.position[2], geometry.sky,
+                 (col_edges - intrinsics.cx) / intrinsics.fx,
+                 (row_edges - intrinsics.cy) / intrinsics.fy, position, intensity, axis, outer,
+                 float(config.min_distance_m), bounds)
     lux = np.empty((3, h, w), np.float32)
     _light_kernel(geometry.position, geometry.normal, geometry.sky, sky_terms, suns, params,
                   refresh, bounds, max(config.cull_lux, cull_floor_lux), config.cull_fraction,
