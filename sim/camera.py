@@ -194,10 +194,10 @@ def look_rotation(heading_rad: float, pitch_rad: float) -> np.ndarray:
     """
     cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
     ch, sh = math.cos(heading_rad), math.sin(heading_rad)
-    forward = np.array([cp * ch, cp * sh, sp])
-    right = np.array([sh, -ch, 0.0])
-    down = np.cross(forward, right)
-    return np.column_stack([right, down, forward])
+    fx, fy, fz = cp * ch, cp * sh, sp
+    rx, ry, rz = sh, -ch, 0.0
+    dx, dy, dz = fy * rz - fz * ry, fz * rx - fx * rz, fx * ry - fy * rx  # forward x right
+    return np.array([[rx, dx, fx], [ry, dy, fy], [rz, dz, fz]])
 
 
 def heading_of(rotation_body_to_world: np.ndarray) -> float:
@@ -209,6 +209,11 @@ def heading_of(rotation_body_to_world: np.ndarray) -> float:
 def _wrap(angle: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _clamp(value: float, low: float, high: float) -> float:
+    """``value`` limited to ``[low, high]`` (``np.clip`` of one float, without numpy)."""
+    return float(min(max(value, low), high))
 
 
 @dataclass(frozen=True)
@@ -313,21 +318,30 @@ class Gimbal:
             yaw = self.yaw_rad + self._rates[1] * dt_s
         else:
             max_p, max_y = cfg.max_pitch_rate_rad_s * dt_s, cfg.max_yaw_rate_rad_s * dt_s
-            pitch = self.pitch_rad + float(np.clip(self._target[0] - self.pitch_rad, -max_p, max_p))
-            yaw = self.yaw_rad + float(np.clip(self._target[1] - self.yaw_rad, -max_y, max_y))
-        self.pitch_rad = float(np.clip(pitch, *cfg.pitch_limits_rad))
-        self.yaw_rad = float(np.clip(yaw, *cfg.yaw_limits_rad))
+            pitch = self.pitch_rad + _clamp(self._target[0] - self.pitch_rad, -max_p, max_p)
+            yaw = self.yaw_rad + _clamp(self._target[1] - self.yaw_rad, -max_y, max_y)
+        self.pitch_rad = _clamp(pitch, *cfg.pitch_limits_rad)
+        self.yaw_rad = _clamp(yaw, *cfg.yaw_limits_rad)
 
     def pose(self, drone_position: np.ndarray, drone_quaternion_xyzw: np.ndarray) -> CameraPose:
         """Camera pose for a drone at ``drone_position`` (m) with attitude ``(x, y, z, w)``."""
+        return self.pose_at(drone_position, drone_quaternion_xyzw, self.pitch_rad, self.yaw_rad)
+
+    def pose_at(self, drone_position: np.ndarray, drone_quaternion_xyzw: np.ndarray,
+                pitch_rad: float, yaw_rad: float) -> CameraPose:
+        """Camera pose for a drone pose (m, ``(x, y, z, w)``) and gimbal angles (rad).
+
+        :meth:`pose` with the current angles; recorded angles give the pose at an
+        earlier time (the start of an exposure).
+        """
         body = rotation_from_quaternion(drone_quaternion_xyzw)
         position = np.asarray(drone_position, dtype=np.float64) + body @ np.asarray(
             self.config.mount_offset_m
         )
         if self.config.stabilised:
-            rotation = look_rotation(_wrap(heading_of(body) - self.yaw_rad), self.pitch_rad)
+            rotation = look_rotation(_wrap(heading_of(body) - yaw_rad), pitch_rad)
         else:
-            rotation = body @ look_rotation(-self.yaw_rad, self.pitch_rad)
+            rotation = body @ look_rotation(-yaw_rad, pitch_rad)
         return CameraPose(rotation=rotation, position=position)
 
     def state(self) -> dict[str, float]:

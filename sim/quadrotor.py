@@ -355,6 +355,14 @@ class Quadrotor:
         r = rotation_from_quaternion(quat)
         return math.atan2(r[1, 0], r[0, 0])
 
+    def pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+        """Centre of mass (world ENU, metres) and PyBullet quaternion ``(x, y, z, w)`` now.
+
+        The cheap part of :meth:`state` (one PyBullet query, no arrays), for callers
+        that record the pose every physics step.
+        """
+        return p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
+
     def state(self) -> QuadState:
         """Current state (see :class:`QuadState`)."""
         pos, quat = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)

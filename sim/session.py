@@ -148,7 +148,9 @@ class Session:
         self.seed = int(seed)
         self.last_timing_ms: dict[str, float] = {}
         self.index = 0
-        self._history: list[tuple[float, CameraPose]] = []
+        # (time_s, drone position, drone quaternion, gimbal pitch, gimbal yaw) at every
+        # physics step of the current frame; camera poses are made only where used.
+        self._history: list[tuple[float, tuple, tuple, float, float]] = []
 
     @property
     def environment(self) -> Environment:
@@ -180,7 +182,7 @@ class Session:
         self.camera.gimbal.reset()
         self.night.reset(self.seed if seed is None else int(seed))
         self.index = 0
-        self._history = [(0.0, self.camera.pose_in(self.world))]
+        self._history = [self._snapshot()]
         return self._capture({"physics": 0.0})
 
     def step(self) -> CameraFrame:
@@ -194,18 +196,27 @@ class Session:
         while world.time_s < frame_time - 1e-9:
             world.step()
             self.camera.gimbal.step(dt)
-            self._history.append((world.time_s, self.camera.pose_in(world)))
+            self._history.append(self._snapshot())
         return self._capture({"physics": 1e3 * (time.thread_time() - t0)})
+
+    def _snapshot(self) -> tuple[float, tuple, tuple, float, float]:
+        """What the camera pose now is made of: time (s), drone position (m) and
+        quaternion ``(x, y, z, w)``, gimbal pitch and yaw (rad)."""
+        position, quaternion = self.world.drone.pose()
+        gimbal = self.camera.gimbal
+        return (self.world.time_s, position, quaternion, gimbal.pitch_rad, gimbal.yaw_rad)
 
     def _motion(self, pose: CameraPose, exposure_s: float,
                 masks: list[tuple[np.ndarray, np.ndarray]]) -> ExposureMotion:
         now = self._history[-1][0]
-        start_time, start = min(self._history, key=lambda item: abs(item[0] - (now - exposure_s)))
+        start_time, *recorded = min(self._history,
+                                    key=lambda item: abs(item[0] - (now - exposure_s)))
         span = now - start_time
         if span <= 0.0:
             velocity = np.zeros(3)
             angular = np.zeros(3)
         else:
+            start = self.camera.gimbal.pose_at(*recorded)
             velocity = (pose.position - start.position) / span
             angular = _rotation_vector(pose.rotation @ start.rotation.T) / span
         return ExposureMotion(velocity, angular, tuple(masks))
