@@ -50,6 +50,7 @@ ignore position, acceleration and yaw; use velocity and yaw rate).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -290,10 +291,38 @@ def pursuit_setpoint(position: np.ndarray, rotation: np.ndarray, target_position
     return VelocitySetpoint.from_world(command, yaw, -yaw_rate_enu)
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+Vec3 = tuple[float, float, float]
+
+
+def cross3(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
     """Cross product of two 3-vectors (much cheaper than ``np.cross`` for one pair)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    return np.array(_cross(a, b))
+
+
+def _cross(a: Sequence[float], b: Sequence[float]) -> Vec3:
+    """``a x b`` of two 3-vectors as a tuple of floats."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a: Sequence[float], b: Sequence[float]) -> float:
+    """``a . b`` of two 3-vectors."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _clamp(value: float, low: float, high: float) -> float:
+    """``value`` limited to ``[low, high]`` (``np.clip`` of one float)."""
+    return min(max(value, low), high)
+
+
+def attitude_axes(thrust_direction: Sequence[float], yaw_enu: float) -> tuple[Vec3, Vec3, Vec3]:
+    """Body x, y, z axes (world ENU unit vectors) of :func:`attitude_from_thrust`, as tuples."""
+    tx, ty, tz = thrust_direction
+    norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+    b3 = (tx / norm, ty / norm, tz / norm)
+    b2 = _cross(b3, (math.cos(yaw_enu), math.sin(yaw_enu), 0.0))
+    norm = math.sqrt(_dot(b2, b2))
+    b2 = (b2[0] / norm, b2[1] / norm, b2[2] / norm)
+    return _cross(b2, b3), b2, b3
 
 
 def attitude_from_thrust(thrust_direction: np.ndarray, yaw_enu: float) -> np.ndarray:
@@ -312,10 +341,8 @@ def attitude_from_thrust(thrust_direction: np.ndarray, yaw_enu: float) -> np.nda
     (3, 3) float64
         Columns are body x, y, z in world coordinates.
     """
-    b3 = thrust_direction / math.sqrt(thrust_direction @ thrust_direction)
-    b2 = cross3(b3, (math.cos(yaw_enu), math.sin(yaw_enu), 0.0))
-    b2 /= math.sqrt(b2 @ b2)
-    return np.column_stack((cross3(b2, b3), b2, b3))
+    b1, b2, b3 = attitude_axes(thrust_direction, yaw_enu)
+    return np.array([[b1[0], b2[0], b3[0]], [b1[1], b2[1], b3[1]], [b1[2], b2[2], b3[2]]])
 
 
 def _wrap(angle: float) -> float:
@@ -334,80 +361,92 @@ class VelocityController:
         Vehicle parameters (mass, inertia, allocation, rotor speed limits).
     dt : float
         Control period, seconds (the physics step).
+
+    Notes
+    -----
+    One step works on a handful of 3-vectors, so it is written in float arithmetic
+    (tuples) rather than numpy, whose per-call overhead would dominate.
     """
 
     def __init__(self, gains: ControllerGains, params: QuadrotorParams, dt: float) -> None:
         self.gains = gains
         self.params = params
         self.dt = check.positive("VelocityController", "dt", dt)
-        self._kv = np.asarray(gains.velocity_p)
-        self._kvi = np.asarray(gains.velocity_i)
-        self._vi_lim = np.asarray(gains.velocity_i_limit)
-        self._katt = np.asarray(gains.attitude_p)
-        self._rate_lim = np.asarray(gains.max_rates)
-        self._kw = np.asarray(gains.rate_p)
-        self._kwi = np.asarray(gains.rate_i)
-        self._wi_lim = np.asarray(gains.rate_i_limit)
+        self._kv = tuple(gains.velocity_p)
+        self._kvi = tuple(gains.velocity_i)
+        self._vi_lim = tuple(gains.velocity_i_limit)
+        self._katt = tuple(-k for k in gains.attitude_p)
+        self._rate_lim = tuple(gains.max_rates)
+        self._kw = tuple(gains.rate_p)
+        self._kwi = tuple(gains.rate_i)
+        self._wi_lim = tuple(gains.rate_i_limit)
         self._tan_tilt = math.tan(gains.max_tilt_rad)
-        self._inertia = np.asarray(params.inertia_kg_m2)
-        self._alloc_inv = np.linalg.inv(params.allocation_matrix())
+        self._inertia = tuple(params.inertia_kg_m2)
+        self._alloc_inv = tuple(tuple(row) for row in np.linalg.inv(params.allocation_matrix())
+                                .tolist())
         self._w2_min = params.omega_min_rad_s**2
         self._w2_max = params.omega_max_rad_s**2
         self.reset(0.0)
 
     def reset(self, yaw_enu: float) -> None:
         """Clear the integrators and set the desired heading to ``yaw_enu`` (radians)."""
-        self._vel_int = np.zeros(3)
-        self._rate_int = np.zeros(3)
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._rate_int = [0.0, 0.0, 0.0]
         self._yaw_des = float(yaw_enu)
         self._mixer_saturated = False
         self.last_thrust_n = self.params.mass_kg * GRAVITY
         self.last_rate_setpoint = np.zeros(3)
 
-    def _acceleration(self, error: np.ndarray) -> np.ndarray:
-        """Velocity PI with limits and conditional integration; returns (3,) m/s^2."""
+    def _acceleration(self, error: Vec3) -> list[float]:
+        """Velocity PI with limits and conditional integration; returns [ax, ay, az] m/s^2."""
         g = self.gains
-        raw = self._kv * error + self._vel_int
+        kv, kvi, vel_int, lim = self._kv, self._kvi, self._vel_int, self._vi_lim
+        raw = [kv[i] * error[i] + vel_int[i] for i in range(3)]
         accel = raw.copy()
-        accel[2] = min(max(raw[2], -g.max_accel_down), g.max_accel_up)
+        accel[2] = _clamp(raw[2], -g.max_accel_down, g.max_accel_up)
         limit = (GRAVITY + accel[2]) * self._tan_tilt
         norm_xy = math.hypot(raw[0], raw[1])
         if norm_xy > limit:
-            accel[:2] *= limit / norm_xy
-        excess = raw - accel
-        grow = self._kvi * error * self.dt
+            shrink = limit / norm_xy
+            accel[0] *= shrink
+            accel[1] *= shrink
+        excess = [raw[i] - accel[i] for i in range(3)]
+        grow = [kvi[i] * error[i] * self.dt for i in range(3)]
         # Integrate an axis group only when it is unsaturated or the error unwinds it.
-        if norm_xy <= limit or float(np.dot(excess[:2], error[:2])) < 0.0:
-            self._vel_int[:2] += grow[:2]
+        if norm_xy <= limit or excess[0] * error[0] + excess[1] * error[1] < 0.0:
+            vel_int[0] += grow[0]
+            vel_int[1] += grow[1]
         if excess[2] == 0.0 or excess[2] * error[2] < 0.0:
-            self._vel_int[2] += grow[2]
-        np.clip(self._vel_int, -self._vi_lim, self._vi_lim, out=self._vel_int)
+            vel_int[2] += grow[2]
+        for i in range(3):
+            vel_int[i] = _clamp(vel_int[i], -lim[i], lim[i])
         return accel
 
-    def _mix(self, thrust: float, torque: np.ndarray) -> np.ndarray:
+    def _mix(self, thrust: float, torque: Vec3) -> list[float]:
         """Rotor speeds (4,) rad/s for a wrench, reducing yaw torque first on saturation."""
-        base = self._alloc_inv[:, :3] @ np.array([thrust, torque[0], torque[1]])
-        yaw = self._alloc_inv[:, 3] * torque[2]
-        w2 = base + yaw
+        tx, ty, tz = torque
+        base = [a[0] * thrust + a[1] * tx + a[2] * ty for a in self._alloc_inv]
+        yaw = [a[3] * tz for a in self._alloc_inv]
+        w2 = [b + y for b, y in zip(base, yaw, strict=True)]
         lo, hi = self._w2_min, self._w2_max
-        saturated = bool(np.any(w2 < lo) or np.any(w2 > hi))
-        if saturated and np.all(base >= lo) and np.all(base <= hi):
+        saturated = not all(lo <= w <= hi for w in w2)
+        if saturated and all(lo <= b <= hi for b in base):
             scale = 1.0
             for b, y in zip(base, yaw, strict=True):
                 if b + y > hi:
                     scale = min(scale, (hi - b) / y)
                 elif b + y < lo:
                     scale = min(scale, (lo - b) / y)
-            w2 = base + scale * yaw
+            w2 = [b + scale * y for b, y in zip(base, yaw, strict=True)]
         self._mixer_saturated = saturated
-        return np.sqrt(np.clip(w2, lo, hi))
+        return [math.sqrt(_clamp(w, lo, hi)) for w in w2]
 
     def update(
         self,
         setpoint: VelocitySetpoint,
-        velocity: np.ndarray,
-        rotation: np.ndarray,
-        body_rates_flu: np.ndarray,
+        velocity: Sequence[float],
+        rotation: np.ndarray | Sequence[Sequence[float]],
+        body_rates_flu: Sequence[float],
     ) -> np.ndarray:
         """Run one control step and return rotor speed commands.
 
@@ -418,7 +457,7 @@ class VelocityController:
         velocity : (3,) float
             Velocity of the centre of mass in the world frame (ENU), m/s.
         rotation : (3, 3) float
-            Body (FLU) to world (ENU) rotation matrix.
+            Body (FLU) to world (ENU) rotation matrix (an array or its rows).
         body_rates_flu : (3,) float
             Angular velocity in body FLU axes, rad/s.
 
@@ -428,32 +467,43 @@ class VelocityController:
             Commanded rotor speeds, rad/s, in ``[omega_min, omega_max]`` (rotor order of
             :class:`sim.quadrotor.QuadrotorParams`).
         """
-        R = rotation
+        R = rotation.tolist() if isinstance(rotation, np.ndarray) else rotation
+        w = body_rates_flu.tolist() if isinstance(body_rates_flu, np.ndarray) else body_rates_flu
         m = self.params.mass_kg
-        yaw = math.atan2(R[1, 0], R[0, 0])
-        accel = self._acceleration(setpoint.world_velocity(yaw) - velocity)
-        f = m * accel
-        f[2] += m * GRAVITY
+        yaw = math.atan2(R[1][0], R[0][0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        sp = setpoint
+        wanted = (sp.vx_forward * c + sp.vy_right * s, sp.vx_forward * s - sp.vy_right * c,
+                  -sp.vz_down)
+        accel = self._acceleration(tuple(wanted[i] - velocity[i] for i in range(3)))
+        f = (m * accel[0], m * accel[1], m * accel[2] + m * GRAVITY)
 
         yaw_rate_enu = -setpoint.yaw_rate
         lead = _wrap(self._yaw_des + yaw_rate_enu * self.dt - yaw)
-        lead = min(max(lead, -self.gains.max_yaw_lead_rad), self.gains.max_yaw_lead_rad)
+        lead = _clamp(lead, -self.gains.max_yaw_lead_rad, self.gains.max_yaw_lead_rad)
         self._yaw_des = _wrap(yaw + lead)
-        Rd = attitude_from_thrust(f, self._yaw_des)
+        d = attitude_axes(f, self._yaw_des)  # columns of R_d
 
-        thrust = float(f @ R[:, 2])
-        err_mat = Rd.T @ R - R.T @ Rd
-        e_R = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
-        rate_sp = -self._katt * e_R + R[2, :] * yaw_rate_enu
-        np.clip(rate_sp, -self._rate_lim, self._rate_lim, out=rate_sp)
+        r = tuple(zip(*R, strict=True))  # columns of R
+        thrust = _dot(f, r[2])
+        # e_R = vee(R_d^T R - R^T R_d) / 2, with (R_d^T R)_ij = d_i . r_j.
+        e_R = (0.5 * (_dot(d[2], r[1]) - _dot(r[2], d[1])),
+               0.5 * (_dot(d[0], r[2]) - _dot(r[0], d[2])),
+               0.5 * (_dot(d[1], r[0]) - _dot(r[1], d[0])))
+        rate_sp = [_clamp(self._katt[i] * e_R[i] + R[2][i] * yaw_rate_enu,
+                          -self._rate_lim[i], self._rate_lim[i]) for i in range(3)]
 
-        rate_err = rate_sp - body_rates_flu
+        rate_err = [rate_sp[i] - w[i] for i in range(3)]
+        rate_int = self._rate_int
         if not self._mixer_saturated:
-            self._rate_int += self._kwi * rate_err * self.dt
-            np.clip(self._rate_int, -self._wi_lim, self._wi_lim, out=self._rate_int)
-        alpha = self._kw * rate_err + self._rate_int
-        inertia_w = self._inertia * body_rates_flu
-        torque = self._inertia * alpha + cross3(body_rates_flu, inertia_w)
+            for i in range(3):
+                rate_int[i] = _clamp(rate_int[i] + self._kwi[i] * rate_err[i] * self.dt,
+                                     -self._wi_lim[i], self._wi_lim[i])
+        inertia = self._inertia
+        alpha = [self._kw[i] * rate_err[i] + rate_int[i] for i in range(3)]
+        gyro = _cross(w, [inertia[i] * w[i] for i in range(3)])
+        torque = (inertia[0] * alpha[0] + gyro[0], inertia[1] * alpha[1] + gyro[1],
+                  inertia[2] * alpha[2] + gyro[2])
         self.last_thrust_n = thrust
-        self.last_rate_setpoint = rate_sp
-        return self._mix(thrust, torque)
+        self.last_rate_setpoint = np.array(rate_sp)
+        return np.array(self._mix(thrust, torque))

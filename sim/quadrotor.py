@@ -46,6 +46,7 @@ angular damping are switched off so that drag comes only from this model.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,16 +80,19 @@ def yaw_ned_to_enu(yaw_ned: float) -> float:
     return (math.pi / 2 - yaw_ned + math.pi) % (2 * math.pi) - math.pi
 
 
+def rotation_rows(quaternion: object) -> tuple[tuple[float, float, float], ...]:
+    """Rows of the (3, 3) rotation matrix of a PyBullet quaternion ``(x, y, z, w)``, as tuples."""
+    x, y, z, w = quaternion  # type: ignore[misc]
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
+    )
+
+
 def rotation_from_quaternion(quaternion: object) -> np.ndarray:
     """(3, 3) rotation matrix of a PyBullet quaternion ``(x, y, z, w)``."""
-    x, y, z, w = quaternion  # type: ignore[misc]
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return np.array(rotation_rows(quaternion))
 
 
 def quaternion_from_rotation(rotation: np.ndarray) -> tuple[float, float, float, float]:
@@ -299,8 +303,8 @@ class Quadrotor:
         self._decay = math.exp(-ratio)
         self._mean1 = (1.0 - math.exp(-ratio)) / ratio  # step mean of exp(-t / tau)
         self._mean2 = (1.0 - math.exp(-2.0 * ratio)) / (2.0 * ratio)  # of exp(-2 t / tau)
-        self._alloc = params.allocation_matrix()
-        self._drag = np.asarray(params.drag_coeff)
+        self._alloc = tuple(tuple(row) for row in params.allocation_matrix().tolist())
+        self._drag = tuple(-c for c in params.drag_coeff)  # force = drag * |v| v, N
         collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(params.half_extents_m),
                                            physicsClientId=client)
         visual = builder.visual_shape(drone_mesh(params.arm_length_m, builder.palette), "drone")
@@ -323,7 +327,7 @@ class Quadrotor:
         p.resetBasePositionAndOrientation(self.body_id, pos, quat, physicsClientId=self.client)
         p.resetBaseVelocity(self.body_id, vel, [0.0, 0.0, 0.0], physicsClientId=self.client)
         self.motor_speeds = np.full(4, self.params.hover_omega_rad_s)
-        self._command = self.motor_speeds.copy()
+        self._command = self.motor_speeds.tolist()
         self.controller.reset(yaw_enu)
         self.setpoint = VelocitySetpoint()
         self.mode = "velocity"
@@ -342,12 +346,12 @@ class Quadrotor:
         cmd = np.asarray(
             check.vector("Quadrotor", "motor command", omega_rad_s, 4, low=0.0), dtype=float
         )
-        self._command = np.minimum(cmd, self.params.omega_max_rad_s)
+        self._command = np.minimum(cmd, self.params.omega_max_rad_s).tolist()
         self.mode = "motors"
 
     def cut_thrust(self) -> None:
         """Command all rotors to stop (motors spin down with their lag); the drone falls."""
-        self._command = np.zeros(4)
+        self._command = [0.0] * 4
         self.mode = "off"
 
     def _yaw_enu(self) -> float:
@@ -393,20 +397,39 @@ class Quadrotor:
         client = self.client
         pos, quat = p.getBasePositionAndOrientation(self.body_id, physicsClientId=client)
         lin, ang = p.getBaseVelocity(self.body_id, physicsClientId=client)
-        rot = rotation_from_quaternion(quat)
-        velocity = np.asarray(lin)
+        rot = rotation_rows(quat)
         if self.mode == "velocity":
-            rates_flu = rot.T @ np.asarray(ang)
-            self._command = self.controller.update(self.setpoint, velocity, rot, rates_flu)
-        cmd = self._command
-        gap = self.motor_speeds - cmd
-        mean_w2 = cmd * cmd + 2.0 * cmd * gap * self._mean1 + gap * gap * self._mean2
-        self.motor_speeds = cmd + gap * self._decay
-        wrench = self._alloc @ mean_w2
-        air_body = rot.T @ (velocity - wind_mps)
-        force_body = -self._drag * np.abs(air_body) * air_body
-        force_body[2] += wrench[0]
-        p.applyExternalForce(self.body_id, -1, (rot @ force_body).tolist(), pos, p.WORLD_FRAME,
+            rates_flu = _transpose_times(rot, ang)
+            self._command = self.controller.update(self.setpoint, lin, rot, rates_flu).tolist()
+        mean_w2 = []
+        speeds = []
+        for cmd, speed in zip(self._command, self.motor_speeds.tolist(), strict=True):
+            gap = speed - cmd
+            mean_w2.append(cmd * cmd + 2.0 * cmd * gap * self._mean1 + gap * gap * self._mean2)
+            speeds.append(cmd + gap * self._decay)
+        self.motor_speeds = np.array(speeds)
+        thrust, *torque = (_dot4(row, mean_w2) for row in self._alloc)
+        wind = wind_mps.tolist() if isinstance(wind_mps, np.ndarray) else wind_mps
+        air = _transpose_times(rot, [lin[i] - wind[i] for i in range(3)])
+        force_body = [self._drag[i] * abs(air[i]) * air[i] for i in range(3)]
+        force_body[2] += thrust
+        p.applyExternalForce(self.body_id, -1, _times(rot, force_body), pos, p.WORLD_FRAME,
                              physicsClientId=client)
-        p.applyExternalTorque(self.body_id, -1, (rot @ wrench[1:]).tolist(), p.WORLD_FRAME,
+        p.applyExternalTorque(self.body_id, -1, _times(rot, torque), p.WORLD_FRAME,
                               physicsClientId=client)
+
+
+def _times(rows: Sequence[Sequence[float]], v: Sequence[float]) -> list[float]:
+    """``M v`` for a 3x3 matrix given by its rows and a 3-vector."""
+    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in rows]
+
+
+def _transpose_times(rows: Sequence[Sequence[float]], v: Sequence[float]) -> list[float]:
+    """``M^T v`` for a 3x3 matrix given by its rows and a 3-vector."""
+    a, b, c = rows
+    return [a[i] * v[0] + b[i] * v[1] + c[i] * v[2] for i in range(3)]
+
+
+def _dot4(a: Sequence[float], b: Sequence[float]) -> float:
+    """``a . b`` of two 4-vectors."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
