@@ -259,32 +259,42 @@ class PathFollower:
             pts = np.vstack([pts, pts[:1]])
             spd = np.concatenate([spd, spd[:1]])
         self.loop = loop
-        self._points = pts
-        self._speeds = spd
-        self._s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        self._set_knots(pts, spd, np.concatenate(
+            [[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]))
         self.distance = 0.0
         self._segment = 0
         self.finished = False
 
+    def _set_knots(self, points: np.ndarray, speeds: np.ndarray, arc: np.ndarray) -> None:
+        """Store knots (K, 3) m, speeds (K,) m/s and arc lengths (K,) m as Python floats.
+
+        The per-step code reads single knots, which is much cheaper from lists than
+        from numpy arrays.
+        """
+        self._points = [tuple(point) for point in points.tolist()]
+        self._speeds = speeds.tolist()
+        self._s = arc.tolist()
+
     @property
     def remaining_m(self) -> float:
         """Path length ahead, metres."""
-        return float(self._s[-1] - self.distance)
+        return self._s[-1] - self.distance
 
     @property
     def end_point(self) -> np.ndarray:
         """Last knot (3,)."""
-        return self._points[-1]
+        return np.array(self._points[-1])
 
     def extend(self, points: np.ndarray, speeds: np.ndarray) -> None:
         """Append knots (the first new knot continues from the current end)."""
         pts = np.asarray(points, dtype=float)
         keep = max(0, self._segment - 1)
-        self._points = np.vstack([self._points[keep:], pts])
-        self._speeds = np.concatenate([self._speeds[keep:], np.asarray(speeds, dtype=float)])
-        steps = np.linalg.norm(np.diff(self._points, axis=0), axis=1)
+        knots = np.vstack([np.array(self._points[keep:]), pts])
+        steps = np.linalg.norm(np.diff(knots, axis=0), axis=1)
         base = self._s[keep]
-        self._s = base + np.concatenate([[0.0], np.cumsum(steps)])
+        self._set_knots(knots,
+                        np.concatenate([self._speeds[keep:], np.asarray(speeds, dtype=float)]),
+                        base + np.concatenate([[0.0], np.cumsum(steps)]))
         self._segment -= keep
         self.finished = False
 
@@ -295,7 +305,7 @@ class PathFollower:
 
     def advance(self, dt: float, scale: float = 1.0) -> None:
         """Move on by ``dt`` seconds at ``scale`` times the knot speeds (exactly)."""
-        total = float(self._s[-1])
+        total = self._s[-1]
         while dt > 0.0 and not self.finished:
             j = self._locate()
             s0, s1 = self._s[j], self._s[j + 1]
@@ -330,15 +340,21 @@ class PathFollower:
 
         The speed is 0 once a non-looping path has finished.
         """
+        position, tangent, speed = self.sample_floats()
+        return np.array(position), np.array(tangent), speed
+
+    def sample_floats(self) -> tuple[Vec3, Vec3, float]:
+        """:meth:`sample` as tuples of floats (position m, unit tangent, speed m/s)."""
         j = self._locate()
         s0, s1 = self._s[j], self._s[j + 1]
         length = max(s1 - s0, 1e-12)
         f = (self.distance - s0) / length
         a, b = self._points[j], self._points[j + 1]
-        tangent = (b - a) / length
+        ab = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+        tangent = (ab[0] / length, ab[1] / length, ab[2] / length)
         v0, v1 = self._speeds[j], self._speeds[j + 1]
         speed = 0.0 if self.finished else v0 + f * (v1 - v0)
-        return a + f * (b - a), tangent, float(speed)
+        return (a[0] + f * ab[0], a[1] + f * ab[1], a[2] + f * ab[2]), tangent, speed
 
 
 @dataclass
@@ -349,6 +365,19 @@ class Kinematics:
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     yaw: float = 0.0
     acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def _kinematics(position: Vec3, velocity: Vec3, yaw: float, previous: Kinematics | None,
+                dt: float) -> Kinematics:
+    """Kinematics at ``position`` (m) with ``velocity`` (m/s) and ``yaw`` (rad); the
+    acceleration is the velocity change since ``previous`` over ``dt`` seconds (zero
+    without a previous state or for ``dt <= 0``)."""
+    if previous is None or dt <= 0:
+        acc = np.zeros(3)
+    else:
+        before = previous.velocity.tolist()
+        acc = np.array([(velocity[i] - before[i]) / dt for i in range(3)])
+    return Kinematics(np.array(position), np.array(velocity), yaw, acc)
 
 
 class WaypointMover:
@@ -364,12 +393,11 @@ class WaypointMover:
         return self._state(None)
 
     def _state(self, previous: Kinematics | None, dt: float = 0.0) -> Kinematics:
-        pos, tangent, speed = self._path.sample()
-        vel = tangent * speed
-        yaw = math.atan2(tangent[1], tangent[0]) if np.hypot(*tangent[:2]) > 1e-9 else (
+        pos, tangent, speed = self._path.sample_floats()
+        vel = (tangent[0] * speed, tangent[1] * speed, tangent[2] * speed)
+        yaw = math.atan2(tangent[1], tangent[0]) if math.hypot(*tangent[:2]) > 1e-9 else (
             previous.yaw if previous else 0.0)
-        acc = np.zeros(3) if previous is None or dt <= 0 else (vel - previous.velocity) / dt
-        return Kinematics(pos, vel, yaw, acc)
+        return _kinematics(pos, vel, yaw, previous, dt)
 
     def advance(self, state: Kinematics, dt: float, chaser: np.ndarray) -> Kinematics:
         """Advance by ``dt`` seconds (the chaser is ignored)."""
@@ -458,11 +486,11 @@ class RoadDriver:
                 < self.spec.evade_radius_m)
 
     def _state(self, previous: Kinematics | None, dt: float = 0.0) -> Kinematics:
-        pos, tangent, speed = self._path.sample()
-        vel = tangent * speed * self._scale
-        yaw = math.atan2(tangent[1], tangent[0])
-        acc = np.zeros(3) if previous is None or dt <= 0 else (vel - previous.velocity) / dt
-        return Kinematics(pos, vel, yaw, acc)
+        pos, tangent, speed = self._path.sample_floats()
+        scale = self._scale
+        vel = (tangent[0] * speed * scale, tangent[1] * speed * scale,
+               tangent[2] * speed * scale)
+        return _kinematics(pos, vel, math.atan2(tangent[1], tangent[0]), previous, dt)
 
     def advance(self, state: Kinematics, dt: float, chaser: np.ndarray) -> Kinematics:
         """Advance by ``dt`` seconds, planning new roads as needed."""
@@ -712,6 +740,8 @@ class Target:
         self.body_id = p.createMultiBody(0.0, collision, builder.visual_shape(mesh, spec.kind),
                                          physicsClientId=client)
         self._lights = _local_lights(spec.kind)
+        self._offset = (0.0, 0.0, float(self.half_extents[2]) if spec.kind in GROUND_KINDS
+                        else 0.0)
         self.state = Kinematics()
         self.time_s = 0.0
         self.acceleration = np.zeros(3)
@@ -719,7 +749,7 @@ class Target:
     @property
     def reference_offset(self) -> np.ndarray:
         """Box centre minus the motion reference point, (3,) metres."""
-        return np.array([0.0, 0.0, self.half_extents[2] if self.kind in GROUND_KINDS else 0.0])
+        return np.array(self._offset)
 
     def reset(self, rng: np.random.Generator) -> None:
         """Restart the motion model from ``rng`` and place the body."""
@@ -733,18 +763,19 @@ class Target:
         self.state = self.mover.advance(self.state, dt, chaser_position)
         self.time_s += dt
         blend = 1.0 - math.exp(-dt / ACCEL_FILTER_S)
-        self.acceleration = self.acceleration + blend * (self.state.acceleration
-                                                         - self.acceleration)
+        old, raw = self.acceleration.tolist(), self.state.acceleration.tolist()
+        self.acceleration = np.array([old[i] + blend * (raw[i] - old[i]) for i in range(3)])
         self._place()
 
     def _place(self) -> None:
-        p.resetBasePositionAndOrientation(self.body_id, self.position.tolist(), self.quaternion,
+        centre = [x + o for x, o in zip(self.state.position.tolist(), self._offset, strict=True)]
+        p.resetBasePositionAndOrientation(self.body_id, centre, self.quaternion,
                                           physicsClientId=self.client)
 
     @property
     def position(self) -> np.ndarray:
         """Box centre, world frame, (3,) metres."""
-        return self.state.position + self.reference_offset
+        return self.state.position + self._offset
 
     @property
     def velocity(self) -> np.ndarray:
