@@ -4,12 +4,15 @@ Runs :class:`envs.loop.PursuitLoop` on a scenario (default ``urban_night_car`` a
 320x240 with ADTrack and the IBVS controller) for a number of camera frames and
 prints, per camera frame:
 
+* the renderer that served the frames (``--renderer``: ``auto``, ``gl``, ``tiny``,
+  ``egl``; see :mod:`sim.render`);
 * the stages as timed by the loop (thread CPU time, :attr:`envs.loop.LoopStep.stage_ms`):
   physics, render, night model, ground truth (inside :class:`sim.session.Session`),
   tracker and controller;
 * the process CPU time per step (``time.process_time`` read before and after the
-  counted frames) and what the stages do not account for (``other``: frame
-  metadata, drone state, crash check, Python overhead);
+  counted frames: every thread of the process, so renderer threads count too) and
+  what the stages do not account for (``other``: frame metadata, drone state, crash
+  check, Python overhead, work of other threads);
 * the wall time per step (``time.perf_counter`` around ``PursuitLoop.step``; on a
   shared machine it includes waiting for a core, the CPU time does not);
 * the camera frame rate from the CPU time (what one free core sustains) and from
@@ -37,16 +40,17 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from adtrack.arguments import image_size  # noqa: E402
-from envs.loop import STAGES, PursuitLoop  # noqa: E402
+from envs.loop import STAGES, LoopConfig, PursuitLoop  # noqa: E402
 from scenarios.schema import load_scenario  # noqa: E402
 
 
 def run(scenario_name: str, resolution: tuple[int, int], tracker: str | None,
-        controller: str, frames: int, warmup: int, seed: int) -> dict[str, float]:
+        controller: str, frames: int, warmup: int, seed: int,
+        renderer: str = "auto") -> dict[str, float | str]:
     """Mean per-frame figures of ``frames`` counted frames (see the module docstring)."""
-    scenario = load_scenario(scenario_name)
-    with PursuitLoop(scenario, tracker=tracker, controller=controller,
-                     resolution=resolution) as loop:
+    config = LoopConfig.from_scenario(load_scenario(scenario_name))
+    config = config.with_resolution(*resolution).with_renderer(renderer)
+    with PursuitLoop(config, tracker=tracker, controller=controller) as loop:
         loop.reset(seed)
         for _ in range(warmup):
             loop.step()
@@ -76,6 +80,7 @@ def run(scenario_name: str, resolution: tuple[int, int], tracker: str | None,
         out["tracker_controller_share"] = (out["tracker"] + out["controller"]) / cpu_ms
         out["frames"] = counted
         out["crashed"] = float(crashed)
+        out["renderer"] = loop.session.camera.renderer_for(loop.world)
         return out
 
 
@@ -90,13 +95,16 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=250)
     parser.add_argument("--warmup", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--renderer", default="auto", choices=("auto", "gl", "tiny", "egl"),
+                        help="camera renderer policy (sim.render; default: auto)")
     args = parser.parse_args()
     tracker = None if args.tracker == "none" else args.tracker
     controller = "oracle" if tracker is None else args.controller
     fig = run(args.scenario, args.resolution, tracker, controller, args.frames, args.warmup,
-              args.seed)
+              args.seed, args.renderer)
     w, h = args.resolution
-    print(f"{args.scenario}  {w}x{h}  tracker {tracker}  controller {controller}  "
+    print(f"{args.scenario}  {w}x{h}  renderer {fig['renderer']}  tracker {tracker}  "
+          f"controller {controller}  "
           f"{int(fig['frames'])} frames{'  (stopped: crash)' if fig['crashed'] else ''}")
     print("per camera frame, CPU ms:")
     for name in (*STAGES, "other"):

@@ -142,6 +142,11 @@ class LoopConfig:
         camera = replace(self.session.camera, width=width, height=height)
         return replace(self, session=replace(self.session, camera=camera))
 
+    def with_renderer(self, renderer: str) -> LoopConfig:
+        """The same configuration with another renderer policy (see :mod:`sim.render`)."""
+        camera = replace(self.session.camera, renderer=renderer)
+        return replace(self, session=replace(self.session, camera=camera))
+
 
 @dataclass(frozen=True)
 class LoopStep:

@@ -242,8 +242,10 @@ class CameraSection:
     height: int = _key(240, "Image height.", unit="px", low=16, high=4096)
     hfov_deg: float = _key(70.0, "Horizontal field of view.", unit="deg", low=1.0, high=170.0)
     fps: float = _key(25.0, "Camera frame rate.", unit="Hz", low=1.0, high=240.0)
-    renderer: str = _key("auto", "Renderer: TinyRenderer, EGL, or auto (EGL at 640x480 and "
-                                 "above when it loads).", choices=("auto", "tiny", "egl"))
+    renderer: str = _key("auto", "Renderer: OpenGL over EGL (gl), TinyRenderer (tiny), "
+                                 "PyBullet's EGL plugin (egl), or auto (gl wherever an EGL "
+                                 "context starts, else tiny, or egl at 640x480 and above).",
+                         choices=("auto", "gl", "tiny", "egl"))
     gimbal: GimbalSection = field(default_factory=GimbalSection, metadata=_meta_of("Gimbal."))
 
 
