@@ -516,10 +516,16 @@ class EvasiveFlyer:
     TURNS = (0.5, -0.5, 1.0, -1.0, 1.6, -1.6, 2.2, -2.2, math.pi)
     #: Clearance kept from obstacles, metres.
     CLEARANCE_M = 2.0
+    #: Points checked along the look-ahead line, as fractions of its length (4, 1).
+    _PATH_FRACTIONS = np.array([[0.25], [0.5], [0.75], [1.0]])
 
     def __init__(self, spec: EvasiveFlight, obstacles: list[assets.Obstacle]) -> None:
         self.spec = spec
         self.obstacles = assets.ObstacleSet(obstacles)
+        # Obstacles grown by the clearance, (N, 3) each: _path_blocked tests all its
+        # points against them in one pass (the same test as ObstacleSet.overlapping).
+        self._grown_lower = self.obstacles.lower - self.CLEARANCE_M
+        self._grown_upper = self.obstacles.upper + self.CLEARANCE_M
         # Look far enough to stop: v^2 / (2 a) plus the clearance.
         fast = max(spec.cruise_speed_mps, spec.evade_speed_mps)
         self._reach_m = max(self.LOOKAHEAD_S * fast,
@@ -531,7 +537,9 @@ class EvasiveFlyer:
     def _path_blocked(self, start: np.ndarray, heading: float) -> bool:
         """Whether the straight line of length ``_reach_m`` along ``heading`` hits an obstacle."""
         step = np.array([math.cos(heading), math.sin(heading), 0.0]) * self._reach_m
-        return any(self._blocked(start + f * step) for f in (0.25, 0.5, 0.75, 1.0))
+        points = (start + self._PATH_FRACTIONS * step)[:, None, :]  # (4, 1, 3)
+        inside = (points > self._grown_lower) & (points < self._grown_upper)
+        return bool(inside.all(axis=2).any())
 
     def reset(self, rng: np.random.Generator) -> Kinematics:
         """Start at ``spec.start`` or a random free point, heading random, at rest."""
