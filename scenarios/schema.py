@@ -13,7 +13,19 @@ Units: metres, seconds, m/s, lux, candela, pixels; angles in the files are in
 
 Errors: any unknown key, wrong type or out-of-range value raises
 :class:`ScenarioError` (a ``ValueError``) whose message names the file, the key
-path (``targets[0].motion.cruise_speed_mps``) and the allowed values.
+path (``targets[0].motion.cruise_speed_mps``) and the allowed values; the
+offending value is shown as a bounded excerpt (:data:`MAX_EXCERPT_CHARS`).
+
+Bounds: a scenario is a small document, and the loader refuses, with a
+:class:`ScenarioError` naming the file, before doing any work proportional to a
+hostile input: a file larger than :data:`MAX_FILE_BYTES` (checked before
+parsing), a document nested deeper than :data:`MAX_DEPTH` levels, one whose
+values, with every YAML alias expanded, count more than :data:`MAX_NODES` (an
+"alias bomb": a few hundred bytes that expand to billions of values), a value
+that contains itself (a recursive alias), a mapping with the same key twice (both
+lines named) and a file that is not UTF-8. The YAML is read with a
+``yaml.SafeLoader`` subclass: tags such as ``!!python/object`` run no code, they
+are errors.
 """
 
 from __future__ import annotations
@@ -21,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import reprlib
 import types
 import typing
 from collections.abc import Mapping
@@ -51,6 +64,17 @@ from sim.world import FLICKER_MODES, DroneStart, LampConfig, WorldConfig
 
 #: Package holding the built-in scenario files.
 _PACKAGE = "scenarios"
+#: Largest scenario file read, bytes (refused before parsing). The built-in files are
+#: under 5 KiB; PyYAML's pure-Python parser reads about 100 KiB/s, so this bounds the
+#: parse to a few seconds.
+MAX_FILE_BYTES = 256 * 1024
+#: Deepest nesting of mappings and lists, counting the document as level 1 (the
+#: schema's deepest key, ``targets[i].motion.waypoints[j][k]``, is at level 6).
+MAX_DEPTH = 32
+#: Most values (mappings, lists and scalars) in a document with every alias expanded.
+MAX_NODES = 100_000
+#: Longest excerpt of an offending value in an error message, characters.
+MAX_EXCERPT_CHARS = 120
 
 
 class ScenarioError(ValueError):
@@ -678,7 +702,7 @@ class _Rewrap:
         if exc is None or isinstance(exc, ScenarioError):
             return False
         if isinstance(exc, (ValueError, TypeError)):
-            raise ScenarioError(self.source, self.path, f"rejected: {exc}",
+            raise ScenarioError(self.source, self.path, f"rejected: {_clip(str(exc))}",
                                 self.allowed) from exc
         return False
 
@@ -770,7 +794,7 @@ class _Reader:
         values: dict[str, Any] = {}
         overrides: dict[str, Any] = {}
         for key, value in data.items():
-            sub = f"{path}.{key}" if path else str(key)
+            sub = f"{path}.{_key_text(key)}" if path else _key_text(key)
             if key in known:
                 values[key] = self.value(hints[key], _meta(cls, key), value, sub)
             elif key in extra_names:
@@ -778,7 +802,7 @@ class _Reader:
             else:
                 allowed = [*known, f"any {extra_cls.__name__} field ({', '.join(extra_names)})"
                            ] if extra_cls else known
-                self.fail(sub, f"unknown key {key!r}", ", ".join(allowed))
+                self.fail(sub, f"unknown key {_excerpt(key)}", ", ".join(allowed))
         for f in fields(cls):
             if f.default is _REQUIRED and f.default_factory is _REQUIRED and \
                     not f.metadata.get("internal") and f.name not in values:
@@ -817,7 +841,7 @@ class _Reader:
         if "type" not in data:
             self.fail(f"{path}.type", "missing required key", allowed)
         tag = data["type"]
-        if tag not in tags:
+        if not isinstance(tag, str) or tag not in tags:
             self.fail(f"{path}.type", f"got {_show(tag)}", allowed)
         return self.section(tags[tag], {k: v for k, v in data.items() if k != "type"}, path)
 
@@ -847,7 +871,7 @@ class _Reader:
                 self.fail(path, f"got {_show(data)}", allowed)
             choices = meta.get("choices")
             if choices and data not in choices:
-                self.fail(path, f"got {data!r}", allowed)
+                self.fail(path, f"got {_excerpt(data)}", allowed)
             return data
         if hint is int:
             if isinstance(data, bool) or not isinstance(data, int):
@@ -856,7 +880,10 @@ class _Reader:
         elif hint is float:
             if isinstance(data, bool) or not isinstance(data, (int, float)):
                 self.fail(path, f"got {_show(data)}", allowed)
-            number = float(data)
+            try:
+                number = float(data)
+            except OverflowError:  # an integer beyond the float range
+                self.fail(path, f"got {_excerpt(data)}", allowed)
         else:
             raise TypeError(f"unsupported schema type {hint!r} at {path}")
         low, high = meta.get("low"), meta.get("high")
@@ -866,7 +893,7 @@ class _Reader:
         if high is not None:
             bad |= number >= high if meta.get("high_open") else number > high
         if bad:
-            self.fail(path, f"got {data!r}", allowed)
+            self.fail(path, f"got {_excerpt(data)}", allowed)
         return number
 
 
@@ -876,7 +903,50 @@ def _meta(cls: type, name: str) -> Mapping[str, Any]:
 
 def _show(value: object) -> str:
     kind = "null" if value is None else type(value).__name__
-    return f"{value!r} ({kind})"
+    return f"{_excerpt(value)} ({kind})"
+
+
+class _ExcerptRepr(reprlib.Repr):
+    """``reprlib`` with small limits: never builds the repr of a whole large value."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.maxlevel, self.maxlist, self.maxtuple, self.maxdict = 3, 6, 6, 4
+        self.maxset = self.maxfrozenset = 6
+        self.maxstring, self.maxlong, self.maxother = 60, 40, 60
+
+    def repr_mappingproxy(self, value: Mapping[Any, Any], level: int) -> str:
+        return self.repr_dict(dict(value), level)
+
+    def repr_int(self, value: int, level: int) -> str:
+        try:
+            return super().repr_int(value, level)
+        except ValueError:  # more digits than int -> str converts
+            return f"<an integer of {value.bit_length()} bits>"
+
+
+_EXCERPT = _ExcerptRepr()
+
+
+def _excerpt(value: object) -> str:
+    """A bounded repr of ``value`` (at most :data:`MAX_EXCERPT_CHARS` characters)."""
+    text = _EXCERPT.repr(value)
+    if len(text) > MAX_EXCERPT_CHARS:
+        text = text[:MAX_EXCERPT_CHARS - 3] + "..."
+    return text
+
+
+def _key_text(key: object) -> str:
+    """A mapping key as written in a key path (an excerpt when long or not a string)."""
+    if isinstance(key, str) and len(key) <= 60:
+        return key
+    return _excerpt(key)
+
+
+def _clip(text: str) -> str:
+    """``text`` cut to a few excerpts' length (a simulator message quoting a big value)."""
+    limit = 4 * MAX_EXCERPT_CHARS
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _freeze(value: object) -> Any:
@@ -929,8 +999,13 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
     Raises
     ------
     ScenarioError
-        For unknown keys, wrong types, out-of-range or inconsistent values.
+        For unknown keys, wrong types, out-of-range or inconsistent values, and for a
+        document past the loader's bounds (:data:`MAX_DEPTH`, :data:`MAX_NODES`, a
+        value containing itself).
     """
+    problem = _bounds_problem(data)
+    if problem is not None:
+        raise ScenarioError(source, "", f"refused: {problem}", _BOUNDS_ALLOWED)
     scenario = replace(_Reader(source).section(Scenario, data, ""), name=name, source=source)
     scenario.world_config()
     scenario.camera_config()
@@ -940,6 +1015,62 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
     _check_mavlink(scenario)
     _check_regression(scenario)
     return scenario
+
+
+_BOUNDS_ALLOWED = (f"a scenario document of at most {MAX_FILE_BYTES // 1024} KiB, "
+                   f"{MAX_DEPTH} levels of nesting and {MAX_NODES:,} values with every "
+                   f"alias expanded (docs/bad_input.md)")
+
+
+def _children(value: object) -> list[Any] | None:
+    """The contained values of a mapping (its keys and values) or list; None for a scalar."""
+    if isinstance(value, Mapping):
+        return [*value.keys(), *value.values()]
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return list(value)
+    return None
+
+
+def _bounds_problem(data: object) -> str | None:
+    """Why ``data`` is past the bounds (:data:`MAX_DEPTH`, :data:`MAX_NODES`, a cycle), or None.
+
+    YAML aliases make shared (or self-containing) Python objects; this counts the
+    document as if every alias were expanded, in time proportional to the distinct
+    objects, without expanding anything and without recursion.
+    """
+    sizes: dict[int, tuple[int, int]] = {}  # id -> (expanded values, depth)
+    open_ids: set[int] = set()  # containers whose values are being measured
+    stack: list[tuple[object, list[Any] | None, bool]] = [(data, _children(data), False)]
+    while stack:
+        value, children, measured = stack.pop()
+        if children is None:
+            continue
+        key = id(value)
+        if measured:
+            open_ids.discard(key)
+            count, depth = 1, 0
+            for child in children:
+                c, d = sizes.get(id(child), (1, 0)) if _children(child) is not None else (1, 0)
+                count, depth = count + c, max(depth, d)
+            depth += 1
+            sizes[key] = (count, depth)
+            if depth > MAX_DEPTH:
+                return f"nested deeper than {MAX_DEPTH} levels (with aliases expanded)"
+            if count > MAX_NODES:
+                return f"more than {MAX_NODES:,} values with every alias expanded (an " \
+                       f"alias bomb?)"
+            continue
+        if key in sizes:
+            continue
+        if key in open_ids:
+            return "a value that contains itself (a recursive alias)"
+        open_ids.add(key)
+        stack.append((value, children, True))
+        if len(open_ids) > MAX_DEPTH:
+            return f"nested deeper than {MAX_DEPTH} levels"
+        stack.extend((child, grand, False) for child in children
+                     if (grand := _children(child)) is not None and id(child) not in sizes)
+    return None
 
 
 def _check_regression(scenario: Scenario) -> None:
@@ -1014,7 +1145,9 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
     Raises
     ------
     ScenarioError
-        For an invalid document (file, key path and allowed values in the message).
+        For an invalid document (file, key path and allowed values in the message),
+        and for a file past the loader's bounds (see the module docstring), a duplicate
+        key or a file that is not UTF-8.
     FileNotFoundError
         For an unknown name or a missing file (the message lists the built-in names).
     """
@@ -1027,11 +1160,91 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
         path = builtin_dir() / f"{text}.yaml"
     if not path.is_file():
         raise FileNotFoundError(f"scenario file {str(path)!r} not found")
+    return scenario_from_mapping(_read_yaml(path), name=path.stem, source=str(path))
+
+
+class _Refused(yaml.YAMLError):
+    """A document the bounded loader will not read: ``problem`` and the ``allowed`` text."""
+
+    def __init__(self, problem: str, allowed: str) -> None:
+        super().__init__(problem)
+        self.problem, self.allowed = problem, allowed
+
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses nesting past :data:`MAX_DEPTH` and duplicate keys.
+
+    The composer is recursive (one Python frame per level), so a deep ``[[[...``
+    would end in a RecursionError; the depth is counted as it composes. Aliases are
+    measured afterwards on the data (:func:`_bounds_problem`).
+    """
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                line = self.peek_event().start_mark.line + 1
+                raise _Refused(f"refused: nested deeper than {MAX_DEPTH} levels (line {line})",
+                               _BOUNDS_ALLOWED)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            first: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == _MERGE_TAG or not isinstance(key_node, yaml.ScalarNode):
+                    continue  # merged keys may be overridden; complex keys fail later
+                key = self.construct_object(key_node)
+                line = key_node.start_mark.line + 1
+                if key in first:
+                    raise _Refused(f"duplicate key {_excerpt(key)} on line {line} (first on "
+                                   f"line {first[key]})", "each key once in a mapping")
+                first[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+def _read_yaml(path: Path) -> Any:
+    """The YAML document of ``path``, read within the bounds (see the module docstring)."""
+    source = str(path)
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError(source, "", f"refused: the file has {size:,} bytes, more than "
+                            f"{MAX_FILE_BYTES:,}", _BOUNDS_ALLOWED)
+    with path.open("rb") as stream:
+        raw = stream.read(MAX_FILE_BYTES + 1)
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(source, "", f"refused: the file has more than "
+                            f"{MAX_FILE_BYTES:,} bytes", _BOUNDS_ALLOWED)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(source, "", f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at "
+                            f"offset {exc.start} (line {line})",
+                            "a UTF-8 YAML file") from None
+    loader = _BoundedLoader(text)
+    loader.name = source  # YAML error marks name the file
+    try:
+        return loader.get_single_data()
+    except _Refused as exc:
+        raise ScenarioError(source, "", exc.problem, exc.allowed) from None
     except yaml.YAMLError as exc:
-        raise ScenarioError(str(path), "", f"not valid YAML: {exc}", "a YAML mapping") from exc
-    return scenario_from_mapping(data, name=path.stem, source=str(path))
+        raise ScenarioError(source, "", f"not valid YAML: {_clip(str(exc))}",
+                            "a YAML mapping") from exc
+    except (ValueError, TypeError, OverflowError) as exc:  # a scalar the constructor rejects
+        raise ScenarioError(source, "", f"not valid YAML: {_clip(str(exc))}",
+                            "a YAML mapping") from exc
+    finally:
+        loader.dispose()
 
 
 def list_scenarios() -> list[tuple[str, str]]:

@@ -1,0 +1,160 @@
+"""Hostile scenario files and run options (issue 16, defects 1 and 8): each is refused
+quickly with a clear error naming the file or the option, never a hang or a traceback.
+
+The table of these cases and what a user gets is docs/bad_input.md.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from scenarios.schema import (
+    MAX_DEPTH,
+    MAX_EXCERPT_CHARS,
+    MAX_FILE_BYTES,
+    ScenarioError,
+    load_scenario,
+    scenario_from_mapping,
+)
+
+#: 9 levels of 9 aliases each: 9**9 (387 million) values once expanded, ~400 bytes.
+ALIAS_BOMB = "[&a [lol, lol, lol, lol, lol, lol, lol, lol, lol], " + ", ".join(
+    f"&{name} [" + ", ".join([f"*{previous}"] * 9) + "]"
+    for previous, name in zip("abcdefgh", "bcdefghi", strict=True)) + "]"
+
+
+def refused(path: Path, text: str | bytes, budget_s: float = 1.0) -> ScenarioError:
+    """Write ``text`` to ``path``, load it, and return the ScenarioError (within the budget)."""
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text, encoding="utf-8")
+    start = time.perf_counter()
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert time.perf_counter() - start < budget_s
+    error = info.value
+    assert error.source == str(path) and str(error).startswith(f"{path}: ")
+    assert len(str(error)) < 600
+    return error
+
+
+@pytest.mark.parametrize("document", [
+    f"description: x\nseed: {ALIAS_BOMB}\n",
+    f"description: {ALIAS_BOMB}\n",
+    f"description: x\ncontroller: {{gain: {ALIAS_BOMB}}}\n",
+    f"description: x\ncontroller: {ALIAS_BOMB}\n",
+    f"description: x\nmavlink: {{url: {ALIAS_BOMB}}}\n",
+], ids=["seed", "description", "controller-key", "controller", "mavlink"])
+def test_alias_bomb_is_refused_fast(tmp_path: Path, document: str) -> None:
+    assert len(document) < 500
+    error = refused(tmp_path / "bomb.yaml", document)
+    assert "alias" in error.problem and "100,000 values" in error.problem
+
+
+def test_alias_bomb_in_a_mapping_is_refused_fast() -> None:
+    # The same shape built in Python (shared lists), passed to scenario_from_mapping.
+    value: list[object] = ["lol"] * 9
+    for _ in range(8):
+        value = [value] * 9
+    start = time.perf_counter()
+    with pytest.raises(ScenarioError, match="alias bomb"):
+        scenario_from_mapping({"description": "x", "seed": value})
+    assert time.perf_counter() - start < 1.0
+
+
+def test_recursive_alias_is_refused(tmp_path: Path) -> None:
+    error = refused(tmp_path / "loop.yaml", "description: x\nseed: &a [1, *a]\n")
+    assert "contains itself" in error.problem
+
+
+def test_aliases_within_the_bounds_still_work(tmp_path: Path) -> None:
+    path = tmp_path / "anchors.yaml"
+    path.write_text("description: x\ntargets:\n  - motion: &m {type: road, cruise_speed_mps: 4}\n"
+                    "  - {kind: car, motion: *m}\n", encoding="utf-8")
+    scenario = load_scenario(path)
+    assert [t.motion.cruise_speed_mps for t in scenario.targets] == [4.0, 4.0]
+
+
+@pytest.mark.parametrize("depth", [MAX_DEPTH + 1, 5000])
+def test_deep_nesting_is_refused_not_a_recursion_error(tmp_path: Path, depth: int) -> None:
+    error = refused(tmp_path / "deep.yaml", "description: x\nseed: " + "[" * depth +
+                    "]" * depth + "\n")
+    assert f"nested deeper than {MAX_DEPTH} levels" in error.problem
+
+
+def test_deep_nesting_through_aliases_is_refused(tmp_path: Path) -> None:
+    lines = ["description: x", "a0: &a0 [1]"] + [
+        f"a{i}: &a{i} [*a{i - 1}]" for i in range(1, 20)]
+    lines.append("seed: [[[[[[[[[[[[[[[[*a19]]]]]]]]]]]]]]]]")
+    error = refused(tmp_path / "deep_alias.yaml", "\n".join(lines) + "\n")
+    assert "nested deeper" in error.problem
+
+
+def test_large_file_is_refused_before_parsing(tmp_path: Path) -> None:
+    # 8 MiB: parsing it would take over a minute; the size alone refuses it.
+    text = "description: x\nseed: [" + "1, " * (4 * 1024 * 1024) + "1]\n"
+    error = refused(tmp_path / "huge.yaml", text)
+    assert f"more than {MAX_FILE_BYTES:,}" in error.problem
+
+
+def test_duplicate_keys_name_both_lines(tmp_path: Path) -> None:
+    error = refused(tmp_path / "dup.yaml", "description: x\nseed: 1\ncamera:\n  width: 64\n"
+                    "  height: 48\n  width: 96\n")
+    assert error.problem == "duplicate key 'width' on line 6 (first on line 4)"
+    error = refused(tmp_path / "dup2.yaml", "description: x\nseed: 1\nseed: 2\n")
+    assert error.problem == "duplicate key 'seed' on line 3 (first on line 2)"
+
+
+def test_merge_keys_may_be_overridden(tmp_path: Path) -> None:
+    path = tmp_path / "merge.yaml"
+    path.write_text("description: x\nbase: &cam {width: 64, height: 48}\n"
+                    "camera: {<<: *cam, width: 96}\n".replace("base", "x-base"),
+                    encoding="utf-8")
+    # 'x-base' is not a schema key: the merge itself is fine, the unknown key is reported.
+    with pytest.raises(ScenarioError, match="unknown key 'x-base'"):
+        load_scenario(path)
+    path.write_text("description: x\ncamera: {<<: {width: 64, height: 48}, width: 96}\n",
+                    encoding="utf-8")
+    assert (load_scenario(path).camera.width, load_scenario(path).camera.height) == (96, 48)
+
+
+def test_non_utf8_file_names_the_file(tmp_path: Path) -> None:
+    error = refused(tmp_path / "latin1.yaml", "description: caf\xe9\n".encode("latin-1"))
+    assert error.problem == "not UTF-8 text: byte 0xe9 at offset 16 (line 1)"
+
+
+def test_python_tags_run_no_code(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    error = refused(tmp_path / "evil.yaml", "description: !!python/object/apply:os.system "
+                    f"['touch {marker}']\n")
+    assert "not valid YAML" in error.problem and str(tmp_path / "evil.yaml") in error.problem
+    assert not marker.exists()
+
+
+def test_huge_integer_is_a_scenario_error(tmp_path: Path) -> None:
+    error = refused(tmp_path / "int.yaml", "description: x\nseed: " + "9" * 5000 + "\n")
+    assert "not valid YAML" in error.problem
+
+
+@pytest.mark.parametrize("key, value", [
+    ("seed", list(range(50_000))),
+    ("seed", "x" * 200_000),
+    ("description", {f"k{i}": i for i in range(20_000)}),
+    ("duration_s", 10 ** 5000),
+    ("world", {"preset": "y" * 100_000}),
+    ("targets", [{"motion": {"type": ["z" * 100_000]}}]),
+    ("x" * 100_000, 1),
+], ids=["long-list", "long-string", "big-mapping", "huge-int", "long-choice", "long-tag",
+        "long-key"])
+def test_messages_show_a_bounded_excerpt(key: str, value: object) -> None:
+    start = time.perf_counter()
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_mapping({"description": "x", key: value}, source="big.yaml")
+    assert time.perf_counter() - start < 1.0
+    error = info.value
+    assert len(error.problem) < MAX_EXCERPT_CHARS + 60, error.problem
+    assert len(error.path) < 100 and len(str(error)) < 1500
