@@ -314,9 +314,10 @@ def _add_light(tile: np.ndarray, acc: np.ndarray, light: np.ndarray, min_d2: np.
     """Add one local light (a ``params`` row of :func:`_light_kernel`) to a tile.
 
     ``tile`` (7, TILE * TILE) holds the tile's ``x, y, z, nx, ny, nz, valid``
-    (valid 1 on surfaces, 0 on sky and padding); ``acc`` (4, TILE * TILE) its lux
-    per channel and colourless total; the first ``n`` entries are used. One flat,
-    branch-free loop over two arrays, so the compiler vectorises it; float32.
+    (valid 1 on surfaces, 0 on sky and padding); ``acc`` (3, TILE * TILE) its lux
+    per channel; the first ``n`` entries are used. One flat, branch-free loop over
+    two arrays, so the compiler vectorises it; float32, one square root and one
+    division per pixel.
     """
     lx, ly, lz, intensity = light[0], light[1], light[2], light[3]
     ax, ay, az, offset = light[5], light[6], light[7], light[8]
@@ -329,16 +330,14 @@ def _add_light(tile: np.ndarray, acc: np.ndarray, light: np.ndarray, min_d2: np.
         dy = ly - tile[1, i]
         dz = lz - tile[2, i]
         lam = max(tile[3, i] * dx + tile[4, i] * dy + tile[5, i] * dz, zero)
-        r2 = max(dx * dx + dy * dy + dz * dz, min_d2)
-        dist = np.sqrt(r2)
-        e = tile[6, i] * intensity * lam / (r2 * dist)
+        inv = one / np.sqrt(max(dx * dx + dy * dy + dz * dz, min_d2))  # 1 / r
+        e = tile[6, i] * intensity * lam * (inv * inv * inv)
         if spot:
-            t = min(max(-(ax * dx + ay * dy + az * dz) / dist - offset, zero), one)
+            t = min(max(-(ax * dx + ay * dy + az * dz) * inv - offset, zero), one)
             e *= t * t * (three - two * t)
         acc[0, i] += e * w0
         acc[1, i] += e * w1
         acc[2, i] += e * w2
-        acc[3, i] += e
 
 
 @numba.njit(**_KERNEL)
@@ -363,7 +362,8 @@ def _light_kernel(position: np.ndarray, normal: np.ndarray, sky: np.ndarray,
     half = sky_terms[2, 0]
     d2 = np.float32(min_d2)
     tile = np.zeros((7, TILE * TILE), np.float32)
-    acc = np.zeros((4, TILE * TILE), np.float32)
+    acc = np.zeros((3, TILE * TILE), np.float32)
+    third = np.float32(1.0 / 3.0)
     for ty in range(bounds.shape[1]):
         r0, r1 = ty * TILE, min(ty * TILE + TILE, h)
         for tx in range(bounds.shape[2]):
@@ -391,15 +391,15 @@ def _light_kernel(position: np.ndarray, normal: np.ndarray, sky: np.ndarray,
                         e_all += e_sun
                         for k in range(3):
                             acc[k, i] += e_sun * suns[m, 1, k]
-                    acc[3, i] = e_all
                     if not sky[r, c]:
                         floor = min(floor, e_all)
             for j in range(params.shape[0]):
                 if refresh[j] and cull_fraction > 0.0:
+                    # The colourless total: every colour's 3 w sums to 3.
                     floor = np.inf
                     for i in range(n):
                         if tile[6, i] > zero:
-                            floor = min(floor, acc[3, i])
+                            floor = min(floor, (acc[0, i] + acc[1, i] + acc[2, i]) * third)
                 bound = bounds[j, ty, tx]
                 if bound > 0.0 and bound >= max(absolute, cull_fraction * floor):
                     _add_light(tile, acc, params[j], d2, n)
