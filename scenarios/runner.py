@@ -23,6 +23,13 @@ Never a partial overwrite: everything is written into a hidden temporary
 directory next to the destination and renamed into place when complete. When the
 destination exists already (and is not empty) the run goes to the first free
 ``<dest>-2``, ``<dest>-3``, ...; an interrupted or failed run leaves nothing behind.
+The temporary directory is ``.<dest name>.partial-<pid>-<random>``, ``pid`` being
+the process writing it: a run killed outright (``kill -9``, power loss) cannot
+remove its own, so every later run into the same parent folder removes those
+whose process is gone and names on stderr the ones it keeps (a live process, or
+no pid in the name: folders of older versions, to be removed by hand). The pid is
+checked on this machine only: do not share a run folder between machines while
+runs write into it.
 """
 
 from __future__ import annotations
@@ -33,7 +40,9 @@ import csv
 import json
 import os
 import platform
+import re
 import shutil
+import sys
 import tempfile
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -84,6 +93,69 @@ class RunObserver(Protocol):
 
 # ----------------------------------------------------------------------------- run directory
 
+#: Name of a staging directory: ``.<dest name>.partial-<pid>-<random>`` (pid: its writer).
+_PARTIAL = re.compile(r"^\.(?P<name>.+)\.partial-(?:(?P<pid>\d+)-)?[^-]+$")
+
+
+def _process_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this machine (another user's counts)."""
+    if pid <= 0:
+        return True  # not a pid a writer has: never treat as gone
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, another user's
+        return True
+    except OverflowError:  # beyond any pid
+        return False
+    return True
+
+
+def clean_stale_partials(parent: Path) -> list[Path]:
+    """Remove the staging directories in ``parent`` whose writing process is gone.
+
+    Staging directories are ``.<name>.partial-<pid>-<random>`` (see
+    :func:`staged_directory`); one left by a killed run (``kill -9``) has a pid that no
+    longer runs. Each removed one is reported on stderr, and so is each one kept
+    because its process still runs or because its name holds no pid (written by an
+    older version: remove it by hand). Returns the removed directories.
+    """
+    removed: list[Path] = []
+    try:
+        entries = [p for p in Path(parent).iterdir() if p.name.startswith(".")]
+    except OSError:
+        return removed
+    for path in sorted(entries):
+        match = _PARTIAL.match(path.name)
+        if match is None or not path.is_dir() or path.is_symlink():
+            continue
+        pid = match["pid"]
+        if pid is None:
+            _note(f"stale partial run folder {path} (from an interrupted run of an older "
+                  f"version): remove it by hand when no run is writing it")
+        elif int(pid) == os.getpid() or _process_alive(int(pid)):
+            _note(f"partial run folder {path} is kept: its process {pid} still runs")
+        else:
+            shutil.rmtree(path, ignore_errors=True)
+            if not path.exists():
+                removed.append(path)
+                _note(f"removed stale partial run folder {path} (its process {pid} is gone)")
+    return removed
+
+
+def _note(text: str) -> None:
+    print(f"adtrack: {text}", file=sys.stderr)
+
+
+def _os_reason(exc: OSError) -> str:
+    """An OSError's reason and the user's path it names (never a staging directory's)."""
+    reason = exc.strerror or str(exc)
+    name = exc.filename
+    if name is not None and ".partial-" not in os.fsdecode(name):
+        reason += f": {os.fsdecode(name)}"
+    return reason
+
 
 @contextlib.contextmanager
 def staged_directory(destination: Path) -> Iterator[tuple[Path, list[Path]]]:
@@ -95,13 +167,34 @@ def staged_directory(destination: Path) -> Iterator[tuple[Path, list[Path]]]:
     ``destination-2``, ``destination-3``, ... . On an exception (or Ctrl-C) the
     temporary directory is removed and nothing else is touched. The rename is
     atomic: a reader sees either no run directory or a complete one.
+
+    The temporary directory is ``.<destination name>.partial-<pid>-<random>``; staging
+    directories that killed processes left in the same parent are removed first
+    (:func:`clean_stale_partials`).
+
+    Raises
+    ------
+    ValueError
+        When ``destination`` names no directory (``""``, ``"."``, ``".."``, ``"/"``).
+    OSError
+        When the run directory cannot be created or moved into place; the message
+        names ``destination`` and the reason, not the temporary directory.
     """
     destination = Path(destination)
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{destination.name}.partial-",
-                                dir=destination.parent))
-    # mkdtemp makes it private; a run directory is an ordinary one
-    tmp.chmod(0o777 & ~current_umask())
+    if destination.name in ("", ".", ".."):
+        raise ValueError(f"the run directory {str(destination)!r} names no new directory: "
+                         f"give a path such as runs/mine")
+    try:
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        clean_stale_partials(destination.parent)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{destination.name}.partial-{os.getpid()}-",
+                                    dir=destination.parent))
+        # mkdtemp makes it private; a run directory is an ordinary one
+        tmp.chmod(0o777 & ~current_umask())
+    except OSError as exc:
+        blocking = next((p for p in destination.parents if p.exists() and not p.is_dir()), None)
+        reason = f"{blocking} is a file, not a folder" if blocking else _os_reason(exc)
+        raise OSError(f"cannot create the run directory {destination}: {reason}") from None
     final: list[Path] = []
     try:
         yield tmp, final
@@ -110,10 +203,11 @@ def staged_directory(destination: Path) -> Iterator[tuple[Path, list[Path]]]:
                 f"{destination.name}-{k}")
             try:
                 os.rename(tmp, candidate)
-            except OSError:
+            except OSError as exc:
                 if candidate.exists() or candidate.is_symlink():
                     continue
-                raise
+                raise OSError(f"cannot move the finished run into {candidate}: "
+                              f"{_os_reason(exc)}") from None
             final.append(candidate)
             return
         raise FileExistsError(f"no free run directory next to {destination}")
@@ -154,7 +248,8 @@ class RunOptions:
         Pace the run to wall time (``mavlink.realtime``; only with a bridge).
     mavlink_options : mapping
         Further :class:`envs.mavlink.BridgeConfig` fields over the scenario's
-        ``mavlink`` mapping (e.g. ``{"component_id": 100}``).
+        ``mavlink`` mapping (e.g. ``{"component_id": 100}``); an error without a
+        MAVLink url (``mavlink`` or the scenario's ``mavlink.url``).
     """
 
     scenario: str = DEFAULT_SCENARIO
@@ -267,6 +362,13 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
     if options.realtime and settings is None:
         raise ValueError("realtime pacing is for a MAVLink peer: give a MAVLink url "
                          "(--mavlink URL or the scenario's mavlink.url)")
+    if options.mavlink_options and settings is None:
+        raise ValueError(f"--mavlink-option {', '.join(sorted(options.mavlink_options))} "
+                         f"is for a MAVLink bridge: give a MAVLink url (--mavlink URL or the "
+                         f"scenario's mavlink.url)")
+    if destination.name in ("", ".", ".."):
+        raise ValueError(f"--out {str(destination)!r} names no new run directory: give a "
+                         f"path such as runs/mine")
     with contextlib.ExitStack() as stack:
         if settings is not None:
             from envs.mavlink import BridgeConfig, MavlinkBridge
@@ -352,6 +454,8 @@ def _mavlink_option(text: str) -> tuple[str, Any]:
 
 
 def _run_command(args: argparse.Namespace) -> int:
+    if args.out is not None and not args.out.strip():
+        raise ValueError("--out is empty: give a run directory, e.g. --out runs/mine")
     options = RunOptions(scenario=args.scenario, tracker=args.tracker,
                          controller=args.controller, seed=args.seed,
                          out=None if args.out is None else Path(args.out), video=args.video,
@@ -424,9 +528,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         action="append", default=[],
                         help="a MAVLink bridge setting (envs.mavlink.BridgeConfig field, "
                              "YAML value), e.g. component_id=100, signing_key_file=key.bin; "
-                             "repeatable")
+                             "repeatable; needs a MAVLink url (--mavlink or the scenario's "
+                             "mavlink.url)")
     parser.set_defaults(func=_run_command)
 
 
-__all__ = ["RunObserver", "RunOptions", "RunResult", "configured_scenario", "default_run_dir",
-           "register", "run", "scenario_record", "staged_directory"]
+__all__ = ["RunObserver", "RunOptions", "RunResult", "clean_stale_partials", "configured_scenario",
+           "default_run_dir", "register", "run", "scenario_record", "staged_directory"]

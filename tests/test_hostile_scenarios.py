@@ -158,3 +158,103 @@ def test_messages_show_a_bounded_excerpt(key: str, value: object) -> None:
     error = info.value
     assert len(error.problem) < MAX_EXCERPT_CHARS + 60, error.problem
     assert len(error.path) < 100 and len(str(error)) < 1500
+
+
+# ----------------------------------------------------------------------------- run options
+
+
+@pytest.fixture
+def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fail the test if a run gets as far as building the closed loop."""
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the run started simulating")
+
+    monkeypatch.setattr("envs.loop.PursuitLoop", refuse)
+
+
+def cli(*argv: str) -> int:
+    from adtrack.cli import main
+
+    return main(["run", "--quiet", "--no-video", "--duration", "0.04", *argv])
+
+
+def test_empty_out_fails_before_simulating(no_simulation: None, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    for out in ("", "  ", ".", "/"):
+        assert cli("--out", out) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("adtrack run: error: --out ") and "Errno" not in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_mavlink_option_without_a_bridge_is_a_usage_error(
+        no_simulation: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli("--out", str(tmp_path / "run"), "--mavlink-option", "component_id=100") == 2
+    err = capsys.readouterr().err
+    assert "--mavlink-option component_id" in err and "--mavlink URL" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("out, reason", [
+    ("notes.txt/run", "notes.txt is a file, not a folder"),
+    ("notes.txt/deeper/run", "notes.txt is a file, not a folder"),
+    ("x" * 300, "File name too long"),
+])
+def test_bad_out_paths_name_the_users_path(no_simulation: None, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str], out: str,
+                                           reason: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    Path("notes.txt").write_text("mine", encoding="utf-8")
+    assert cli("--out", out) == 2
+    err = capsys.readouterr().err
+    assert err == f"adtrack run: error: cannot create the run directory {out}: {reason}\n"
+    assert ".partial-" not in err and "Errno" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_stale_partials_are_cleaned_and_live_ones_kept(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import os
+
+    from scenarios.runner import staged_directory
+
+    gone = tmp_path / ".a.partial-4194305-k3j2"  # above any pid_max (2**22): never running
+    live = tmp_path / f".b.partial-{os.getpid()}-x8y7"
+    legacy = tmp_path / ".c.partial-abc123"  # older versions put no pid in the name
+    for folder in (gone, live, legacy):
+        folder.mkdir()
+        (folder / "frames.csv").write_text("t\n", encoding="utf-8")
+    with staged_directory(tmp_path / "a") as (tmp, _):
+        assert tmp.name.startswith(f".a.partial-{os.getpid()}-")
+    assert not gone.exists() and live.exists() and legacy.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([legacy.name, live.name, "a"])
+    err = capsys.readouterr().err
+    assert f"removed stale partial run folder {gone} (its process 4194305 is gone)" in err
+    assert f"partial run folder {live} is kept: its process {os.getpid()} still runs" in err
+    assert f"stale partial run folder {legacy}" in err and "remove it by hand" in err
+
+
+def test_partial_of_a_killed_run_is_cleaned_by_the_next(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    from scenarios.runner import staged_directory
+
+    child = ("import os, signal, sys\n"
+             "from scenarios.runner import staged_directory\n"
+             "with staged_directory(sys.argv[1]) as (tmp, _):\n"
+             "    (tmp / 'frames.csv').write_text('t\\n')\n"
+             "    os.kill(os.getpid(), signal.SIGKILL)\n")
+    done = subprocess.run([sys.executable, "-c", child, str(tmp_path / "run")], timeout=60,
+                          capture_output=True)
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    [left] = tmp_path.iterdir()
+    assert left.name.startswith(".run.partial-")
+    with staged_directory(tmp_path / "run") as (tmp, _):
+        (tmp / "metrics.json").write_text("{}", encoding="utf-8")
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
