@@ -57,6 +57,31 @@ signed, :mod:`envs.mavlink_signing`) frames are logged once per kind with
 :mod:`logging` and counted in :meth:`MavlinkBridge.summary`, the ``mavlink`` block of
 ``metrics.json``.
 
+Safe end
+--------
+The last setpoint must not stay in force: whenever the stream of setpoints ends the
+bridge sends a *stop*, :attr:`BridgeConfig.stop_count` zero-velocity, zero-yaw-rate
+``SET_POSITION_TARGET_LOCAL_NED`` spaced :attr:`BridgeConfig.stop_interval_s` wall
+seconds (default 5 over 0.2 s, so that one lost datagram does not matter), then, if
+:attr:`BridgeConfig.stop_mode` names one, asks for that ArduCopter flight mode
+(``MAV_CMD_DO_SET_MODE``, custom mode of :data:`COPTER_MODES`) and waits up to
+:attr:`BridgeConfig.stop_mode_timeout_s` for its ``COMMAND_ACK``. The stream ends
+
+* at :meth:`MavlinkBridge.finish` (reason ``finish``), the normal end of a run;
+* at :meth:`MavlinkBridge.close` / leaving the ``with`` block without ``finish``:
+  on an exception (``exception``), Ctrl-C (``SIGINT``, a ``KeyboardInterrupt``),
+  ``SIGTERM`` (the bridge turns it into ``SystemExit(143)`` while it is open, when
+  created in the main thread, so that the run unwinds through it) or no exception
+  (``close``); at interpreter exit for a bridge never closed (``exit``);
+* when the loop stalls: no frame for :attr:`BridgeConfig.stall_timeout_s` wall
+  seconds (a watchdog thread; reason ``stall``; the mode is not changed, the
+  vehicle hovers in GUIDED and the setpoints resume with the next frame).
+
+Nothing is sent when no setpoint ever went out. Each stop is logged and counted in
+the ``safe_stop`` block of :meth:`MavlinkBridge.summary` (stop messages are not in
+``sent``, which keeps counting the per-frame stream). If the process dies without
+any of this (``SIGKILL``, power), the autopilot's own timeout applies (docs/mavlink.md).
+
 MAVLink 2 only: the bridge encodes with pymavlink's MAVLink 2 dialect module
 (``pymavlink.dialects.v20.ardupilotmega``), so it cannot send MAVLink 1 frames; importing
 this module also sets ``MAVLINK20=1`` before pymavlink is imported, so that every other
@@ -68,10 +93,13 @@ frame they receive).
 
 from __future__ import annotations
 
+import atexit
 import logging
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections import Counter, defaultdict
 from dataclasses import dataclass, fields
@@ -136,6 +164,12 @@ LEGACY_REQUESTS = {
 }
 #: Reason pymavlink gives a frame whose signature is missing or wrong.
 INVALID_SIGNATURE = "Invalid signature"
+#: ArduCopter flight modes :attr:`BridgeConfig.stop_mode` may ask for, and their custom
+#: mode numbers (ArduCopter ``mode.h``, ``enum class Mode::Number``; pymavlink's
+#: ``mavutil.mode_mapping_acm``).
+COPTER_MODES = {"LOITER": 5, "RTL": 6, "LAND": 9, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
+#: Wall seconds between re-sends of the stop mode command while no ACK has come.
+MODE_RETRY_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -172,6 +206,19 @@ class BridgeConfig:
     home_lat_deg, home_lon_deg, home_alt_m : float
         Geographic position of the world origin (:class:`envs.mavlink_camera.GeoOrigin`;
         default ArduPilot SITL's home).
+    stop_count : int
+        Zero-velocity setpoints of a stop, >= 1 (module docstring, Safe end).
+    stop_interval_s : float
+        Wall seconds between them, >= 0.
+    stop_mode : str or None
+        ArduCopter mode asked for after the final stop (a key of :data:`COPTER_MODES`,
+        e.g. ``BRAKE`` or ``LOITER``); None: stay in the current mode (GUIDED hovers).
+    stop_mode_timeout_s : float
+        Wall seconds to wait for the mode command's ``COMMAND_ACK``, > 0.
+    stall_timeout_s : float or None
+        Wall seconds without a frame after which the watchdog stops the vehicle, > 0
+        (below the autopilot's own setpoint timeout, about 3 s for ArduCopter);
+        None: no watchdog.
     """
 
     url: str | None = None
@@ -188,6 +235,11 @@ class BridgeConfig:
     home_lat_deg: float = GeoOrigin.lat_deg
     home_lon_deg: float = GeoOrigin.lon_deg
     home_alt_m: float = GeoOrigin.alt_m
+    stop_count: int = 5
+    stop_interval_s: float = 0.05
+    stop_mode: str | None = None
+    stop_mode_timeout_s: float = 1.0
+    stall_timeout_s: float | None = 1.0
 
     def __post_init__(self) -> None:
         owner = "BridgeConfig"
@@ -215,6 +267,17 @@ class BridgeConfig:
         if self.geo_height_m is not None:
             check.number(owner, "geo_height_m", self.geo_height_m)
         self.origin()
+        if check.integer(owner, "stop_count", self.stop_count, low=1) > 50:
+            raise ValueError(f"{owner}.stop_count must be in 1..50, got {self.stop_count}")
+        object.__setattr__(self, "stop_interval_s", check.number(
+            owner, "stop_interval_s", self.stop_interval_s, low=0.0, high=1.0))
+        if self.stop_mode is not None:
+            check.choice(owner, "stop_mode", self.stop_mode, tuple(COPTER_MODES))
+        object.__setattr__(self, "stop_mode_timeout_s", check.positive(
+            owner, "stop_mode_timeout_s", self.stop_mode_timeout_s))
+        if self.stall_timeout_s is not None:
+            object.__setattr__(self, "stall_timeout_s", check.positive(
+                owner, "stall_timeout_s", self.stall_timeout_s))
 
     @classmethod
     def from_mapping(cls, values: dict[str, object]) -> BridgeConfig:
@@ -327,6 +390,26 @@ class MavlinkBridge:
         self._frames = 0
         self._period_s = 0.0
         self._next_heartbeat_s = 0.0
+        # Safe end (module docstring): one lock around the link and the encoder, which
+        # the watchdog thread shares with the run's thread.
+        self._io = threading.RLock()
+        self._closed = threading.Event()
+        self._watchdog: threading.Thread | None = None
+        self._setpoint_wall: float | None = None  # wall time of the last frame's setpoint
+        self._stalled = False
+        self._final_reason: str | None = None  # why the stream ended, once it has
+        self._signalled: str | None = None  # the signal that is unwinding the run
+        self.stops_sent = 0
+        self.stalls = 0
+        self.mode_requested: str | None = None
+        self.mode_ack: str | None = None
+        self._previous_sigterm: Any = None
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.getsignal(signal.SIGTERM)
+            if previous is not signal.SIG_IGN:
+                self._previous_sigterm = previous
+                signal.signal(signal.SIGTERM, self._on_sigterm)
+        atexit.register(self._at_exit)
 
     # ------------------------------------------------------------------ observer protocol
 
@@ -344,31 +427,159 @@ class MavlinkBridge:
                             "below the 10 Hz autopilots expect", 1.0 / loop.config.frame_period_s)
         if self.config.realtime:
             self._pace(step.time_s, loop.config.frame_period_s)
-        if step.time_s >= self._next_heartbeat_s:
-            self._send(self._heartbeat())
-            self._next_heartbeat_s = step.time_s + HEARTBEAT_PERIOD_S - 1e-9
-        self._send(self._setpoint(step))
+        with self._io:
+            if step.time_s >= self._next_heartbeat_s:
+                self._send(self._heartbeat())
+                self._next_heartbeat_s = step.time_s + HEARTBEAT_PERIOD_S - 1e-9
+            self._send(self._setpoint(step))
+            self._setpoint_wall = time.monotonic()
+            if self._stalled:
+                self._stalled = False
+                log.warning("MAVLink: frames resumed after a stall, setpoints go out again")
         self._send(self._image_status(step))
         geo = self._geo_status(loop, step)
         if geo is not None:
             self._send(geo)
         self.serve()
         self._last_wall = time.monotonic()
+        if self.config.stall_timeout_s is not None and self._watchdog is None:
+            self._watchdog = threading.Thread(target=self._watch, name="mavlink-watchdog",
+                                              daemon=True)
+            self._watchdog.start()
 
     def finish(self, run_dir: Path | None = None) -> dict[str, Any]:
-        """Serve what is still queued; return :meth:`summary` (metrics.json ``mavlink``)."""
+        """Stop the vehicle (module docstring, Safe end), serve what is still queued;
+        return :meth:`summary` (metrics.json ``mavlink``)."""
+        self.safe_stop("finish")
         self.serve()
         return self.summary()
 
-    def close(self) -> None:
-        """Close the socket (idempotent)."""
-        self.link.close()
+    def close(self, reason: str = "close") -> None:
+        """Stop the vehicle unless that was done (reason ``reason``), close the socket
+        and restore the ``SIGTERM`` handler (idempotent)."""
+        if self._closed.is_set():
+            return
+        try:
+            self.safe_stop(reason)
+        finally:
+            self._closed.set()
+            atexit.unregister(self._at_exit)
+            if self._previous_sigterm is not None and \
+                    threading.current_thread() is threading.main_thread() and \
+                    signal.getsignal(signal.SIGTERM) == self._on_sigterm:
+                signal.signal(signal.SIGTERM, self._previous_sigterm)
+            self._previous_sigterm = None
+            if self._watchdog is not None and self._watchdog is not threading.current_thread():
+                self._watchdog.join(1.0)
+            with self._io:
+                self.link.close()
 
     def __enter__(self) -> MavlinkBridge:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        if kind is None:
+            self.close()
+        elif self._signalled is not None:
+            self.close(self._signalled)
+        elif issubclass(kind, KeyboardInterrupt):
+            self.close("SIGINT")
+        else:
+            self.close("exception")
+
+    # ------------------------------------------------------------------ safe end
+
+    def safe_stop(self, reason: str) -> None:
+        """End the setpoint stream: the stop messages, then the configured mode (once;
+        later calls do nothing). Nothing is sent when no setpoint went out."""
+        if self._final_reason is not None or self._closed.is_set():
+            return
+        self._final_reason = reason
+        if self._setpoint_wall is None:
+            log.info("MAVLink safe stop (%s): no setpoint was sent, nothing to stop", reason)
+            return
+        sent = self._send_stops()
+        if self.config.stop_mode is not None:
+            self._request_mode(self.config.stop_mode)
+        log.warning("MAVLink safe stop (%s): %d zero-velocity setpoints sent%s", reason, sent,
+                    "" if self.mode_requested is None else
+                    f", mode {self.mode_requested} requested ({self.mode_ack})")
+
+    def _stop_setpoint(self) -> Any:
+        return self.mav.set_position_target_local_ned_encode(
+            self._time_ms(), self.config.target_system, self.config.target_component,
+            mavlink.MAV_FRAME_BODY_NED, MAVLINK_TYPE_MASK, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _send_stops(self, interrupted_by_frame: bool = False) -> int:
+        """Send the stop messages; the watchdog's give up when a frame came meanwhile."""
+        since = self._setpoint_wall
+        sent = 0
+        for k in range(self.config.stop_count):
+            if k:
+                time.sleep(self.config.stop_interval_s)
+            with self._io:
+                if interrupted_by_frame and self._setpoint_wall != since:
+                    break
+                self.mav.send(self._stop_setpoint())
+                self.stops_sent += 1
+                sent += 1
+        return sent
+
+    def _request_mode(self, name: str) -> None:
+        """MAV_CMD_DO_SET_MODE to ArduCopter mode ``name``; wait for its COMMAND_ACK."""
+        self.mode_requested = name
+        self.mode_ack = None
+        deadline = time.monotonic() + self.config.stop_mode_timeout_s
+        next_send = 0.0
+        while self.mode_ack is None and (now := time.monotonic()) < deadline:
+            if now >= next_send:
+                with self._io:
+                    self.mav.send(self.mav.command_long_encode(
+                        self.config.target_system, self.config.target_component,
+                        mavlink.MAV_CMD_DO_SET_MODE, 0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                        COPTER_MODES[name], 0, 0, 0, 0, 0))
+                next_send = now + MODE_RETRY_S
+            self.serve(timeout_s=max(0.0, min(next_send, deadline) - time.monotonic()))
+        if self.mode_ack is None:
+            self.mode_ack = "NO_ACK"
+            log.warning("MAVLink safe stop: no COMMAND_ACK for mode %s within %.1f s", name,
+                        self.config.stop_mode_timeout_s)
+
+    def _watch(self) -> None:
+        """Watchdog thread: stop the vehicle when no frame came for ``stall_timeout_s``."""
+        timeout = self.config.stall_timeout_s
+        assert timeout is not None
+        while not self._closed.wait(min(0.05, timeout / 4)):
+            if self._final_reason is not None:
+                return
+            last = self._setpoint_wall
+            if last is None or self._stalled or time.monotonic() - last < timeout:
+                continue
+            with self._io:
+                if self._setpoint_wall != last or self._closed.is_set():
+                    continue
+                self._stalled = True
+                self.stalls += 1
+            sent = self._send_stops(interrupted_by_frame=True)
+            log.warning("MAVLink safe stop (stall): no frame for %.2f s, %d zero-velocity "
+                        "setpoints sent", timeout, sent)
+
+    def _on_sigterm(self, signum: int, frame: Any) -> None:
+        """SIGTERM while the bridge is open: unwind the run through :meth:`__exit__`."""
+        self._signalled = "SIGTERM"
+        previous = self._previous_sigterm
+        if callable(previous):  # a handler installed before ours runs first
+            previous(signum, frame)
+        raise SystemExit(128 + signum)
+
+    def _at_exit(self) -> None:
+        self.close("exit")
+
+    def _safe_stop_summary(self) -> dict[str, Any]:
+        return {"reason": self._final_reason, "stops_sent": self.stops_sent,
+                "mode_requested": self.mode_requested, "mode_ack": self.mode_ack,
+                "stalls": self.stalls}
 
     # ------------------------------------------------------------------ timing
 
@@ -388,8 +599,9 @@ class MavlinkBridge:
     # ------------------------------------------------------------------ sending
 
     def _send(self, message: Any) -> None:
-        self.sent[message.get_type()] += 1
-        self.mav.send(message)
+        with self._io:
+            self.sent[message.get_type()] += 1
+            self.mav.send(message)
 
     def _time_ms(self) -> int:
         return 0 if self._last is None else round(self._last.time_s * 1000.0) & 0xFFFFFFFF
@@ -481,11 +693,12 @@ class MavlinkBridge:
 
     def serve(self, timeout_s: float = 0.0) -> None:
         """Read and handle what arrived, waiting at most ``timeout_s`` for the first data."""
-        for chunk in self.link.read(timeout_s):
-            for message in self.mav.parse_buffer(chunk) or ():
-                self._handle(message)
-            if self.link.datagrams and self.mav.buf_len() > 0:
-                self._drop_partial_frame()
+        with self._io:
+            for chunk in self.link.read(timeout_s):
+                for message in self.mav.parse_buffer(chunk) or ():
+                    self._handle(message)
+                if self.link.datagrams and self.mav.buf_len() > 0:
+                    self._drop_partial_frame()
 
     def _drop_partial_frame(self) -> None:
         """Forget a frame cut short at the end of a datagram (UDP never continues one)."""
@@ -513,6 +726,9 @@ class MavlinkBridge:
         source = (message.get_srcSystem(), message.get_srcComponent())
         if kind == "HEARTBEAT":
             self.peers[source] = _enum_name("MAV_TYPE", message.type)
+        elif kind == "COMMAND_ACK" and message.command == mavlink.MAV_CMD_DO_SET_MODE and \
+                self.mode_requested is not None and source[0] == self.config.target_system:
+            self.mode_ack = _enum_name("MAV_RESULT", message.result)
         elif kind == "PING" and message.target_system == 0:  # a request: answer it
             self._send(self.mav.ping_encode(message.time_usec, message.seq, *source))
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
@@ -615,6 +831,12 @@ class MavlinkBridge:
         simulated seconds (``per_sim_s``) and the wall time from the first to the last
         frame scaled by ``frames / (frames - 1)`` (``per_wall_s``). ``sent`` counts the
         messages handed to the link; those it could not deliver are in ``dropped``.
+        ``safe_stop`` is the end of the stream (module docstring, Safe end): ``reason``
+        (``finish``, ``close``, ``exception``, ``SIGINT``, ``SIGTERM``, ``exit``; None
+        while running), ``stops_sent`` (zero-velocity setpoints, stalls included),
+        ``mode_requested`` (:attr:`BridgeConfig.stop_mode` once asked for),
+        ``mode_ack`` (the ACK's ``MAV_RESULT`` name, or ``NO_ACK``) and ``stalls``
+        (watchdog stops).
         """
         span_sim = self._frames * self._period_s
         span_wall = 0.0
@@ -642,4 +864,5 @@ class MavlinkBridge:
             "late_frames": self.late_frames,
             "peers": [{"system": s, "component": c, "type": t}
                       for (s, c), t in sorted(self.peers.items())],
+            "safe_stop": self._safe_stop_summary(),
         }

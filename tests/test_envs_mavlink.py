@@ -70,7 +70,16 @@ def of_type(messages, kind):
 def test_every_frame_sends_a_body_ned_velocity_setpoint(streamed_run):
     metrics, rows, messages = streamed_run
     setpoints = of_type(messages, "SET_POSITION_TARGET_LOCAL_NED")
+    # One per frame, then the safe stop of finish() (5 zero-velocity setpoints).
+    setpoints, stops = setpoints[:FRAMES], setpoints[FRAMES:]
     assert len(setpoints) == len(rows) == metrics["frames"] == FRAMES
+    assert len(stops) == 5 and messages[-5:] == stops
+    for stop in stops:
+        assert (stop.coordinate_frame, stop.type_mask) == (8, 1479)
+        assert (stop.vx, stop.vy, stop.vz, stop.yaw_rate) == (0.0, 0.0, 0.0, 0.0)
+    assert metrics["mavlink"]["safe_stop"] == {"reason": "finish", "stops_sent": 5,
+                                               "mode_requested": None, "mode_ack": None,
+                                               "stalls": 0}
     for message, row in zip(setpoints, rows, strict=True):
         assert (message.get_srcSystem(), message.get_srcComponent()) == (1, 191)
         assert (message.target_system, message.target_component) == (1, 1)

@@ -31,6 +31,8 @@ MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE = 18, 8, 4
 STATUS_ACTIVE, STATUS_COASTING = 1, 8
 TRACKING_MODE_RECTANGLE = 2
 TARGET_DATA_IN_STATUS = 4
+#: Zero-velocity setpoints of the bridge's safe stop at the end of a run (its default).
+STOPS = 5
 #: The bridge's default home: latitude, longitude (degrees), altitude (m AMSL) of the
 #: world origin (ArduPilot SITL's home).
 HOME = (-35.363261, 149.165230, 584.0)
@@ -74,13 +76,20 @@ def test_mavsdk_autopilot_decodes_setpoints_heartbeats_and_tracking_status(tmp_p
         # Real time: MAVSDK's 1 Hz heartbeat reaches the bridge while it serves the link.
         records, metrics = fly(tmp_path, f"udpout:127.0.0.1:{port}", duration_s=2.0,
                                realtime=True)
-        setpoints = autopilot.wait_messages("SET_POSITION_TARGET_LOCAL_NED", len(records))
+        setpoints = autopilot.wait_messages("SET_POSITION_TARGET_LOCAL_NED",
+                                            len(records) + STOPS)
         statuses = autopilot.wait_messages("CAMERA_TRACKING_IMAGE_STATUS", len(records))
         heartbeats = autopilot.wait_messages("HEARTBEAT", 2)
         geo = autopilot.messages("CAMERA_TRACKING_GEO_STATUS")
         everything = autopilot.messages()
     assert len(records) == metrics["frames"] == 50
-    assert len(setpoints) == len(statuses) == len(records)
+    # Every frame's setpoint, then the safe stop: zero velocity and yaw rate, BODY_NED.
+    setpoints, stops = setpoints[:len(records)], setpoints[len(records):]
+    assert len(setpoints) == len(statuses) == len(records) and len(stops) == STOPS
+    for stop in stops:
+        assert (stop.fields["coordinate_frame"], stop.fields["type_mask"]) == (8, 1479)
+        assert [stop.fields[k] for k in ("vx", "vy", "vz", "yaw_rate")] == [0.0] * 4
+    assert metrics["mavlink"]["safe_stop"]["reason"] == "finish"
     assert {(m.system_id, m.component_id) for m in setpoints + statuses + heartbeats + geo} \
         == {(1, 191)}, "the vehicle's system id and MAV_COMP_ID_ONBOARD_COMPUTER"
 
@@ -176,11 +185,12 @@ def test_mavproxy_routes_the_run_to_a_listener_and_logs_it(tmp_path):
         ours = [m for m in messages if (m.get_srcSystem(), m.get_srcComponent()) == (1, 191)]
         assert all(m.get_msgbuf()[0] == MAVLINK2_MAGIC for m in ours), f"{where}: MAVLink 2"
         kinds = Counter(m.get_type() for m in ours)
-        assert kinds["SET_POSITION_TARGET_LOCAL_NED"] == len(records) == 25, where
+        assert kinds["SET_POSITION_TARGET_LOCAL_NED"] == len(records) + STOPS == 25 + 5, where
         assert kinds["CAMERA_TRACKING_IMAGE_STATUS"] == len(records), where
         assert kinds["HEARTBEAT"] == 1, f"{where}: one heartbeat in the first simulated second"
         setpoints = [m for m in ours if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
-        for message, record in zip(setpoints, records, strict=True):
+        assert all([m.vx, m.vy, m.vz, m.yaw_rate] == [0.0] * 4 for m in setpoints[-STOPS:])
+        for message, record in zip(setpoints[:-STOPS], records, strict=True):
             assert message.time_boot_ms == round(1000 * record.time_s), where
             assert (message.coordinate_frame, message.type_mask) == (MAV_FRAME_BODY_NED, 1479)
             assert [message.vx, message.vy, message.vz, message.yaw_rate] == \
