@@ -166,6 +166,11 @@ class NightPursuitEnv(gym.Env):
     It is truncated when the scenario's duration is reached
     (``round(duration_s * fps)`` steps).
 
+    After a step that returned ``terminated`` or ``truncated``, ``step`` raises
+    ``gymnasium.error.ResetNeeded`` until ``reset`` (Gymnasium's contract: the
+    episode is over). After ``close``, ``step`` and ``reset`` raise
+    ``gymnasium.error.ClosedEnvironmentError``.
+
     ``info`` holds the ground truth of the frame: ``time_s``; ``truth_box`` (the
     target's visible pixels, ``(x, y, w, h)`` pixels, zeros when ``truth_visible`` is
     False); ``projected_box`` (its projected 3-D box, zeros when behind the camera);
@@ -270,12 +275,17 @@ class NightPursuitEnv(gym.Env):
         self._desired_range = math.nan
         self._lost_s = 0.0
         self._episode_steps = 0
+        self._ended: str | None = None  # "terminated" / "truncated" once the episode is over
+        self._closed = False
 
     # ------------------------------------------------------------------ API
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
         """Start an episode (see the class docstring for the seeding rule)."""
+        if self._closed:
+            raise gym.error.ClosedEnvironmentError(
+                "NightPursuitEnv.reset() called after close(): make a new env")
         if seed is None and self._np_random is None:
             seed = self.loop.config.seed
         super().reset(seed=seed)
@@ -287,15 +297,32 @@ class NightPursuitEnv(gym.Env):
         self._desired_range = step.truth.distance_m if desired is None else desired
         self._lost_s = 0.0
         self._episode_steps = 0
+        self._ended = None
         return self._observation(step), self._info(step)
 
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Fly ``action`` for one camera frame.
 
         Returns ``(observation, reward, terminated, truncated, info)``.
+
+        Raises
+        ------
+        gymnasium.error.ResetNeeded
+            After a step that ended the episode (``terminated`` or ``truncated``).
+        gymnasium.error.ClosedEnvironmentError
+            After :meth:`close`.
+        RuntimeError
+            Before the first :meth:`reset`.
         """
+        if self._closed:
+            raise gym.error.ClosedEnvironmentError(
+                "NightPursuitEnv.step() called after close(): make a new env")
         if self.last_step is None:
             raise RuntimeError("NightPursuitEnv.step() called before reset()")
+        if self._ended is not None:
+            raise gym.error.ResetNeeded(
+                f"NightPursuitEnv.step() called after the episode ended ({self._ended}=True "
+                f"at step {self._episode_steps}): call reset() first")
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
                     -1.0, 1.0)
         command = a * self._scale
@@ -310,6 +337,8 @@ class NightPursuitEnv(gym.Env):
         self._last_action = a
         terminated = step.crashed or self._lost_s > self.lost_timeout_s + 1e-9
         truncated = not terminated and self._episode_steps >= self.loop.config.frames
+        if terminated or truncated:
+            self._ended = "terminated" if terminated else "truncated"
         return self._observation(step), reward, bool(terminated), bool(truncated), \
             self._info(step)
 
@@ -367,7 +396,8 @@ class NightPursuitEnv(gym.Env):
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
     def close(self) -> None:
-        """Disconnect the simulator (idempotent)."""
+        """Disconnect the simulator (idempotent); ``step`` and ``reset`` raise after it."""
+        self._closed = True
         self.loop.close()
 
     # ------------------------------------------------------------------ helpers

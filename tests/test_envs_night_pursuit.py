@@ -122,6 +122,51 @@ def test_truncated_at_the_scenario_duration():
     assert ends[:-1] == [(False, False)] * 9 and ends[-1] == (False, True)
 
 
+def test_step_after_the_episode_ended_needs_a_reset():
+    # Gymnasium's contract: after terminated or truncated, reset before stepping again.
+    env = make(scenario=replace(straight_car_config(), duration_s=0.08), tracker=None,
+               lost_timeout_s=0.0)
+    still = np.zeros(4, np.float32)
+    try:
+        env.reset(seed=0)
+        assert env.step(still)[2:4] == (False, False)
+        assert env.step(still)[2:4] == (False, True)
+        with pytest.raises(gymnasium.error.ResetNeeded, match=r"truncated=True at step 2.*"
+                                                               r"call reset\(\) first"):
+            env.step(still)
+        env.reset(seed=0)
+        env.step(still)  # a new episode steps again
+    finally:
+        env.close()
+    # Terminated: yawing away loses the target (no tracker: lost = not visible).
+    env = make(scenario=replace(straight_car_config(), duration_s=2.0), tracker=None,
+               lost_timeout_s=0.0)
+    spin = np.array([0.0, 0.0, 0.0, 1.0], np.float32)
+    try:
+        env.reset(seed=0)
+        for _ in range(40):
+            _, _, terminated, truncated, _ = env.step(spin)
+            if terminated or truncated:
+                break
+        assert terminated and not truncated
+        with pytest.raises(gymnasium.error.ResetNeeded, match="terminated=True"):
+            env.step(spin)
+    finally:
+        env.close()
+
+
+def test_step_and_reset_after_close_raise_clearly():
+    env = make(scenario=straight_car_config(), tracker=None)
+    env.reset(seed=0)
+    env.close()
+    env.close()  # idempotent
+    with pytest.raises(gymnasium.error.ClosedEnvironmentError, match=r"step\(\) called after "
+                                                                      r"close\(\)"):
+        env.step(np.zeros(4, np.float32))
+    with pytest.raises(gymnasium.error.ClosedEnvironmentError, match="after close"):
+        env.reset(seed=0)
+
+
 def test_crash_terminates_with_penalty():
     cfg = straight_car_config(pitch_rad=-math.atan2(1.5, 15.0))
     low = replace(cfg, world=replace(cfg.world, drone_start=replace(cfg.world.drone_start,
