@@ -11,6 +11,9 @@ import argparse
 import importlib
 import sys
 
+#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports a process it interrupted).
+EXIT_INTERRUPTED = 130
+
 #: Modules that contribute sub-commands, in the order ``adtrack --help`` lists them.
 COMMAND_MODULES = (
     "adtrack.commands",
@@ -35,13 +38,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit code (0 on success)."""
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:
+        print("adtrack: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
         return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        # Commands clean up on the way out (staged folders removed, pools stopped); a
+        # command that can report partial work (bench, sweep) catches Ctrl-C itself.
+        print(f"adtrack {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (ValueError, TypeError, FileNotFoundError, OSError) as exc:
         print(f"adtrack {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -20,14 +20,14 @@ def test_bench_then_score_agree(tmp_path, capsys):
     assert code == 0
     printed = capsys.readouterr().out
     assert printed.startswith("# Toy") and "| static |" in printed
-    bench = json.loads((out / "summary.json").read_text())
+    bench = json.loads((out / "summary.json").read_text())["trackers"]
     for name in ("precision.png", "success.png", "results.md"):
         assert (out / name).is_file()
     code = main(
         ["score", str(out), "--dataset", str(tmp_path / "data"), "--out", str(tmp_path / "s")]
     )
     assert code == 0
-    scored = json.loads((tmp_path / "s" / "summary.json").read_text())
+    scored = json.loads((tmp_path / "s" / "summary.json").read_text())["trackers"]
     assert scored["static"]["dp"] == bench["static"]["dp"]
     assert scored["static"]["auc"] == bench["static"]["auc"]
     assert scored["static"]["sequences"].keys() == {"alpha", "beta"}
@@ -41,7 +41,7 @@ def test_bench_filters_and_frame_limit(tmp_path):
         main([*args, "--workers", "0", "--no-progress", "--sequences", "car*", "--max-frames", "4"])
         == 0
     )
-    data = json.loads((out / "summary.json").read_text())["static"]
+    data = json.loads((out / "summary.json").read_text())["trackers"]["static"]
     assert set(data["sequences"]) == {"car1", "car2"}
     assert all(s["frames"] == 4 for s in data["sequences"].values())
 
@@ -75,7 +75,7 @@ def test_bench_accepts_a_factory_spec(tmp_path):
     spec = "adtrack.eval.trackers:StaticTracker"
     args = ["bench", str(tmp_path / "data"), "--trackers", spec, "--out", str(out)]
     assert main([*args, "--workers", "0", "--no-progress"]) == 0
-    data = json.loads((out / "summary.json").read_text())
+    data = json.loads((out / "summary.json").read_text())["trackers"]
     assert list(data) == [spec]
     assert (out / "results" / "adtrack.eval.trackers_StaticTracker" / "alpha.txt").is_file()
 
@@ -86,7 +86,41 @@ def test_bench_reports_a_tracker_that_failed_everywhere(tmp_path, capsys):
     spec = "test_eval_runner:ExplodingTracker"
     args = ["bench", str(tmp_path / "data"), "--trackers", f"static,{spec}", "--out", str(out)]
     assert main([*args, "--workers", "0", "--no-progress"]) == 1
-    data = json.loads((out / "summary.json").read_text())
+    data = json.loads((out / "summary.json").read_text())["trackers"]
     assert data[spec]["dp"] is None and set(data[spec]["missing"]) == {"alpha", "beta"}
     assert data["static"]["dp"] is not None
     assert "RuntimeError: boom" in (out / "results.md").read_text()
+
+
+def test_bench_summary_has_trackers_and_metadata_and_score_reads_both_forms(tmp_path):
+    make_dataset(tmp_path / "data", names=("alpha",), n=5)
+    out = tmp_path / "out"
+    spec = "adtrack.eval.trackers:StaticTracker"
+    args = ["bench", str(tmp_path / "data"), "--trackers", spec, "--out", str(out)]
+    assert main([*args, "--workers", "0", "--no-progress", "--darken", "dark:3"]) == 0
+    data = json.loads((out / "summary.json").read_text())
+    assert list(data["trackers"]) == [spec]
+    assert data["dataset"] == str((tmp_path / "data").resolve())
+    assert data["darken"]["seed"] == 3 and data["darken"]["gain"] == 4.0
+    assert data["version"] and data["date"][:2] == "20"
+    score = ["score", str(out), "--dataset", str(tmp_path / "data")]
+    # the summary names the module:factory tracker whose folder lost its colon
+    assert main([*score, "--out", str(tmp_path / "s1")]) == 0
+    assert list(json.loads((tmp_path / "s1" / "summary.json").read_text())["trackers"]) == [spec]
+    (out / "summary.json").write_text(json.dumps(data["trackers"]))  # the earlier flat form
+    assert main([*score, "--out", str(tmp_path / "s2")]) == 0
+    assert list(json.loads((tmp_path / "s2" / "summary.json").read_text())["trackers"]) == [spec]
+
+
+def test_score_of_only_garbage_fails_and_prints_the_reasons(tmp_path, capsys):
+    make_dataset(tmp_path / "data", names=("alpha", "beta"), n=5)
+    results = tmp_path / "res" / "mine"
+    results.mkdir(parents=True)
+    (results / "alpha.txt").write_text("not,a,box,here\n" * 5)
+    (results / "beta.txt").write_text("1,2,3,4\n")
+    code = main(["score", str(tmp_path / "res"), "--dataset", str(tmp_path / "data")])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "no result file could be scored" in err
+    assert "mine on alpha:" in err and "not a number" in err
+    assert "mine on beta:" in err and "has 1 boxes but sequence beta has 5 frames" in err

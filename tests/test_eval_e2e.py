@@ -54,7 +54,7 @@ def _scores(result_rows, gt_rows):
 
 
 def _check_summary(root, out, trackers):
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())["trackers"]
     assert set(summary) == set(trackers)
     gt_files = {p.parent.name: p for p in root.glob("*/*/groundtruth_rect.txt")}
     for tracker in trackers:

@@ -73,7 +73,7 @@ def test_truncate_accepts_longer_results(results, sequences):
 
 
 def test_summary_content(results, sequences):
-    data = rp.summary(rp.evaluate(results, sequences), sequences)
+    data = rp.summary(rp.evaluate(results, sequences), sequences)["trackers"]
     b = data["B"]
     assert b["dp"] == 0.5 and b["auc"] == pytest.approx(10 / 21, abs=1e-6) and b["fps"] is None
     assert b["sequences"]["one"] == {
@@ -111,7 +111,19 @@ def test_write_report_files(tmp_path, results, sequences):
         assert written[key].is_file()
     assert written["precision"].read_bytes()[:8] == PNG
     assert written["success_OCC"].name == "success_OCC.png"
-    assert set(json.loads(written["summary"].read_text())) == {"A", "B", "C", "D"}
+    assert set(json.loads(written["summary"].read_text())["trackers"]) == {"A", "B", "C", "D"}
+
+
+def test_read_summary_takes_the_current_and_the_flat_form(tmp_path, results, sequences):
+    entries = rp.summary(rp.evaluate(results, sequences), sequences)["trackers"]
+    new = tmp_path / "new.json"
+    new.write_text(json.dumps({"dataset": "/data/toy", "darken": None, "trackers": entries}))
+    flat = tmp_path / "flat.json"
+    flat.write_text(json.dumps(entries))
+    assert rp.read_summary(new) == rp.read_summary(flat) == entries
+    (tmp_path / "bad.json").write_text('{"A": 1}')
+    with pytest.raises(rp.DatasetError, match="not an OPE summary"):
+        rp.read_summary(tmp_path / "bad.json")
 
 
 def test_folder_layouts(tmp_path, results, sequences):

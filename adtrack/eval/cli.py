@@ -9,15 +9,20 @@ writes OTB-format results, ``summary.json``, ``results.md`` and the plots;
 from __future__ import annotations
 
 import argparse
+import datetime
+import importlib.metadata
 import sys
 from pathlib import Path
 
 from adtrack.arguments import integer_at_least
 from adtrack.eval.darken import LOWLIGHT_PRESETS, parse_darken, preset_label
-from adtrack.eval.datasets import Problem, discover
-from adtrack.eval.report import evaluate, score_tracker, write_report
-from adtrack.eval.runner import BenchConfig, run_bench, tracker_folder
+from adtrack.eval.datasets import DatasetError, Problem, discover
+from adtrack.eval.report import evaluate, read_summary, score_tracker, write_report
+from adtrack.eval.runner import RESULTS_DIR, BenchConfig, run_bench, tracker_folder
 from adtrack.eval.trackers import available_trackers
+
+#: Exit status after Ctrl-C (as :data:`adtrack.cli.EXIT_INTERRUPTED`).
+EXIT_INTERRUPTED = 130
 
 
 def _names(text: str | None) -> tuple[str, ...] | None:
@@ -84,6 +89,18 @@ def _bench(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     run = run_bench(config)
+    if run.interrupted:
+        finished = sum(1 for o in run.outcomes if not o.error)
+        print(
+            f"adtrack bench: interrupted: {finished} of {run.pending} (tracker, sequence) jobs "
+            f"finished now ({run.skipped} done earlier), results kept in {config.results_dir}; "
+            "the same command resumes (no report written)",
+            file=sys.stderr,
+        )
+        for o in run.outcomes:
+            print(f"  {'failed' if o.error else 'done'}: {o.tracker} on {o.sequence}",
+                  file=sys.stderr)
+        return EXIT_INTERRUPTED
     results = [
         score_tracker(t, config.results_dir / tracker_folder(t), run.sequences)
         for t in config.trackers
@@ -91,7 +108,10 @@ def _bench(args: argparse.Namespace) -> int:
     title = args.title or config.dataset.resolve().name
     if params is not None:
         title += f" ({preset_label(params)}, seed {seed})"
-    written = write_report(results, run.sequences, config.out, title, run.problems)
+    metadata = _metadata(config.dataset, run_conditions=config.conditions())
+    written = write_report(
+        results, run.sequences, config.out, title, run.problems, metadata=metadata
+    )
     print(written["table"].read_text())
     print(f"wrote {', '.join(str(p) for p in written.values())}", file=sys.stderr)
     failed = [o for o in run.outcomes if o.error]
@@ -114,11 +134,65 @@ def _score(args: argparse.Namespace) -> int:
         one_based=not args.zero_based,
         truncate=args.max_frames is not None,
     )
+    names = tracker_names(args.results)
+    for result in results:
+        result.name = names.get(result.name, result.name)
     title = args.title or Path(args.dataset).resolve().name
-    written = write_report(results, sequences, args.out or args.results, title, scan.problems)
+    metadata = _metadata(args.dataset, run_conditions=None)
+    written = write_report(
+        results, sequences, args.out or args.results, title, scan.problems, metadata=metadata
+    )
     print(written["table"].read_text())
     print(f"wrote {', '.join(str(p) for p in written.values())}", file=sys.stderr)
+    if not any(r.sequences for r in results):
+        print("adtrack score: error: no result file could be scored:", file=sys.stderr)
+        for r in results:
+            for seq, why in r.missing.items():
+                print(f"  {r.name} on {seq}: {why}", file=sys.stderr)
+        return 1
     return 0
+
+
+def tracker_names(results: Path) -> dict[str, str]:
+    """Folder name -> tracker name, from the ``summary.json`` of a bench ``OUT`` folder.
+
+    ``results`` is a bench ``OUT`` (holding ``results/``) or its ``results/`` folder; the
+    summary may be in the current or the earlier flat form. A ``module:factory`` tracker
+    is stored in a folder without the colon, so this gives its results their real name
+    again. Empty when there is no summary, or it cannot be read (then a warning).
+    """
+    results = Path(results)
+    if (results / RESULTS_DIR).is_dir():
+        path = results / "summary.json"
+    elif results.name == RESULTS_DIR:
+        path = results.parent / "summary.json"
+    else:
+        return {}
+    if not path.is_file():
+        return {}
+    try:
+        entries = read_summary(path)
+    except DatasetError as exc:
+        print(f"warning: {exc}; tracker names are taken from the folders", file=sys.stderr)
+        return {}
+    return {tracker_folder(name): name for name in entries}
+
+
+def _metadata(dataset: Path, *, run_conditions: dict | None) -> dict:
+    """Top-level ``summary.json`` fields: dataset, low-light setting, version, date."""
+    return {
+        "dataset": str(Path(dataset).resolve()),
+        "darken": None if run_conditions is None else run_conditions["darken"],
+        "version": _version(),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def _version() -> str | None:
+    try:
+        return importlib.metadata.version("adtrack-testbed")
+    except importlib.metadata.PackageNotFoundError:
+        return None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

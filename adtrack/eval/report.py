@@ -245,14 +245,18 @@ def _num(value: float | None) -> float | None:
     return round(float(value), 6)
 
 
-def summary(results: list[TrackerResult], sequences: list[Sequence]) -> dict:
-    """The ``summary.json`` content: one entry per tracker.
+def summary(
+    results: list[TrackerResult], sequences: list[Sequence], metadata: dict | None = None
+) -> dict:
+    """The ``summary.json`` content: ``{**metadata, "trackers": {name: entry}}``.
 
-    Each entry: ``dp``, ``auc``, ``norm_precision``, ``fps`` (None without timing),
-    ``frames``, ``sequences`` (per sequence ``dp``, ``auc``, ``norm_precision``, ``fps``,
-    ``frames``), ``attributes`` (per attribute ``dp``, ``auc``, ``sequences`` count),
-    ``missing`` (sequence -> reason) and ``curves`` (``precision`` at 0..50 px,
-    ``success`` at 0:0.05:1).
+    ``metadata`` (e.g. ``dataset``, ``darken``, ``version``, ``date``, as ``adtrack bench``
+    and ``adtrack score`` write them) is copied to the top level. Each tracker entry:
+    ``dp``, ``auc``, ``norm_precision``, ``fps`` (None without timing), ``frames``,
+    ``sequences`` (per sequence ``dp``, ``auc``, ``norm_precision``, ``fps``, ``frames``),
+    ``attributes`` (per attribute ``dp``, ``auc``, ``sequences`` count), ``missing``
+    (sequence -> reason) and ``curves`` (``precision`` at 0..50 px, ``success`` at
+    0:0.05:1).
     """
     attrs = attribute_sets(sequences)
     out: dict[str, dict] = {}
@@ -290,7 +294,40 @@ def summary(results: list[TrackerResult], sequences: list[Sequence]) -> dict:
                     "sequences": sub.sequences,
                 }
         out[res.name] = entry
-    return out
+    return {**(metadata or {}), "trackers": out}
+
+
+def read_summary(path: os.PathLike | str) -> dict[str, dict]:
+    """The per-tracker entries of a ``summary.json``: name -> entry.
+
+    Reads the current form (entries under ``"trackers"``, metadata beside them) and the
+    earlier flat form (one top-level key per tracker).
+
+    Raises
+    ------
+    DatasetError
+        If the file cannot be read, is not JSON, or holds neither form.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise DatasetError(f"cannot read summary ({exc.strerror or exc})", path) from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"not a JSON summary ({exc})", path) from None
+    if isinstance(data, dict) and isinstance(data.get("trackers"), dict):
+        entries = data["trackers"]
+    else:
+        entries = data
+    if not isinstance(entries, dict) or not all(
+        isinstance(v, dict) and "dp" in v for v in entries.values()
+    ):
+        raise DatasetError(
+            'not an OPE summary (expected {"trackers": {name: {"dp": ...}}} or '
+            '{name: {"dp": ...}})',
+            path,
+        )
+    return entries
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -448,10 +485,13 @@ def write_report(
     out: os.PathLike | str,
     title: str,
     skipped: Iterable[Problem] = (),
+    *,
+    metadata: dict | None = None,
 ) -> dict[str, Path]:
     """Write ``summary.json``, ``results.md``, ``precision.png``, ``success.png`` and, when
     the sequences carry attributes, ``attributes/{precision,success}_<ATTR>.png``.
-    ``skipped`` (sequences that could not be loaded or tracked) is listed in the table.
+    ``skipped`` (sequences that could not be loaded or tracked) is listed in the table;
+    ``metadata`` goes to the top level of ``summary.json`` (see :func:`summary`).
 
     Returns
     -------
@@ -461,7 +501,7 @@ def write_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
-    data = summary(results, sequences)
+    data = summary(results, sequences, metadata)
     atomic_write(out / "summary.json", json.dumps(data, indent=2) + "\n")
     written["summary"] = out / "summary.json"
     (out / "results.md").write_text(markdown_table(results, sequences, title, skipped))

@@ -25,6 +25,8 @@ from __future__ import annotations
 import contextlib
 import json
 import multiprocessing
+import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -40,7 +42,7 @@ from adtrack.eval.darken import MODEL_VERSION, LowLightParams, darken_sequence
 from adtrack.eval.datasets import DatasetError, Problem, Sequence, discover, read_frame
 from adtrack.eval.trackers import resolve_tracker
 from adtrack.files import atomic_write
-from adtrack.workers import one_thread_children
+from adtrack.workers import die_with_parent, one_thread_children
 
 RESULTS_DIR = "results"
 
@@ -279,7 +281,10 @@ def _darken_job(
         return sequence.name, None, str(exc)
 
 
-def _init_worker() -> None:
+def _init_worker(parent_pid: int) -> None:
+    """Pool workers: end with the parent, leave Ctrl-C to it (it stops them), one thread."""
+    die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
 
 
@@ -302,11 +307,26 @@ def _executor(workers: int) -> Iterator[ProcessPoolExecutor | _Inline]:
         finally:
             cv2.setNumThreads(previous)
         return
-    with one_thread_children(), ProcessPoolExecutor(
+    before = set(multiprocessing.active_children())
+    with one_thread_children():
+        pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker) as pool:
+            initializer=_init_worker,
+            initargs=(os.getpid(),),
+        )
+    try:
         yield pool
+    except BaseException:  # Ctrl-C or an error: start nothing more, stop the busy workers
+        pool.shutdown(wait=False, cancel_futures=True)
+        workers_started = set(multiprocessing.active_children()) - before
+        for child in workers_started:
+            child.terminate()
+        for child in workers_started:
+            child.join(timeout=5.0)
+        pool.shutdown(wait=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 @dataclass
@@ -323,12 +343,19 @@ class BenchRun:
         The jobs run now (not those skipped as done).
     skipped : int
         Jobs already done by an earlier run.
+    pending : int
+        Jobs this run had to do (done now, failed, or left by an interruption).
+    interrupted : bool
+        Ctrl-C stopped the run: the jobs in ``outcomes`` finished (their results are
+        kept), the others were not started or were stopped; running again resumes.
     """
 
     sequences: list[Sequence] = field(default_factory=list)
     problems: list[Problem] = field(default_factory=list)
     outcomes: list[JobOutcome] = field(default_factory=list)
     skipped: int = 0
+    pending: int = 0
+    interrupted: bool = False
 
 
 def _check_conditions(config: BenchConfig) -> None:
@@ -369,6 +396,9 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     Returns
     -------
     BenchRun
+        With ``interrupted`` set when Ctrl-C stopped it: no job is started after the
+        interruption, busy workers are terminated, and finished results are kept (a
+        later run resumes from them).
 
     Raises
     ------
@@ -388,8 +418,36 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
         (t, s) for s in sequences for t in config.trackers if not is_done(config.results_dir, t, s)
     ]
     run.skipped = len(sequences) * len(config.trackers) - len(pending)
+    run.pending = len(pending)
     if not pending:
         return run
+    _remove_stale_temporaries(config.results_dir)
+    try:
+        _run_pending(config, pending, run, say)
+    except KeyboardInterrupt:
+        run.interrupted = True
+    return run
+
+
+def _remove_stale_temporaries(results_dir: Path) -> None:
+    """Delete the temporary files of result writes that a killed run left (``.NAME.*.tmp``)."""
+    for tmp in Path(results_dir).glob("*/.*.tmp"):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def _run_pending(
+    config: BenchConfig,
+    pending: list[tuple[str, Sequence]],
+    run: BenchRun,
+    say: Callable[[str], None],
+) -> None:
+    """Darken (if asked) and track the pending pairs, adding outcomes to ``run`` as they come.
+
+    Ctrl-C propagates as KeyboardInterrupt after the pool has stopped (no job started
+    afterwards, busy workers terminated); outcomes already received stay in ``run``.
+    """
+    sequences = run.sequences
     with _executor(config.workers) as pool:
         by_name = {s.name: s for s in sequences}
         if config.darken is not None:
@@ -426,4 +484,3 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
                 fps = outcome.frames / outcome.seconds if outcome.seconds > 0 else float("inf")
                 bar.set_postfix_str(f"{outcome.tracker} {outcome.sequence} {fps:.0f} fps")
         bar.close()
-    return run
