@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 from test_eval_fixtures import make_dataset
@@ -124,3 +125,41 @@ def test_score_of_only_garbage_fails_and_prints_the_reasons(tmp_path, capsys):
     assert "no result file could be scored" in err
     assert "mine on alpha:" in err and "not a number" in err
     assert "mine on beta:" in err and "has 1 boxes but sequence beta has 5 frames" in err
+
+
+@pytest.mark.parametrize(
+    ("setup", "message"),
+    [
+        (lambda d: None, "cannot read sequence config"),
+        (lambda d: (d / "cfg.json").write_text("[{oops"), "invalid JSON"),
+        (
+            lambda d: (d / "cfg.json").write_text(
+                '[{"name": "alpha", "path": "alpha", "startFrame": 1, "endFrame": 3}]'
+            ),
+            "gives frame ranges of UAV123-layout datasets",
+        ),
+    ],
+    ids=["missing", "invalid-json", "not-uav123-layout"],
+)
+def test_bench_seq_config_problems_are_errors(tmp_path, capsys, setup, message):
+    make_dataset(tmp_path / "data", n=5)
+    setup(tmp_path)
+    code = main([
+        "bench", str(tmp_path / "data"), "--trackers", "static", "--out", str(tmp_path / "o"),
+        "--workers", "0", "--no-progress", "--seq-config", str(tmp_path / "cfg.json"),
+    ])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2
+    assert re.search(message, err) and str(tmp_path) in err
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_bench_sequences_matching_nothing_names_the_pattern(tmp_path, capsys):
+    make_dataset(tmp_path / "data", n=5)
+    code = main([
+        "bench", str(tmp_path / "data"), "--trackers", "static", "--out", str(tmp_path / "o"),
+        "--workers", "0", "--no-progress", "--sequences", "car*,boat",
+    ])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "no sequence matches 'car*,boat'" in err and "alpha, beta" in err

@@ -249,3 +249,15 @@ def test_shared_sequences_match_their_readme(shared):
     assert s1301.ground_truth[0].tolist() == [x - 1, y - 1, w, h]
     frame = ds.read_frame(s1301.frames[0])
     assert frame.shape == (540, 960, 3)
+
+
+def test_symlinked_sequence_folders_are_found_once_and_dangling_links_named(tmp_path):
+    real = write_otb(tmp_path / "elsewhere", "alpha", ["1,1,4,4"] * 3)
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "alpha").symlink_to(real, target_is_directory=True)
+    (data / "loop").symlink_to(data, target_is_directory=True)  # must not be walked forever
+    (data / "gone").symlink_to(tmp_path / "nowhere")
+    scan = ds.discover(data)
+    assert [s.name for s in scan.sequences] == ["alpha"]
+    assert [(p.where, "missing target" in p.message) for p in scan.problems] == [("gone", True)]

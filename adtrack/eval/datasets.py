@@ -586,7 +586,11 @@ def _scan_uav_style(
     Each element appended is ``(where, loader)`` where ``loader()`` returns a Sequence.
     """
     anno_root, data_root = root / "anno", root / "data_seq"
-    for dirpath, dirnames, filenames in os.walk(anno_root):
+    visited: set[str] = set()
+    for dirpath, dirnames, filenames in os.walk(anno_root, followlinks=True):
+        if _seen_before(dirpath, visited):
+            dirnames[:] = []
+            continue
         dirnames[:] = sorted(d for d in dirnames if d.lower() not in _ATTRIBUTE_DIRS)
         here = Path(dirpath)
         rel = here.relative_to(anno_root)
@@ -657,8 +661,15 @@ def _scan_folders(
 ) -> None:
     """Collect folder-per-sequence sequences into ``found`` and UAV123-style roots into
     ``uav_roots`` (whose subtrees are left to :func:`_scan_uav_style`)."""
-    for dirpath, dirnames, _ in os.walk(root):
+    visited: set[str] = set()
+    for dirpath, dirnames, filenames in os.walk(root, followlinks=True):
+        if _seen_before(dirpath, visited):
+            dirnames[:] = []
+            continue
         here = Path(dirpath)
+        for fname in sorted(filenames):
+            if (here / fname).is_symlink() and not (here / fname).exists():
+                found.append((fname, _dangling(here / fname)))
         if (here / "data_seq").is_dir() and (here / "anno").is_dir():
             uav_roots.add(here)
             dirnames[:] = []
@@ -673,6 +684,26 @@ def _scan_folders(
         else:
             found.append((here.name, _folder_loader(here, frame_dir, anno, attribute_names)))
         dirnames[:] = []
+
+
+def _seen_before(dirpath: str, visited: set[str]) -> bool:
+    """True when ``dirpath`` (symlinks resolved) was walked already: a link loop or a
+    folder linked twice is walked once."""
+    real = os.path.realpath(dirpath)
+    if real in visited:
+        return True
+    visited.add(real)
+    return False
+
+
+def _dangling(link: Path) -> _Loader:
+    def load() -> Sequence:
+        raise DatasetError(
+            f"symbolic link to a missing target ({os.readlink(link)}): not read as a sequence",
+            link,
+        )
+
+    return load
 
 
 def _missing(seq_dir: Path) -> _Loader:
@@ -738,14 +769,19 @@ def discover(
     Raises
     ------
     DatasetError
-        If ``root`` is not a folder, two sequences share a name, or no sequence at all
-        was found (the message says which layouts were looked for).
+        If ``root`` is not a folder, two sequences share a name, no sequence at all was
+        found (the message says which layouts were looked for), no name matches
+        ``names``, or ``config`` is a missing or invalid file or is given for a folder
+        without a UAV123-style dataset. Symbolic links to folders are followed (each
+        folder walked once); a link to a missing target is listed as a problem.
     """
     root = Path(root)
     if not root.is_dir():
         raise DatasetError("dataset folder not found", root)
     patterns = None if names is None else list(names)
     att_names = None if attribute_names is None else list(attribute_names)
+    if isinstance(config, (str, os.PathLike)):
+        config = read_sequence_config(config)  # a missing or invalid file is an error
     found: list[tuple[str, _Loader]] = []
     uav_roots: set[Path] = set()
     _scan_folders(root, att_names, found, uav_roots)
@@ -758,6 +794,12 @@ def discover(
                     break
         cfg_map = read_sequence_config(cfg) if isinstance(cfg, (str, os.PathLike)) else cfg
         _scan_uav_style(uav_root, cfg_map, att_names, found)
+    if config is not None and not uav_roots:
+        raise DatasetError(
+            "a sequence config (--seq-config) gives frame ranges of UAV123-layout datasets "
+            "(data_seq/[GROUP/]NAME/ + anno/[GROUP/]NAME.txt), and there is none in this folder",
+            root,
+        )
     if not found:
         raise DatasetError(
             "no sequences found (looked for SEQ/img/* + groundtruth_rect.txt, folders of "
@@ -780,5 +822,13 @@ def discover(
             scan.sequences.append(loader())
         except DatasetError as exc:
             scan.problems.append(Problem(name, str(exc)))
+    if patterns is not None and not seen:
+        names_found = sorted({name for name, _ in found})
+        listed = ", ".join(names_found[:10]) + (", ..." if len(names_found) > 10 else "")
+        raise DatasetError(
+            f"no sequence matches {','.join(patterns)!r} (the {len(names_found)} found: "
+            f"{listed})",
+            root,
+        )
     scan.sequences.sort(key=lambda s: s.name)
     return scan
