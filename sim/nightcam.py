@@ -714,72 +714,35 @@ def exposure_flow(
     return flow
 
 
-#: Pixels of a row segment that :func:`motion_blur` samples with one shared offset.
+#: Pixels of a row that :func:`motion_blur` samples together (the length of its scratch rows).
 BLUR_SEGMENT = 64
 
 
 @numba.njit(inline="always", **_KERNEL)
-def _outside(tx: np.ndarray, ty: np.ndarray, fox: np.float32, foy: np.float32,
-             span: np.float32) -> bool:  # pragma: no cover - compiled
-    """Whether any ``(tx, ty)`` lies outside ``[fox, fox + span) x [foy, foy + span)``."""
-    bad = False
-    for k in range(tx.size):
-        ax, ay = tx[k] - fox, ty[k] - foy
-        bad |= (ax < 0) | (ax >= span) | (ay < 0) | (ay >= span)
-    return bad
+def _add_run(flat: np.ndarray, plane: int, w: int, start: int, scratch: np.ndarray, first: int,
+             count: int) -> None:  # pragma: no cover - compiled
+    """Add the bilinear samples of a run of segment pixels to their accumulators.
 
-
-@numba.njit(inline="always", **_KERNEL)
-def _add_cell(plane: np.ndarray, start: int, w: int, tx: np.ndarray, ty: np.ndarray,
-              fox: np.float32, foy: np.float32, acc: np.ndarray) -> None:  # pragma: no cover
-    """Add to ``acc[k]`` the bilinear sample in the 2 x 2 cell at flat index ``start + k``."""
-    n = tx.size
-    top = plane[start:start + n + 1]
-    bottom = plane[start + w:start + w + n + 1]
-    for k in range(n):
-        fx = tx[k] - fox
-        fy = ty[k] - foy
-        t = top[k] + fx * (top[k + 1] - top[k])
-        b = bottom[k] + fx * (bottom[k + 1] - bottom[k])
-        acc[k] += t + fy * (b - t)
-
-
-@numba.njit(inline="always", **_KERNEL)
-def _add_tent(plane: np.ndarray, start: int, w: int, tx: np.ndarray, ty: np.ndarray,
-              fox: np.float32, foy: np.float32, acc: np.ndarray) -> None:  # pragma: no cover
-    """Add the bilinear sample as a tent-weighted 3 x 3 sum at flat index ``start + k``."""
-    n = tx.size
-    zero, unit = np.float32(0.0), np.float32(1.0)
-    r0 = plane[start:start + n + 2]
-    r1 = plane[start + w:start + w + n + 2]
-    r2 = plane[start + 2 * w:start + 2 * w + n + 2]
-    for k in range(n):
-        ax, ay = tx[k] - fox, ty[k] - foy
-        wx0 = max(zero, unit - ax)
-        wx2 = max(zero, ax - unit)
-        wx1 = unit - wx0 - wx2
-        wy0 = max(zero, unit - ay)
-        wy2 = max(zero, ay - unit)
-        wy1 = unit - wy0 - wy2
-        acc[k] += (wy0 * (wx0 * r0[k] + wx1 * r0[k + 1] + wx2 * r0[k + 2])
-                   + wy1 * (wx0 * r1[k] + wx1 * r1[k + 1] + wx2 * r1[k + 2])
-                   + wy2 * (wx0 * r2[k] + wx1 * r2[k + 1] + wx2 * r2[k + 2]))
-
-
-@numba.njit(inline="always", **_KERNEL)
-def _bilinear(plane: np.ndarray, x: np.float32, y: np.float32, xmax: np.uint64,
-              ymax: np.uint64, stride: np.uint64) -> np.float32:  # pragma: no cover
-    """Bilinear sample of a flat plane at ``(x, y)``, already clamped to the image."""
-    xi = min(np.uint64(x), xmax)
-    yi = min(np.uint64(y), ymax)
-    fx = x - np.float32(xi)
-    fy = y - np.float32(yi)
-    j = yi * stride + xi
-    k = j + stride
-    one = np.uint64(1)
-    t = plane[j] + fx * (plane[j + one] - plane[j])
-    b = plane[k] + fx * (plane[k + one] - plane[k])
-    return t + fy * (b - t)
+    Pixel ``first + q`` (``q < count``) samples the 2 x 2 cell whose top-left is at
+    flat index ``start + q`` of each of the three planes of ``flat`` (``plane``
+    values apart); ``scratch`` holds per segment pixel ``k`` its fractions
+    ``fx = scratch[k]``, ``fy = scratch[S + k]`` and its accumulators
+    ``scratch[(2 + ch) S + k]``, ``S`` = :data:`BLUR_SEGMENT`. Unsigned indices
+    and one scratch array let the loop vectorise with contiguous loads.
+    """
+    one, seg = np.uint64(1), np.uint64(BLUR_SEGMENT)
+    down, c1 = np.uint64(w), np.uint64(plane)
+    c2 = c1 + c1
+    base, at = np.uint64(start), np.uint64(first)
+    for q in range(count):
+        i, k = base + np.uint64(q), at + np.uint64(q)
+        fx, fy = scratch[k], scratch[k + seg]
+        for ch_offset, acc in ((np.uint64(0), np.uint64(2)), (c1, np.uint64(3)),
+                               (c2, np.uint64(4))):
+            j = i + ch_offset
+            top = flat[j] + fx * (flat[j + one] - flat[j])
+            bottom = flat[j + down] + fx * (flat[j + down + one] - flat[j + down])
+            scratch[k + acc * seg] += top + fy * (bottom - top)
 
 
 @numba.njit(**_KERNEL)
@@ -788,63 +751,58 @@ def _blur_kernel(rate: np.ndarray, flow: np.ndarray, offsets: np.ndarray,
     """Average of bilinear samples of ``rate`` at ``p + s flow(p)``, ``s`` in ``offsets``.
 
     ``rate`` (3, H, W) C-contiguous, H, W >= 2. Coordinates are clamped to
-    ``[0, W - 1] x [0, H - 1]`` (``BORDER_REPLICATE``). Per row and sample, each
-    segment of :data:`BLUR_SEGMENT` pixels whose samples all fall in one 2 x 2
-    cell offset (or one 3 x 3 window: tent weights) is read from contiguous memory
-    (vectorised); other segments are sampled pixel by pixel. All paths give the
-    same bilinear sample up to float32 round-off.
+    ``[0, W - 1] x [0, H - 1]`` (``BORDER_REPLICATE``); the cell of a sample at
+    ``(x, y)`` is ``(min(floor(x), W - 2), min(floor(y), H - 2))``. Row by row, in
+    segments of :data:`BLUR_SEGMENT` pixels, each sample offset first computes
+    the fractions and the cell offset (cell index minus pixel index) of every
+    pixel, then splits the segment into runs of equal offset, each read from
+    contiguous memory (:func:`_add_run`); in a smooth flow a segment is one run or
+    two.
     """
     _, h, w = rate.shape
-    p0, p1, p2 = rate[0].ravel(), rate[1].ravel(), rate[2].ravel()
-    du, dv = flow[0], flow[1]
-    zero, unit, two = np.float32(0.0), np.float32(1.0), np.float32(2.0)
+    plane = h * w
+    flat = rate.ravel()
+    zero = np.float32(0.0)
     wm1, hm1 = np.float32(w - 1), np.float32(h - 1)
-    xmax, ymax, stride = np.uint64(w - 2), np.uint64(h - 2), np.uint64(w)
+    xmax, ymax, iw = np.int32(w - 2), np.int32(h - 2), np.int32(w)
     inv = np.float32(1.0 / offsets.size)
-    tx = np.empty(w, np.float32)  # sample column minus the pixel column
-    ty = np.empty(w, np.float32)  # sample row
-    a0, a1, a2 = np.empty(w, np.float32), np.empty(w, np.float32), np.empty(w, np.float32)
-    cols = np.arange(w).astype(np.float32)
+    seg = BLUR_SEGMENT
+    scratch = np.zeros(5 * seg, np.float32)  # fx, fy, three accumulators
+    rel = np.zeros(seg, np.int32)  # cell index minus segment pixel index
+    steps = np.arange(seg).astype(np.int32)
+    cols = steps.astype(np.float32)
     for r in range(h):
         fr = np.float32(r)
-        a0[:] = 0.0
-        a1[:] = 0.0
-        a2[:] = 0.0
-        for i in range(offsets.size):
-            s = offsets[i]
-            for c in range(w):
-                tx[c] = min(max(cols[c] + s * du[r, c], zero), wm1) - cols[c]
-                ty[c] = min(max(fr + s * dv[r, c], zero), hm1)
-            for c0 in range(0, w, BLUR_SEGMENT):
-                c1 = min(c0 + BLUR_SEGMENT, w)
-                sx, sy = tx[c0:c1], ty[c0:c1]
-                fox, foy = np.floor(sx[0]), np.floor(sy[0])
-                ox, oy = int(fox), int(foy)
-                if (ox + c0 >= 0 and ox + c1 <= w - 1 and oy <= h - 2
-                        and not _outside(sx, sy, fox, foy, unit)):
-                    start = oy * w + ox + c0
-                    _add_cell(p0, start, w, sx, sy, fox, foy, a0[c0:c1])
-                    _add_cell(p1, start, w, sx, sy, fox, foy, a1[c0:c1])
-                    _add_cell(p2, start, w, sx, sy, fox, foy, a2[c0:c1])
+        for c0 in range(0, w, seg):
+            n = min(seg, w - c0)
+            du, dv = flow[0, r, c0:c0 + n], flow[1, r, c0:c0 + n]
+            fc0 = np.float32(c0)
+            scratch[2 * seg:] = 0.0
+            for i in range(offsets.size):
+                s = offsets[i]
+                for k in range(n):
+                    x = min(max((fc0 + cols[k]) + s * du[k], zero), wm1)
+                    y = min(max(fr + s * dv[k], zero), hm1)
+                    ix, iy = min(np.int32(x), xmax), min(np.int32(y), ymax)
+                    scratch[k] = x - np.float32(ix)
+                    scratch[seg + k] = y - np.float32(iy)
+                    rel[k] = iy * iw + ix - steps[k]
+                same = True
+                for k in range(n):
+                    same &= rel[k] == rel[0]
+                if same:
+                    _add_run(flat, plane, w, rel[0], scratch, 0, n)
                     continue
-                fox, foy = np.floor(sx.min()), np.floor(sy.min())
-                ox, oy = int(fox), int(foy)
-                if (ox + c0 >= 0 and ox + c1 <= w - 2 and oy <= h - 3
-                        and not _outside(sx, sy, fox, foy, two)):
-                    start = oy * w + ox + c0
-                    _add_tent(p0, start, w, sx, sy, fox, foy, a0[c0:c1])
-                    _add_tent(p1, start, w, sx, sy, fox, foy, a1[c0:c1])
-                    _add_tent(p2, start, w, sx, sy, fox, foy, a2[c0:c1])
-                    continue
-                for c in range(c0, c1):
-                    x, y = tx[c] + cols[c], ty[c]
-                    a0[c] += _bilinear(p0, x, y, xmax, ymax, stride)
-                    a1[c] += _bilinear(p1, x, y, xmax, ymax, stride)
-                    a2[c] += _bilinear(p2, x, y, xmax, ymax, stride)
-        for c in range(w):
-            out[0, r, c] = a0[c] * inv
-            out[1, r, c] = a1[c] * inv
-            out[2, r, c] = a2[c] * inv
+                k0 = 0
+                for k in range(1, n + 1):
+                    if k == n or rel[k] != rel[k0]:
+                        _add_run(flat, plane, w, rel[k0] + k0, scratch, k0, k - k0)
+                        k0 = k
+            o0, o1, o2 = out[0, r, c0:c0 + n], out[1, r, c0:c0 + n], out[2, r, c0:c0 + n]
+            for k in range(n):
+                o0[k] = scratch[2 * seg + k] * inv
+                o1[k] = scratch[3 * seg + k] * inv
+                o2[k] = scratch[4 * seg + k] * inv
 
 
 @numba.njit(**_KERNEL)

@@ -499,3 +499,29 @@ def test_motion_blur_spreads_a_moving_dot_evenly_along_its_path(du, dv, col):
         half = int(du) // 2
         np.testing.assert_allclose(blurred[0, row, col - half:col + half + 1], energy / samples,
                                    rtol=1e-6)
+
+
+def test_motion_blur_matches_bilinear_sampling_in_a_broken_flow():
+    # Gradients, a flow step inside a segment (the sky / object edge case), paths
+    # leaving the image (clamped: border replicated) and a width that is no multiple
+    # of the segment; reference: clamped bilinear samples in float64.
+    rng = np.random.default_rng(3)
+    h, w = 23, 150
+    rate = rng.random((3, h, w), dtype=np.float32) * 100.0
+    rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
+    flow = np.stack([3.0 * np.sin(cols / 17.0) + rows / 9.0, 2.5 * np.cos(rows / 5.0)])
+    flow[:, :, 40:52] = [[[-7.5]], [[4.25]]]
+    flow[:, 5:8, 100:] = 0.0
+    blurred, samples = motion_blur(rate, flow.astype(np.float32), max_samples=7)
+    assert samples == 7
+    expected = np.zeros((3, h, w))
+    for s in np.linspace(-0.5, 0.5, samples):
+        x = np.clip(cols + s * flow[0], 0, w - 1)
+        y = np.clip(rows + s * flow[1], 0, h - 1)
+        ix = np.minimum(x.astype(int), w - 2)
+        iy = np.minimum(y.astype(int), h - 2)
+        fx, fy = x - ix, y - iy
+        top = rate[:, iy, ix] * (1 - fx) + rate[:, iy, ix + 1] * fx
+        bottom = rate[:, iy + 1, ix] * (1 - fx) + rate[:, iy + 1, ix + 1] * fx
+        expected += top * (1 - fy) + bottom * fy
+    np.testing.assert_allclose(blurred, expected / samples, rtol=0, atol=1e-3)
