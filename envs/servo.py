@@ -40,16 +40,40 @@ is saturated (speeds, yaw rate, gimbal rates) and the setpoint is rate limited
 integrators are clamped to the saturation limits and only run while the status is
 ``TRACKING`` (not on ``UNCERTAIN`` measurements).
 
+Vehicle limits
+--------------
+The autopilot flies a velocity setpoint only within its own limits; asking for more
+leaves a steady error (an ArduCopter at its default 30 degree lean limit levels off at
+about 10 m/s). Given the vehicle's limits, the servo never asks for more
+(:attr:`ServoConfig.forward_limit_mps`, ``backward_limit_mps``, ``accel_limit_mps2``;
+each None of them is no limit):
+
+* ``vehicle_max_speed_mps`` (ArduCopter ``WPNAV_SPEED``, PX4 ``MPC_XY_VEL_MAX``) bounds
+  the forward and backward speeds;
+* ``vehicle_max_accel_mps2`` (``WPNAV_ACCEL``, ``MPC_ACC_HOR``) bounds the rate limit
+  of the forward speed;
+* ``vehicle_max_lean_rad`` (``ANGLE_MAX``, ``MPC_TILT_MAX_AIR``) bounds the horizontal
+  acceleration to ``g tan(lean)``, the level speed to the one where quadratic drag
+  balances that lean, ``sqrt(g tan(lean) / vehicle_drag_per_m)``, and the yaw rate
+  at forward speed ``v`` to the coordinated turn ``g tan(lean) / |v|`` (centripetal
+  acceleration ``v r``).
+
 Lost track
 ----------
 While the status is ``LOST`` the controller never looks at ground truth:
 
-1. *hold* for ``hold_s``: keep the last forward speed and yaw rate (coast along the
-   predicted path, e.g. under a bridge), hold altitude and the gimbal;
-2. *search* afterwards: slow to a hover, hold altitude, yaw at ``search_yaw_rate``
-   towards the side where the target was last seen, and sweep the gimbal pitch
-   between ``search_pitch_rad`` with period ``search_period_s`` (triangle wave),
-   pan back to the heading.
+1. *hold* for ``hold_s``: coast along the predicted path (e.g. under a bridge) on the
+   last forward speed and yaw rate ``(v0, r0)`` of the track, both scaled by
+   ``max(0, 1 - t / hold_decay_s)`` at ``t`` seconds after the loss, so the drone
+   slows to a hover within ``hold_decay_s`` on the same arc (the curvature ``r / v``
+   stays); the speed rate limit still applies, so the hover comes at
+   ``max(hold_decay_s, |v0| / accel limit)``. ``hold_decay_s`` None keeps ``(v0, r0)``
+   for the whole hold (the behaviour before issue 17: the last speed stayed in force).
+   Altitude and the gimbal hold;
+2. *search* afterwards: slow to a hover (if not there yet), hold altitude, yaw at
+   ``search_yaw_rate`` towards the side where the target was last seen, and sweep
+   the gimbal pitch between ``search_pitch_rad`` with period ``search_period_s``
+   (triangle wave), pan back to the heading.
 
 Re-acquisition is the tracker's: it keeps updating on every frame, and once the
 loss detector (:mod:`envs.loss`) reports ``TRACKING`` again, servoing resumes.
@@ -72,6 +96,8 @@ from sim.camera import Intrinsics
 from sim.control import VelocitySetpoint
 
 SERVO_MODES = ("track", "hold", "search")
+#: Standard gravity, m/s^2 (the lean limit's acceleration ``g tan(lean)``).
+GRAVITY = 9.80665
 
 
 @dataclass(frozen=True)
@@ -121,12 +147,30 @@ class ServoConfig:
         Gain of the altitude bounds, 1/s.
     hold_s : float
         How long to coast on the last command after a loss, seconds.
+    hold_decay_s : float or None
+        Time in which the coasting speed and yaw rate ramp down to a hover, seconds
+        (> 0; None: no decay). The default 2 s is ArduCopter's default speed limit
+        (``WPNAV_SPEED`` 10 m/s) over the default 5 m/s^2 rate limit: up to 10 m/s
+        the drone hovers within 2 s of the loss, still coasting at half speed at the
+        end of the default 1 s hold (a short occlusion is bridged); faster, it slows at
+        the rate limit from the loss (15 m/s: hover after 3 s and 22.5 m, where
+        keeping the speed for the hold took 4 s and 37.5 m).
     search_yaw_rate : float
         Yaw rate of the search pattern, rad/s (> 0; the sign follows the last bearing).
     search_pitch_rad : (float, float)
         Gimbal pitch range swept while searching, radians, low < high.
     search_period_s : float
         Period of the pitch sweep, seconds.
+    vehicle_max_speed_mps : float or None
+        The autopilot's horizontal speed limit, m/s (module docstring, Vehicle limits).
+    vehicle_max_accel_mps2 : float or None
+        The autopilot's horizontal acceleration limit, m/s^2.
+    vehicle_max_lean_rad : float or None
+        The autopilot's lean (tilt) limit, radians, in (0, pi/2).
+    vehicle_drag_per_m : float
+        Quadratic drag over mass, 1/m (drag acceleration ``k v^2``), for the speed at the
+        lean limit; the default 0.056 matches ArduCopter SITL's default copter (30
+        degrees: 10.06 m/s, as flown in issue 17).
     """
 
     yaw_gain: float = 2.0
@@ -154,6 +198,11 @@ class ServoConfig:
     search_yaw_rate: float = 0.6
     search_pitch_rad: tuple[float, float] = (-1.2, -0.3)
     search_period_s: float = 4.0
+    hold_decay_s: float | None = 2.0
+    vehicle_max_speed_mps: float | None = None
+    vehicle_max_accel_mps2: float | None = None
+    vehicle_max_lean_rad: float | None = None
+    vehicle_drag_per_m: float = 0.056
 
     def __post_init__(self) -> None:
         owner = "ServoConfig"
@@ -182,6 +231,43 @@ class ServoConfig:
             raise ValueError(f"{owner}.search_pitch_rad must be (low, high) with "
                              f"-pi/2 <= low < high <= pi/2, got {self.search_pitch_rad!r}")
         object.__setattr__(self, "search_pitch_rad", (lo, hi))
+        for name in ("hold_decay_s", "vehicle_max_speed_mps", "vehicle_max_accel_mps2"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, check.positive(owner, name, getattr(self, name)))
+        if self.vehicle_max_lean_rad is not None:
+            object.__setattr__(self, "vehicle_max_lean_rad", check.number(
+                owner, "vehicle_max_lean_rad", self.vehicle_max_lean_rad, low=0.0,
+                high=math.pi / 2, low_open=True, high_open=True))
+        object.__setattr__(self, "vehicle_drag_per_m", check.positive(
+            owner, "vehicle_drag_per_m", self.vehicle_drag_per_m))
+
+    @property
+    def lean_accel_mps2(self) -> float:
+        """Horizontal acceleration at the lean limit, ``g tan(lean)``, m/s^2 (inf: none)."""
+        if self.vehicle_max_lean_rad is None:
+            return math.inf
+        return GRAVITY * math.tan(self.vehicle_max_lean_rad)
+
+    @property
+    def forward_limit_mps(self) -> float:
+        """The forward speed limit: ``max_forward_mps`` within the vehicle's limits, m/s."""
+        return min(self.max_forward_mps, self._vehicle_speed())
+
+    @property
+    def backward_limit_mps(self) -> float:
+        """The backward speed limit: ``max_backward_mps`` within the vehicle's limits, m/s."""
+        return min(self.max_backward_mps, self._vehicle_speed())
+
+    @property
+    def accel_limit_mps2(self) -> float:
+        """The rate limit of the speed setpoints within the vehicle's limits, m/s^2."""
+        vehicle = math.inf if self.vehicle_max_accel_mps2 is None else \
+            self.vehicle_max_accel_mps2
+        return min(self.max_accel_mps2, vehicle, self.lean_accel_mps2)
+
+    def _vehicle_speed(self) -> float:
+        speed = math.inf if self.vehicle_max_speed_mps is None else self.vehicle_max_speed_mps
+        return min(speed, math.sqrt(self.lean_accel_mps2 / self.vehicle_drag_per_m))
 
     @classmethod
     def from_mapping(cls, values: dict[str, object]) -> ServoConfig:
@@ -348,6 +434,7 @@ class VisualServo:
         self._last_bearing = 0.0
         self._sweep_phase = 0.0
         self.command = ServoCommand(VelocitySetpoint(), 0.0, 0.0, "track")
+        self._coast = self.command.setpoint
 
     def _size(self, box: np.ndarray) -> float:
         return math.sqrt(box[2] * box[3]) / self.intrinsics.width
@@ -364,6 +451,8 @@ class VisualServo:
         if measurement.status == TrackStatus.LOST:
             self._azimuth.reset()
             self._elevation.reset()
+            if self._lost_s == 0.0:
+                self._coast = self.command.setpoint  # what the hold decays from
             self._lost_s += self.dt
             if self._lost_s <= self.config.hold_s + 1e-9:
                 command = self._hold()
@@ -384,15 +473,20 @@ class VisualServo:
         vz = _clip(vz, -cfg.height_gain * (cfg.max_height_m - height_m),
                    cfg.height_gain * (height_m - cfg.min_height_m))
         vz = _clip(vz, -cfg.max_climb_mps, cfg.max_climb_mps)
-        vx = _clip(vx, -cfg.max_backward_mps, cfg.max_forward_mps)
+        vx = _clip(vx, -cfg.backward_limit_mps, cfg.forward_limit_mps)
         yaw_rate = _clip(yaw_rate, -cfg.max_yaw_rate, cfg.max_yaw_rate)
         last = self.command.setpoint
         dv, dr = cfg.max_accel_mps2 * self.dt, cfg.max_yaw_accel * self.dt
+        vx = _slew(vx, last.vx_forward, cfg.accel_limit_mps2 * self.dt)
+        yaw_rate = _slew(yaw_rate, last.yaw_rate, dr)
+        turn = cfg.lean_accel_mps2  # coordinated turn: |vx r| <= g tan(lean)
+        if abs(vx) * abs(yaw_rate) > turn:
+            yaw_rate = math.copysign(turn / abs(vx), yaw_rate)
         setpoint = VelocitySetpoint(
-            vx_forward=_slew(vx, last.vx_forward, dv),
+            vx_forward=vx,
             vy_right=0.0,
             vz_down=_slew(vz, last.vz_down, dv),
-            yaw_rate=_slew(yaw_rate, last.yaw_rate, dr),
+            yaw_rate=yaw_rate,
         )
         g = cfg.max_gimbal_rate
         return ServoCommand(setpoint, _clip(pitch_rate, -g, g), _clip(pan_rate, -g, g), mode)
@@ -428,10 +522,17 @@ class VisualServo:
         )
 
     def _hold(self) -> ServoCommand:
+        cfg, coast = self.config, self._coast
+        # Coast on the track's last speed and yaw rate, ramped down to a hover over
+        # hold_decay_s (module docstring); altitude and gimbal hold.
+        scale = 1.0 if cfg.hold_decay_s is None else \
+            max(0.0, 1.0 - self._lost_s / cfg.hold_decay_s)
         last = self.command.setpoint
-        # Coast: the last forward speed and yaw rate stay, altitude and gimbal hold.
-        return ServoCommand(VelocitySetpoint(last.vx_forward, 0.0, 0.0, last.yaw_rate),
-                            0.0, 0.0, "hold")
+        vx = _slew(scale * coast.vx_forward, last.vx_forward, cfg.accel_limit_mps2 * self.dt)
+        yaw_rate = scale * coast.yaw_rate if coast.vx_forward == 0.0 or vx == 0.0 else \
+            coast.yaw_rate * vx / coast.vx_forward  # the same arc while slew-limited
+        yaw_rate = _slew(yaw_rate, last.yaw_rate, cfg.max_yaw_accel * self.dt)
+        return ServoCommand(VelocitySetpoint(vx, 0.0, 0.0, yaw_rate), 0.0, 0.0, "hold")
 
     def _search(self, m: ServoInput) -> ServoCommand:
         cfg = self.config

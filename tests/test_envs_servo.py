@@ -108,8 +108,9 @@ def test_altitude_band_overrides_the_law():
 
 
 def test_lost_hold_then_search_then_resume():
+    # hold_decay_s None: the hold keeps the last command (before issue 17's decay).
     s = servo(hold_s=0.2, search_yaw_rate=0.6, search_pitch_rad=(-1.2, -0.3),
-              search_period_s=1.0, max_accel_mps2=5.0, max_yaw_accel=4.0)
+              search_period_s=1.0, max_accel_mps2=5.0, max_yaw_accel=4.0, hold_decay_s=None)
     for _ in range(30):
         tracked = s.update(measure(centred(16.0, 12.0, du=-20.0)))
     assert tracked.setpoint.vx_forward > 1.0 and tracked.setpoint.yaw_rate < 0.0
@@ -128,6 +129,91 @@ def test_lost_hold_then_search_then_resume():
     assert search[0].setpoint.vx_forward == pytest.approx(tracked.setpoint.vx_forward - 5 * DT)
     resumed = s.update(measure(centred()))
     assert resumed.mode == "track"
+
+
+def pursue(s: VisualServo, frames: int = 40):
+    """Track a small target left of the centre: the servo speeds up and turns left."""
+    for _ in range(frames):
+        tracked = s.update(measure(centred(16.0, 12.0, du=-20.0)))
+    return tracked.setpoint
+
+
+def test_hold_decays_to_hover_on_the_analytic_ramp():
+    s = servo(hold_s=3.0, hold_decay_s=2.0, max_accel_mps2=5.0, max_yaw_accel=4.0)
+    v0 = pursue(s)
+    assert v0.vx_forward == pytest.approx(8.0) and v0.yaw_rate < -0.1  # 4 m/s^2 decay < 5
+    lost = [s.update(measure(None, TrackStatus.LOST)) for _ in range(100)]
+    assert [c.mode for c in lost] == ["hold"] * 75 + ["search"] * 25  # 3 s at 25 Hz
+    for k, c in enumerate(lost[:75], start=1):
+        scale = max(0.0, 1.0 - k * DT / 2.0)
+        assert c.setpoint.vx_forward == pytest.approx(scale * v0.vx_forward, abs=1e-12)
+        assert c.setpoint.yaw_rate == pytest.approx(scale * v0.yaw_rate, abs=1e-12)
+        assert c.setpoint.vz_down == 0.0 and c.gimbal_pitch_rate == 0.0
+    assert lost[49].setpoint.vx_forward == pytest.approx(0.0, abs=1e-12)  # hover at 2.0 s
+    assert lost[75].setpoint.vx_forward == 0.0  # the search starts from the hover
+    assert s.update(measure(centred())).mode == "track"
+
+
+def test_hold_decay_faster_than_the_accel_limit_follows_the_limit_on_the_same_arc():
+    s = servo(hold_s=4.0, hold_decay_s=0.5, max_accel_mps2=5.0, max_yaw_accel=4.0)
+    v0 = pursue(s, 200)  # at the 15 m/s limit: 30 m/s^2 asked, 5 m/s^2 allowed
+    assert v0.vx_forward == pytest.approx(15.0)
+    hold = [s.update(measure(None, TrackStatus.LOST)).setpoint for _ in range(80)]
+    for k, sp in enumerate(hold, start=1):
+        assert sp.vx_forward == pytest.approx(max(0.0, 15.0 - 5.0 * k * DT), abs=1e-9)
+        # the curvature r / v stays: the drone slows along the predicted path
+        assert sp.yaw_rate == pytest.approx(v0.yaw_rate * sp.vx_forward / 15.0, abs=1e-9)
+    assert hold[74].vx_forward == pytest.approx(0.0, abs=1e-9)  # 15 / 5 = 3 s
+
+
+def test_default_hold_hovers_as_soon_as_the_accel_limit_allows():
+    assert ServoConfig().hold_decay_s == 2.0 and ServoConfig().hold_s == 1.0
+    for v0, hover_s, end_of_hold in ((15.0, 3.0, 10.0), (10.0, 2.0, 5.0), (6.0, 1.6, 3.0)):
+        s = VisualServo(ServoConfig(max_forward_mps=v0), INTR, DT)
+        s.reset(centred())
+        assert pursue(s, 200).vx_forward == pytest.approx(v0)
+        speeds = [s.update(measure(None, TrackStatus.LOST)).setpoint.vx_forward
+                  for _ in range(100)]
+        assert speeds[24] == pytest.approx(end_of_hold)  # end of the 1 s hold
+        hover = round(hover_s / DT) - 1
+        assert speeds[hover] == pytest.approx(0.0, abs=1e-9) and speeds[hover - 1] > 0.0
+        assert max(speeds[hover:]) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_vehicle_speed_and_accel_limits_bound_the_setpoint():
+    s = servo(vehicle_max_speed_mps=8.0, vehicle_max_accel_mps2=2.5, max_accel_mps2=5.0)
+    speeds = []
+    for _ in range(200):
+        speeds.append(s.update(measure(centred(4.0, 3.0))).setpoint.vx_forward)
+    assert max(speeds) == pytest.approx(8.0)
+    assert np.max(np.diff([0.0, *speeds])) == pytest.approx(2.5 * DT)
+    back = servo(vehicle_max_speed_mps=2.0).update(measure(centred(64.0, 48.0)))
+    assert back.setpoint.vx_forward == pytest.approx(-2.0)  # below max_backward_mps 4
+
+
+def test_lean_limit_bounds_speed_accel_and_turn():
+    lean = math.radians(30.0)
+    cfg = ServoConfig(vehicle_max_lean_rad=lean)
+    g_tan = 9.80665 * math.tan(lean)
+    assert cfg.lean_accel_mps2 == pytest.approx(g_tan)
+    # ArduCopter SITL's default copter levels off at 10.06 m/s at 30 degrees (issue 17).
+    assert cfg.forward_limit_mps == pytest.approx(math.sqrt(g_tan / 0.056))
+    assert cfg.forward_limit_mps == pytest.approx(10.06, abs=0.05)
+    assert cfg.accel_limit_mps2 == 5.0  # g tan 30 = 5.66 > max_accel_mps2
+    low = ServoConfig(vehicle_max_lean_rad=math.radians(20.0))
+    assert low.accel_limit_mps2 == pytest.approx(9.80665 * math.tan(math.radians(20.0)))
+    assert ServoConfig(vehicle_max_lean_rad=math.radians(45.0)).forward_limit_mps == \
+        pytest.approx(math.sqrt(9.80665 / 0.056))  # 13.2 m/s
+    assert ServoConfig(vehicle_max_lean_rad=math.radians(60.0)).forward_limit_mps == 15.0
+    s = servo(vehicle_max_lean_rad=lean, yaw_integral_gain=0.0)
+    for _ in range(200):  # far and far right: full speed and a hard turn
+        cmd = s.update(measure(centred(4.0, 3.0, du=150.0)))
+    sp = cmd.setpoint
+    assert sp.vx_forward == pytest.approx(cfg.forward_limit_mps)
+    assert sp.yaw_rate == pytest.approx(g_tan / sp.vx_forward)  # coordinated turn < 1.5
+    assert abs(sp.vx_forward * sp.yaw_rate) <= g_tan + 1e-9
+    free = servo()  # no vehicle limits: the servo's own
+    assert (free.config.forward_limit_mps, free.config.accel_limit_mps2) == (15.0, 1e6)
 
 
 def test_search_sweeps_gimbal_pitch_between_limits():
@@ -157,6 +243,15 @@ def test_input_and_config_validation():
         ServoConfig.from_mapping({"yaw": 1.0})
     with pytest.raises(TypeError, match="mapping"):
         ServoConfig.from_mapping([("yaw_gain", 1.0)])
+    for values, name in (({"hold_decay_s": 0}, "hold_decay_s"),
+                         ({"vehicle_max_speed_mps": -1}, "vehicle_max_speed_mps"),
+                         ({"vehicle_max_accel_mps2": 0}, "vehicle_max_accel_mps2"),
+                         ({"vehicle_max_lean_rad": 1.6}, "vehicle_max_lean_rad"),
+                         ({"vehicle_max_lean_rad": 0}, "vehicle_max_lean_rad"),
+                         ({"vehicle_drag_per_m": 0}, "vehicle_drag_per_m")):
+        with pytest.raises(ValueError, match=rf"ServoConfig\.{name}"):
+            ServoConfig.from_mapping(values)
+    assert ServoConfig.from_mapping({"hold_decay_s": None}).hold_decay_s is None
     cfg = ServoConfig.from_mapping({"search_pitch_rad": [-1.0, -0.1], "hold_s": 2})
     assert cfg.search_pitch_rad == (-1.0, -0.1) and cfg.hold_s == 2.0
     bare = VisualServo(ServoConfig(), INTR, DT)
