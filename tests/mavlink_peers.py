@@ -299,9 +299,11 @@ class RecordKeeper:
 
     def __init__(self) -> None:
         self.records: list[Any] = []
+        self.walls: list[float] = []  # time.monotonic() of each record
 
     def on_frame(self, loop: Any, step: Any, record: Any) -> None:
         self.records.append(record)
+        self.walls.append(time.monotonic())
 
     def finish(self, run_dir: Path) -> None:
         return None
@@ -335,6 +337,11 @@ class BackgroundRun:
         """Frames made so far."""
         return len(self.keeper.records)
 
+    @property
+    def running(self) -> bool:
+        """Whether the run has not ended yet."""
+        return self._thread.is_alive()
+
     def wait_frames(self, count: int, timeout_s: float = PEER_TIMEOUT_S) -> None:
         """Wait until ``count`` frames are made (failing early if the run ended)."""
         wait_for(lambda: self.frames() >= count or not self._thread.is_alive(),
@@ -356,6 +363,20 @@ class BackgroundRun:
 
 # ----------------------------------------------------------------------------- ArduCopter SITL
 
+#: ArduCopter's GUIDED and BRAKE custom modes (ArduCopter ``mode.h``).
+COPTER_GUIDED, COPTER_BRAKE = 4, 17
+#: Wall seconds between arming attempts (each one is answered, and logged, by the copter).
+ARM_RETRY_S = 2.0
+#: Wall seconds between re-sends of a mode change or a parameter while unconfirmed.
+RESEND_S = 1.0
+#: SYS_STATUS sensor bit MAV_SYS_STATUS_PREARM_CHECK: healthy once the pre-arm checks pass.
+PREARM_CHECK = 0x10000000
+#: EKF_STATUS_REPORT flags a GPS take-off needs: attitude, horizontal velocity, absolute
+#: horizontal position (EKF_ATTITUDE | EKF_VELOCITY_HORIZ | EKF_POS_HORIZ_ABS).
+EKF_READY = 1 | 2 | 16
+#: Copter defaults relative to an ArduPilot checkout (``--defaults`` of sim_vehicle.py).
+COPTER_DEFAULTS = Path("Tools/autotest/default_params/copter.parm")
+
 
 def tcp_port_free(port: int) -> bool:
     """Whether TCP ``port`` of 127.0.0.1 can be bound now."""
@@ -367,14 +388,37 @@ def tcp_port_free(port: int) -> bool:
         return True
 
 
+def copter_defaults(binary: str) -> Path | None:
+    """The copter parameter defaults for SITL ``binary``: ``$ARDUCOPTER_DEFAULTS`` if set,
+    else ``Tools/autotest/default_params/copter.parm`` of the ArduPilot checkout the binary
+    was built in (``build/sitl/bin/arducopter`` lies three levels below it); None if none.
+
+    Without them SITL boots with ``FRAME_CLASS`` 0 and never arms ("PreArm: Motors: Check
+    frame class and type").
+    """
+    given = os.environ.get("ARDUCOPTER_DEFAULTS")
+    if given:
+        path = Path(given)
+        if not path.is_file():
+            pytest.fail(f"ARDUCOPTER_DEFAULTS={given!r} is not a file")
+        return path
+    for parent in Path(binary).resolve().parents:
+        if (parent / COPTER_DEFAULTS).is_file():
+            return parent / COPTER_DEFAULTS
+    return None
+
+
 class ArducopterSitl:
     """An ArduCopter SITL process (``$ARDUCOPTER_BIN``), flown to a GUIDED hover over MAVLink.
 
     SITL serves MAVLink on TCP ``5760 + 10 I`` (SERIAL0, which it waits for before
     booting) and ``5762 + 10 I`` (SERIAL1) of 127.0.0.1 for instance ``I``; the first
-    instance whose ports are free is used.
-    ``$ARDUCOPTER_DEFAULTS`` may name a parameter file (ArduPilot's
-    ``Tools/autotest/default_params/copter.parm``) given as ``--defaults``.
+    instance whose ports are free is used. ``defaults`` is the copter parameter file
+    (:func:`copter_defaults`), given as ``--defaults``.
+
+    Every message read on :attr:`control` goes through :meth:`poll`, which keeps what
+    the take-off needs to know: the autopilot's last HEARTBEAT (mode, armed), the GPS
+    fix, the EKF flags, whether the pre-arm checks pass, the STATUSTEXTs.
 
     Attributes
     ----------
@@ -384,20 +428,25 @@ class ArducopterSitl:
         On SERIAL0: arms, takes off, reads ATTITUDE and LOCAL_POSITION_NED.
     """
 
-    def __init__(self, binary: str, workdir: Path) -> None:
+    def __init__(self, binary: str, workdir: Path, defaults: Path) -> None:
         self.binary = binary
         self.workdir = Path(workdir)
         instance = next(i for i in range(20)
                         if tcp_port_free(5760 + 10 * i) and tcp_port_free(5762 + 10 * i))
         self.bridge_port = 5762 + 10 * instance
         self.argv = [binary, "--model", "+", "--speedup", "1", "-I", str(instance), "-w",
-                     "--home", "-35.363261,149.165230,584,0"]
-        defaults = os.environ.get("ARDUCOPTER_DEFAULTS")
-        if defaults:
-            self.argv += ["--defaults", defaults]
+                     "--home", "-35.363261,149.165230,584,0", "--defaults", str(defaults)]
         self.control: Any = None
         self._control_port = 5760 + 10 * instance
         self._process: subprocess.Popen[bytes] | None = None
+        self.heartbeat: Any = None  # the autopilot's last HEARTBEAT
+        self.gps_fix = 0
+        self.ekf_flags = 0
+        self.prearm_ok = False
+        self.using_gps = False  # "EKF3 IMU0 is using GPS" seen
+        self.texts: list[str] = []
+        self.acks: dict[int, int] = {}  # command -> result of its last COMMAND_ACK
+        self.params: dict[str, float] = {}  # from PARAM_VALUE
 
     def __enter__(self) -> ArducopterSitl:
         from pymavlink import mavutil
@@ -411,10 +460,15 @@ class ArducopterSitl:
                 f"tcp:127.0.0.1:{self._control_port}", source_system=255, source_component=190,
                 retries=30)
             assert self.control.wait_heartbeat(timeout=30) is not None, "no SITL heartbeat"
-            for message_id in (30, 32):  # ATTITUDE, LOCAL_POSITION_NED at 20 Hz
+            mav = mavutil.mavlink
+            for message_id, interval_us in ((mav.MAVLINK_MSG_ID_ATTITUDE, 50_000),
+                                            (mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50_000),
+                                            (mav.MAVLINK_MSG_ID_GPS_RAW_INT, 500_000),
+                                            (mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 500_000),
+                                            (mav.MAVLINK_MSG_ID_SYS_STATUS, 500_000)):
                 self.control.mav.command_long_send(
-                    1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                    message_id, 50_000, 0, 0, 0, 0, 0)
+                    1, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, message_id, interval_us,
+                    0, 0, 0, 0, 0)
         except BaseException:
             self.__exit__()
             raise
@@ -428,43 +482,135 @@ class ArducopterSitl:
         if process is not None:
             stop_process(process)
 
+    # -- reading
+
+    def poll(self, timeout_s: float = 0.5, types: Sequence[str] | None = None) -> Any | None:
+        """The next message (of ``types``, if given; None after ``timeout_s``), noting on the
+        way what every message says about the copter's state."""
+        from pymavlink import mavutil
+
+        mav = mavutil.mavlink
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            message = self.control.recv_match(blocking=True, timeout=left)
+            if message is None:
+                return None
+            kind = message.get_type()
+            if kind == "HEARTBEAT" and message.get_srcComponent() == 1 and \
+                    message.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA:
+                self.heartbeat = message
+            elif kind == "GPS_RAW_INT":
+                self.gps_fix = message.fix_type
+            elif kind == "EKF_STATUS_REPORT":
+                self.ekf_flags = message.flags
+            elif kind == "SYS_STATUS":
+                self.prearm_ok = bool(message.onboard_control_sensors_health & PREARM_CHECK)
+            elif kind == "STATUSTEXT":
+                self.texts.append(message.text)
+                self.using_gps |= "is using GPS" in message.text
+            elif kind == "COMMAND_ACK":
+                self.acks[message.command] = message.result
+            elif kind == "PARAM_VALUE":
+                self.params[message.param_id] = message.param_value
+            if types is None or kind in types:
+                return message
+        return None
+
+    def wait(self, probe: Callable[[], bool], what: str, timeout_s: float,
+             every_s: float | None = None, action: Callable[[], None] | None = None) -> None:
+        """Poll messages until ``probe()``; ``action()`` first and every ``every_s`` s."""
+        deadline = time.monotonic() + timeout_s
+        next_action = time.monotonic()
+        while not probe():
+            now = time.monotonic()
+            if now > deadline:
+                pre_arm = [t for t in self.texts if "PreArm" in t or "EKF" in t][-5:]
+                raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what} "
+                                     f"(last pre-arm / EKF messages: {pre_arm})")
+            if action is not None and now >= next_action:
+                action()
+                next_action = now + (every_s if every_s is not None else math.inf)
+            self.poll(0.2)
+
+    @property
+    def mode(self) -> int | None:
+        """The autopilot's custom mode in its last heartbeat."""
+        return None if self.heartbeat is None else self.heartbeat.custom_mode
+
+    @property
+    def armed(self) -> bool:
+        from pymavlink import mavutil
+
+        return self.heartbeat is not None and bool(
+            self.heartbeat.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def ready(self) -> bool:
+        """Boot finished: 3D GPS fix, EKF using it, pre-arm checks passing (or the EKF
+        announcing GPS use)."""
+        return self.gps_fix >= 3 and self.ekf_flags & EKF_READY == EKF_READY and \
+            (self.prearm_ok or self.using_gps)
+
+    # -- commanding
+
+    def send_command(self, command: int, *params: float) -> None:
+        padded = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.acks.pop(command, None)
+        self.control.mav.command_long_send(1, 1, command, 0, *padded)
+
     def command(self, command: int, *params: float, timeout_s: float = 3.0) -> bool:
         """Send COMMAND_LONG to the autopilot; whether it was ACKed as accepted."""
         from pymavlink import mavutil
 
-        padded = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-        self.control.mav.command_long_send(1, 1, command, 0, *padded)
+        self.send_command(command, *params)
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            ack = self.control.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
-            if ack is not None and ack.command == command:
-                return ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
-        return False
+        while command not in self.acks and time.monotonic() < deadline:
+            self.poll(0.2)
+        return self.acks.get(command) == mavutil.mavlink.MAV_RESULT_ACCEPTED
 
     def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> None:
-        """PARAM_SET one parameter and wait for the autopilot's PARAM_VALUE echoing it."""
+        """PARAM_SET one parameter (re-sent every second) until the autopilot's PARAM_VALUE
+        echoes it."""
         from pymavlink import mavutil
 
-        self.control.mav.param_set_send(1, 1, name.encode(), value,
-                                        mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
-        wait_for(lambda: (m := self.control.recv_match(type="PARAM_VALUE", blocking=True,
-                                                       timeout=0.5))
-                 and m.param_id == name and abs(m.param_value - value) < 1e-3,
-                 f"SITL to set {name} = {value}", timeout_s)
+        self.params.pop(name, None)
+        self.wait(lambda: name in self.params and abs(self.params[name] - value) < 1e-3,
+                  f"SITL to set {name} = {value} (PARAM_VALUE)", timeout_s, RESEND_S,
+                  lambda: self.control.mav.param_set_send(
+                      1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32))
 
-    def take_off(self, altitude_m: float = 10.0, timeout_s: float = 90.0) -> None:
-        """GUIDED, arm (retrying while SITL's EKF settles), take off, wait for the height."""
+    def set_mode(self, custom_mode: int, timeout_s: float = 10.0) -> None:
+        """MAV_CMD_DO_SET_MODE (re-sent every second) until a heartbeat shows the mode."""
         from pymavlink import mavutil
 
         mav = mavutil.mavlink
-        guided = self.control.mode_mapping()["GUIDED"]
-        wait_for(lambda: self.command(mav.MAV_CMD_DO_SET_MODE,
-                                      mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, guided),
-                 "SITL to accept GUIDED", timeout_s)
-        wait_for(lambda: self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                 "SITL to arm (pre-arm checks)", timeout_s)
+        self.heartbeat = None  # only a heartbeat after the request counts
+        self.wait(lambda: self.mode == custom_mode, f"SITL heartbeat in mode {custom_mode}",
+                  timeout_s, RESEND_S,
+                  lambda: self.send_command(mav.MAV_CMD_DO_SET_MODE,
+                                            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode))
+
+    def take_off(self, altitude_m: float = 10.0, timeout_s: float = 120.0) -> None:
+        """Wait for the boot (GPS, EKF, pre-arm), GUIDED (checked in the heartbeat), arm
+        (one try every :data:`ARM_RETRY_S`, GUIDED re-checked before each), take off, wait
+        for the height."""
+        from pymavlink import mavutil
+
+        mav = mavutil.mavlink
+        self.wait(lambda: self.ready, "SITL to boot (3D GPS fix, EKF position, pre-arm "
+                  "checks)", timeout_s)
+        deadline = time.monotonic() + timeout_s
+        while not self.armed:
+            assert time.monotonic() < deadline, \
+                f"SITL did not arm within {timeout_s:.0f} s: {self.texts[-5:]}"
+            if self.mode != COPTER_GUIDED:  # the end of the boot may set the initial mode
+                self.set_mode(COPTER_GUIDED)
+            self.send_command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            tried = time.monotonic()
+            while not self.armed and time.monotonic() - tried < ARM_RETRY_S:
+                self.poll(0.2)
+        assert self.mode == COPTER_GUIDED, f"armed in mode {self.mode}, not GUIDED"
         assert self.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude_m), \
-            "SITL refused the take-off"
-        wait_for(lambda: (m := self.control.recv_match(type="LOCAL_POSITION_NED",
-                                                       blocking=True, timeout=1))
-                 and -m.z > 0.9 * altitude_m, f"SITL to climb to {altitude_m} m", timeout_s)
+            f"SITL refused the take-off (mode {self.mode}): {self.texts[-5:]}"
+        self.wait(lambda: (m := self.poll(1.0, ["LOCAL_POSITION_NED"])) is not None
+                  and -m.z > 0.9 * altitude_m, f"SITL to climb to {altitude_m} m", timeout_s)
