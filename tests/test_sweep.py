@@ -302,11 +302,23 @@ def sweep_command(spec: SweepSpec, out: Path, *extra: str) -> list[str]:
             "--duration", str(spec.duration_s), "--out", str(out), "--quiet", *extra]
 
 
+def default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default disposition.
+
+    A process started from a background shell (``nohup ... &``) inherits SIGINT as
+    ignored, and an ignored signal stays ignored across exec (``restore_signals`` resets
+    only SIGPIPE, SIGXFZ and SIGXFSZ); Python installs its KeyboardInterrupt handler
+    only when SIGINT is at its default. A child the test interrupts gets it back here,
+    however pytest was started.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_and_stop(command: list[str], out: Path, stop: int) -> subprocess.Popen:
     """Start a sweep process, send ``stop`` once its first result is saved, wait for it."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     deadline = time.monotonic() + 120
     while not list((out / "results").glob("*.json")):
         assert process.poll() is None, process.communicate()
