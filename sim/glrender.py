@@ -109,9 +109,9 @@ void main() {
 """
 
 
-@lru_cache(maxsize=1)
-def _context_or_error() -> tuple[object | None, str]:
-    """Create the process's EGL context once; return ``(context, "")`` or ``(None, reason)``."""
+@lru_cache(maxsize=2)
+def _context_for(pid: int) -> tuple[object | None, str]:
+    """Create process ``pid``'s EGL context; return ``(context, "")`` or ``(None, reason)``."""
     os.environ.setdefault("LP_NUM_THREADS", "0")
     try:
         import moderngl
@@ -126,6 +126,11 @@ def _context_or_error() -> tuple[object | None, str]:
                     "renderers", reason)
         return None, reason
     return ctx, ""
+
+
+def _context_or_error() -> tuple[object | None, str]:
+    """This process's context (a forked child makes its own: a context does not survive fork)."""
+    return _context_for(os.getpid())
 
 
 def available() -> bool:
@@ -147,11 +152,14 @@ def device() -> str:
     return "none" if ctx is None else str(ctx.info["GL_RENDERER"])
 
 
-@lru_cache(maxsize=1)
+@lru_cache(maxsize=2)
+def _program_for(pid: int):
+    return context().program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
+
+
 def _program():
-    ctx = context()
-    return ctx.program(vertex_shader=_VERTEX,
-                       fragment_shader=_FRAGMENT)
+    """The G-buffer shader program of this process's context."""
+    return _program_for(os.getpid())
 
 
 def _primitive_mesh(geometry: int, dimensions: tuple[float, ...]) -> Mesh | None:

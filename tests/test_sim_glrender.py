@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import subprocess
 import sys
 
@@ -91,3 +92,24 @@ def test_the_module_names_its_device():
     assert done.returncode == 0
     assert done.stdout.startswith("OpenGL device: ")
     assert done.stdout.strip() != "OpenGL device:"
+
+
+def _first_frame() -> tuple[np.ndarray, str]:
+    world = World(world_config("urban_night"), seed=0)
+    try:
+        session = Session(world, SessionConfig(camera=CameraConfig(width=64, height=48)))
+        frame = session.reset(0)
+        return frame.image, str(frame.metadata["renderer"])
+    finally:
+        world.close()
+
+
+@needs_gl
+def test_a_forked_worker_makes_its_own_context_and_the_same_frame():
+    # An OpenGL context does not survive fork (gymnasium's AsyncVectorEnv forks by
+    # default on Linux): the child makes its own and renders the same frame.
+    image, renderer = _first_frame()
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        child_image, child_renderer = pool.apply(_first_frame)
+    assert renderer == child_renderer == "gl"
+    np.testing.assert_array_equal(child_image, image)
