@@ -89,6 +89,8 @@ def test_outputs_are_consistent(first_run: tuple[Path, dict]) -> None:
     assert count == FRAMES
     assert (video.get(cv2.CAP_PROP_FRAME_WIDTH), video.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (640, 480)
     assert video.get(cv2.CAP_PROP_FPS) == pytest.approx(25.0)
+    fourcc = int(video.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode().lower()
+    assert fourcc in ("avc1", "h264")  # H.264: what browsers play (scenarios/video.py)
 
 
 def test_saved_scenario_repeats_the_run(first_run: tuple[Path, dict]) -> None:

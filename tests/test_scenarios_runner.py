@@ -304,6 +304,71 @@ def test_run_video_writes_readable_mp4(tmp_path: Path) -> None:
     assert reader.get(cv2.CAP_PROP_FPS) == pytest.approx(25.0)
 
 
+def decoded(path: Path) -> tuple[int, tuple[int, int], str]:
+    """Frames decoded by OpenCV, their (width, height) and the stream's FourCC."""
+    reader = cv2.VideoCapture(str(path))
+    frames, size = 0, None
+    while True:
+        ok, image = reader.read()
+        if not ok:
+            break
+        frames += 1
+        size = (image.shape[1], image.shape[0])
+    code = int(reader.get(cv2.CAP_PROP_FOURCC))
+    reader.release()
+    return frames, size, "".join(chr((code >> 8 * i) & 0xFF) for i in range(4))
+
+
+def ffmpeg_codec(path: Path) -> str:
+    """The video stream's codec as imageio-ffmpeg's bundled ffmpeg names it (e.g. h264)."""
+    import re
+    import subprocess
+
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)],
+                           capture_output=True, text=True, timeout=30)
+    match = re.search(r"Stream #\S+.*?: Video: (\w+)", probe.stderr)
+    assert match, probe.stderr
+    return match.group(1)
+
+
+@pytest.mark.parametrize("size", [(160, 120), (161, 121)])
+def test_run_video_is_h264_and_decodes(tmp_path: Path, size: tuple[int, int]) -> None:
+    # Browsers play H.264 (not the MPEG-4 Part 2 of OpenCV's wheels): issue 16.
+    from scenarios.video import h264_encoder
+
+    if h264_encoder() is None:
+        pytest.fail("imageio-ffmpeg (a dependency) has no ffmpeg here: pip install -e .")
+    path = tmp_path / "v.mp4"
+    rng = np.random.default_rng(0)
+    width, height = size
+    with RunVideo(path, 25.0, "t") as video:
+        for _ in range(7):
+            video.write(rng.integers(0, 255, (height, width, 3), dtype=np.uint8), overlay(),
+                        None)
+    assert video.codec == "h264" and video.frames == 7
+    scale = video_scale(width)
+    even = (width * scale + (width * scale) % 2, height * scale + (height * scale) % 2)
+    frames, decoded_size, fourcc = decoded(path)
+    assert (frames, decoded_size) == (7, even)
+    assert fourcc.lower() in ("avc1", "h264")
+    assert ffmpeg_codec(path) == "h264"
+
+
+def test_run_video_falls_back_to_mp4v(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # not installed
+    path = tmp_path / "v.mp4"
+    with RunVideo(path, 25.0, "t") as video:
+        for _ in range(3):
+            video.write(np.zeros((120, 160, 3), np.uint8), overlay(), None)
+    assert video.codec == "mp4v"
+    frames, size, fourcc = decoded(path)
+    assert (frames, size) == (3, (640, 480))
+    assert fourcc.lower() in ("fmp4", "mp4v")  # FFmpeg's name of MPEG-4 Part 2
+
+
 def test_docs_name_every_output_column_and_metric() -> None:
     docs = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
     for column in CSV_COLUMNS:
