@@ -383,6 +383,10 @@ class NoiseSource:
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 
+#: Options of the compiled read-out loops: numpy's error model (no division
+#: checks) and no NaN/inf, so the per-pixel arithmetic vectorises.
+_KERNEL = dict(cache=True, nogil=True, error_model="numpy", fastmath={"nnan", "ninf", "nsz"})
+
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _splitmix_uniforms(key, index):  # pragma: no cover - compiled
@@ -518,7 +522,7 @@ def poisson_small(mean: np.ndarray, uniform_a: np.ndarray, uniform_b: np.ndarray
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(**_KERNEL)
 def _expose_kernel(rate, prnu, dark, t, bank_a, bank_b, rows, key,
                    exact_below, full_well, read_noise, dn_per_e, offset, top, cdf, guide, lut,
                    raw, image):  # pragma: no cover - compiled
@@ -527,30 +531,76 @@ def _expose_kernel(rate, prnu, dark, t, bank_a, bank_b, rows, key,
     The normals of pixel ``p``: ``(a + b) / sqrt(2)`` for the shot noise and
     ``(a - b) / sqrt(2)`` for the read noise, ``a, b`` its bank values (independent
     standard normals: a rotation of an isotropic Gaussian pair).
+
+    Per image row and channel, in vectorised passes: the charge and the normal
+    approximation of every pixel; the list of pixels below ``exact_below``, their
+    uniforms (:func:`_splitmix_uniforms`) and their guide-table entries; the exact
+    sample replaces the approximation, read straight from the guide when it holds
+    the quantile and the remainder ``Poisson(rho)`` is surely 0, else from
+    :func:`_poisson_one` (the same value either way); then read and row noise and
+    the ADC. Same random numbers per pixel as one pixel-by-pixel pass.
     """
     planes, h, w = rate.shape
     half = np.float32(math.sqrt(0.5))
+    zero, unit = np.float32(0.0), np.float32(1.0)
     tone = image.shape[0] == h
-    for ch in range(planes):
-        for r in range(h):
-            row_e = rows[r]
+    mu = np.empty(w, np.float32)
+    e = np.empty(w, np.float32)
+    exact = np.empty(w, np.uint32)  # columns below exact_below, then their means
+    exact_mu = np.empty(w, np.float32)
+    u_a, u_b = np.empty(w, np.float32), np.empty(w, np.float32)
+    quantile = np.empty(w, np.int32)  # guide entry, -1 where _poisson_one must decide
+    flat_guide = guide.ravel()
+    last_row = np.float32(guide.shape[0] - 1)
+    cells, row_cells = np.float32(guide.shape[1]), np.uint64(guide.shape[1])
+    inv_grid, grid = np.float32(1.0 / POISSON_GRID_E), np.float32(POISSON_GRID_E)
+    flat_image, flat_lut = image.ravel(), lut.ravel()
+    lut_size = np.uint64(lut.shape[1])
+    for r in range(h):
+        row_e = rows[r]
+        for ch in range(planes):
+            p0 = (ch * h + r) * w
+            rr, pr, dr = rate[ch, r], prnu[ch, r], dark[ch, r]
+            za, zb = bank_a[p0:p0 + w], bank_b[p0:p0 + w]
+            count = 0
             for c in range(w):
-                p = (ch * h + r) * w + c
-                mu = (rate[ch, r, c] * prnu[ch, r, c] + dark[ch, r, c]) * t
-                mu = max(mu, np.float32(0.0))
-                if mu < exact_below:
-                    u_a, u_b = _splitmix_uniforms(key, p)
-                    e = _poisson_one(mu, u_a, u_b, cdf, guide)
-                else:  # normal approximation, same mean and variance
-                    e = mu + math.sqrt(mu) * ((bank_a[p] + bank_b[p]) * half)
-                e = min(e, full_well)
-                e += read_noise * ((bank_a[p] - bank_b[p]) * half)
-                e += row_e
-                dn = min(max(e * dn_per_e + offset, np.float32(0.0)), top)
-                code = np.uint16(dn)
-                raw[ch, r, c] = code
-                if tone:
-                    image[r, c, ch] = lut[ch, code]
+                m = max((rr[c] * pr[c] + dr[c]) * t, zero)
+                mu[c] = m
+                e[c] = m + math.sqrt(m) * ((za[c] + zb[c]) * half)  # normal approximation
+                count += m < exact_below
+            if count:
+                n = 0
+                for c in range(w):
+                    exact[n] = c
+                    exact_mu[n] = mu[c]
+                    n += mu[c] < exact_below
+                first = np.uint64(p0)
+                for q in range(n):
+                    u_a[q], u_b[q] = _splitmix_uniforms(key, first + np.uint64(exact[q]))
+                for q in range(n):
+                    scaled = exact_mu[q] * inv_grid
+                    m = min(np.float32(np.uint64(scaled)), last_row)
+                    k = flat_guide[np.uint64(m) * row_cells + np.uint64(u_a[q] * cells)]
+                    sure = u_b[q] + (scaled - m) * grid < unit
+                    quantile[q] = np.int32(k) if sure else np.int32(-1)
+                for q in range(n):
+                    c = exact[q]
+                    if quantile[q] >= 0:
+                        e[c] = np.float32(quantile[q])
+                    else:
+                        e[c] = _poisson_one(exact_mu[q], u_a[q], u_b[q], cdf, guide)
+            out = raw[ch, r]
+            for c in range(w):
+                v = min(e[c], full_well) + read_noise * ((za[c] - zb[c]) * half) + row_e
+                out[c] = np.uint16(min(max(v * dn_per_e + offset, zero), top))
+        if tone:
+            pixel = np.uint64(r * w * planes)
+            for ch in range(planes):
+                codes = raw[ch, r]
+                table = np.uint64(ch) * lut_size
+                for c in range(w):
+                    code = table + np.uint64(codes[c])
+                    flat_image[pixel + np.uint64(planes * c + ch)] = flat_lut[code]
 
 
 def _read_out(rate: np.ndarray, exposure: Exposure, config: SensorConfig,
