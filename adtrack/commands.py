@@ -17,9 +17,16 @@ import cv2
 import numpy as np
 
 import adtrack
-from adtrack.arguments import image_size
+from adtrack.arguments import image_size, integer_at_least
 from adtrack.eval.datasets import load_otb_sequence, read_frame
 from adtrack.eval.metrics import score_sequence, valid_mask
+from adtrack.files import atomic_write
+
+#: Bounds of ``demo``: each side of ``--size`` (as a scenario camera's width and height),
+#: ``--frames``, and the memory of the frames it holds (``frames * W * H * 3`` bytes).
+DEMO_SIDE_PX = (16, 4096)
+DEMO_MAX_FRAMES = 10_000
+DEMO_MAX_BYTES = 2 * 1024**3
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,14 +50,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "demo",
         help="track a synthetic night sequence (no files needed) and report FPS, DP, AUC",
     )
-    demo.add_argument("--frames", type=int, default=150, help="number of frames (default 150)")
-    demo.add_argument("--seed", type=int, default=0, help="scene and noise seed (default 0)")
     demo.add_argument(
-        "--size", type=image_size, default=(640, 360), metavar="WxH",
-        help="frame size (default 640x360)",
+        "--frames", type=_demo_frames, default=150,
+        help=f"number of frames, 2 to {DEMO_MAX_FRAMES} (default 150)",
+    )
+    demo.add_argument("--seed", type=integer_at_least(0), default=0,
+                      help="scene and noise seed (default 0)")
+    demo.add_argument(
+        "--size", type=_demo_size, default=(640, 360), metavar="WxH",
+        help=f"frame size, each side {DEMO_SIDE_PX[0]} to {DEMO_SIDE_PX[1]} (default 640x360)",
     )
     _common_options(demo)
     demo.set_defaults(func=run_demo)
+
+
+def _demo_frames(text: str) -> int:
+    value = integer_at_least(2)(text)
+    if value > DEMO_MAX_FRAMES:
+        raise argparse.ArgumentTypeError(f"at most {DEMO_MAX_FRAMES} frames, got {value}")
+    return value
+
+
+def _demo_size(text: str) -> tuple[int, int]:
+    width, height = image_size(text)
+    low, high = DEMO_SIDE_PX
+    if not (low <= width <= high and low <= height <= high):
+        raise argparse.ArgumentTypeError(
+            f"each side must be {low} to {high} pixels, got {text!r}"
+        )
+    return width, height
 
 
 def _common_options(parser: argparse.ArgumentParser) -> None:
@@ -111,13 +139,19 @@ def track_frames(
 
 def write_otb_boxes(path: Path, boxes: np.ndarray) -> None:
     """Write 0-based boxes as an OTB result file (1-based, comma separated), atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     one_based = boxes.copy()
     one_based[:, :2] += 1
-    tmp = path.with_name(path.name + ".part")
-    np.savetxt(tmp, one_based, fmt="%.4f", delimiter=",")
-    tmp.replace(path)
+    atomic_write(Path(path), "".join(",".join(f"{v:.4f}" for v in row) + "\n"
+                                     for row in one_based))
+
+
+def check_out_file(path: Path) -> None:
+    """Refuse a ``--out`` that cannot become a file (an existing folder), before any work."""
+    if path.is_dir():
+        raise ValueError(f"--out {path} is an existing folder; give the path of a file, "
+                         f"e.g. {path / 'boxes.txt'}")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise ValueError(f"--out {path}: {path.parent} is not a folder")
 
 
 def _report(name: str, frames: int, fps: float, gt: np.ndarray | None, boxes: np.ndarray,
@@ -141,6 +175,8 @@ def _create(args: argparse.Namespace) -> adtrack.ADTrack:
 def run_track(args: argparse.Namespace) -> int:
     """``adtrack track``: one sequence, one tracker."""
     source = Path(args.source)
+    if args.out:
+        check_out_file(Path(args.out))
     tracker = _create(args)
     gt = None
     if source.is_dir():
@@ -171,6 +207,13 @@ def run_demo(args: argparse.Namespace) -> int:
     from adtrack.synthetic import night_sequence
 
     width, height = args.size
+    needed = args.frames * width * height * 3
+    if needed > DEMO_MAX_BYTES:
+        raise ValueError(
+            f"--frames {args.frames} of --size {width}x{height} would hold "
+            f"{needed / 1024**3:.1f} GiB of frames in memory; at most "
+            f"{DEMO_MAX_BYTES // 1024**3} GiB: use fewer frames or a smaller size"
+        )
     sequence = night_sequence(args.frames, (width, height), args.seed)
     tracker = _create(args)
     boxes, fps = track_frames(tracker, sequence.frames, sequence.ground_truth[0])

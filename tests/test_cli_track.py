@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
 
 import cv2
 import numpy as np
@@ -89,3 +92,75 @@ def test_demo_reports_fps_dp_auc(capsys):
     assert main(["demo", "--frames", "20", "--size", "320x240", "--json"]) == 0
     summary = last_json(capsys)
     assert summary["frames"] == 20 and summary["dp"] > 0.9 and summary["auc"] > 0.5
+
+
+def test_track_out_an_existing_folder_is_refused_before_tracking(otb_sequence, tmp_path, capsys,
+                                                                  monkeypatch):
+    root, _ = otb_sequence
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    monkeypatch.setattr("adtrack.commands.track_frames", lambda *a: pytest.fail("tracked"))
+    assert main(["track", str(root), "--out", str(taken)]) == 2
+    assert "is an existing folder" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [taken] and not list(taken.iterdir())  # no .part
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--size", "100000x100000"], "argument --size: each side must be 16 to 4096 pixels"),
+        (["--size", "8x8"], "argument --size: each side must be 16 to 4096 pixels"),
+        (["--frames", "1000000000"], "argument --frames: at most 10000 frames"),
+        (["--frames", "1"], "argument --frames: expected an integer >= 2"),
+    ],
+)
+def test_demo_bounds_are_usage_errors(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", *argv])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_demo_memory_bound_names_both_flags(capsys):
+    assert main(["demo", "--frames", "10000", "--size", "4096x4096"]) == 2
+    err = capsys.readouterr().err
+    assert "--frames 10000 of --size 4096x4096" in err and "at most 2 GiB" in err
+
+
+@pytest.mark.parametrize("command", ["track", "demo"])
+def test_ctrl_c_is_one_line_and_exit_130(command, otb_sequence, monkeypatch, capsys):
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("adtrack.commands.track_frames", interrupted)
+    argv = ["track", str(otb_sequence[0])] if command == "track" else ["demo", "--frames", "5"]
+    assert main(argv) == 130
+    captured = capsys.readouterr()
+    assert captured.err == f"adtrack {command}: interrupted\n" and "Traceback" not in captured.out
+
+
+#: A child that imports the commands, then gets a real SIGINT 0.5 s into a long demo.
+_SIGINT_DURING_DEMO = """
+import os, signal, sys, threading
+signal.signal(signal.SIGINT, signal.default_int_handler)
+import adtrack.cli as cli
+cli.build_parser()  # the sub-command modules imported before the clock starts
+timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+timer.daemon = True
+timer.start()
+sys.exit(cli.main(["demo", "--frames", "5000", "--size", "320x240"]))
+"""
+
+
+def test_demo_stops_on_a_real_sigint():
+    # the child gets the default SIGINT disposition itself (pytest may run with it ignored)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SIGINT_DURING_DEMO],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and err == "adtrack demo: interrupted\n"
