@@ -258,3 +258,16 @@ def test_partial_of_a_killed_run_is_cleaned_by_the_next(tmp_path: Path) -> None:
     with staged_directory(tmp_path / "run") as (tmp, _):
         (tmp / "metrics.json").write_text("{}", encoding="utf-8")
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+@pytest.mark.parametrize("key, value", [
+    ("controller", {"x" * 100_000: 1}),
+    ("controller", {"yaw_gain": list(range(50_000))}),
+    ("mavlink", {"url": "u" * 200_000}),
+], ids=["controller-long-key", "controller-long-list", "mavlink-long-url"])
+def test_rewrapped_messages_are_clipped(key: str, value: object) -> None:
+    # controller and mavlink are validated by envs (ServoConfig, BridgeConfig), whose
+    # messages quote the value: the ScenarioError clips them.
+    with pytest.raises(ScenarioError, match=rf"^big\.yaml: {key}: rejected: ") as info:
+        scenario_from_mapping({"description": "x", key: value}, source="big.yaml")
+    assert len(info.value.problem) <= 4 * MAX_EXCERPT_CHARS + len("rejected: ")
