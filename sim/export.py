@@ -55,7 +55,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
+import tempfile
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -63,8 +65,9 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from adtrack.arguments import image_size
+from adtrack.arguments import image_size, integer_at_least
 from adtrack.eval.datasets import UAV123_ATTRIBUTES
+from adtrack.files import current_umask
 
 if TYPE_CHECKING:
     from sim.camera import CameraConfig
@@ -76,6 +79,33 @@ if TYPE_CHECKING:
 
 #: Frame rate of exported sequences unless a scenario says otherwise, Hz.
 DEFAULT_CAMERA_HZ = 30.0
+
+#: Bounds of the export commands, as a scenario bounds ``adtrack run``: each side of
+#: ``--size`` (a scenario camera's width and height), ``--frames`` (an hour at 30 Hz, a
+#: scenario's longest duration) and ``export-benchmark --sequences``.
+EXPORT_SIDE_PX = (16, 4096)
+EXPORT_MAX_FRAMES = 108_000
+EXPORT_MAX_SEQUENCES = 1000
+
+
+def _bounded_int(low: int, high: int, what: str):
+    def parse(text: str) -> int:
+        value = integer_at_least(low)(text)
+        if value > high:
+            raise argparse.ArgumentTypeError(f"at most {high} {what}, got {value}")
+        return value
+
+    parse.__name__ = what.replace(" ", "_")
+    return parse
+
+
+def _export_size(text: str) -> tuple[int, int]:
+    width, height = image_size(text)
+    low, high = EXPORT_SIDE_PX
+    if not (low <= width <= high and low <= height <= high):
+        raise argparse.ArgumentTypeError(f"each side must be {low} to {high} pixels, "
+                                         f"got {text!r}")
+    return width, height
 
 
 def _wrap(angle: float) -> float:
@@ -429,16 +459,19 @@ def export_sequence(spec: SequenceSpec, root: Path, *, overwrite: bool = False) 
     from sim.session import Session
     from sim.world import World
 
-    folder = root / spec.name
-    if folder.exists():
-        if not overwrite:
-            raise FileExistsError(f"{folder} exists (use --overwrite to replace it)")
-        shutil.rmtree(folder)
-    (folder / "img").mkdir(parents=True)
+    final = root / spec.name
+    if (final.exists() or final.is_symlink()) and not overwrite:
+        raise FileExistsError(f"{final} exists (use --overwrite to replace it)")
     write_names(root)
     cam = spec.session.camera
     world = World(spec.world, seed=spec.seed, egl=needs_egl_plugin(cam))
+    # Written into a hidden staging folder renamed into place when complete, so a failed
+    # or interrupted export leaves no half-written sequence (a killed one leaves only a
+    # hidden .NAME.partial-* folder, which no reader takes for a sequence).
+    folder = Path(tempfile.mkdtemp(prefix=f".{spec.name}.partial-", dir=root))
+    folder.chmod(0o777 & ~current_umask())
     try:
+        (folder / "img").mkdir()
         session = Session(world, spec.session, seed=spec.seed)
         stats = _Stats()
         rows: list[str] = []
@@ -475,9 +508,16 @@ def export_sequence(spec: SequenceSpec, root: Path, *, overwrite: bool = False) 
         }
         (folder / "metadata.json").write_text(json.dumps(_jsonable(metadata), indent=1) + "\n",
                                               encoding="utf-8")
+        if final.exists() or final.is_symlink():  # overwrite: the old one goes only now
+            if final.is_dir() and not final.is_symlink():
+                shutil.rmtree(final)
+            else:
+                final.unlink()
+        os.rename(folder, final)
         return summary
     finally:
         world.close()
+        shutil.rmtree(folder, ignore_errors=True)  # nothing left after the rename
 
 
 #: Pilot/target variants of the benchmark, in order (name, target kind, pilot): a climb
@@ -564,15 +604,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("name", metavar="NAME",
                         help="world preset (urban_night, dusk, moonless_rural, day; see "
                         "sim.presets) or scenario (built-in name or .yaml file)")
-    export.add_argument("--frames", type=int, default=150, help="frames (default 150; a "
+    export.add_argument("--frames", type=_bounded_int(2, EXPORT_MAX_FRAMES, "frames"),
+                        default=150, help=f"frames, 2 to {EXPORT_MAX_FRAMES} (default 150; a "
                         "scenario's own duration when omitted for a scenario)")
-    export.add_argument("--seed", type=int, default=None, help="episode and sensor seed "
+    export.add_argument("--seed", type=integer_at_least(0), default=None,
+                        help="episode and sensor seed "
                         "(default 0, or the scenario's)")
     export.add_argument("--out", required=True, metavar="DIR", help="dataset root folder")
     export.add_argument("--target", choices=("car", "pedestrian", "drone"), default=None,
                         help="target kind for a world preset (default: the preset's car)")
-    export.add_argument("--size", type=image_size, default=(320, 240), metavar="WxH",
-                        help="frame size (default 320x240)")
+    export.add_argument("--size", type=_export_size, default=(320, 240), metavar="WxH",
+                        help="frame size, each side 16 to 4096 (default 320x240)")
     export.add_argument("--sequence-name", default=None, help="folder name of the sequence")
     export.add_argument("--overwrite", action="store_true", help="replace an existing folder")
     export.set_defaults(func=run_export)
@@ -582,10 +624,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Simulate SEQUENCES sequences (presets x pilot/target variants) and write "
         "them under DIR with names.txt, so that the OPE toolkit scores them like any dataset.")
     bench.add_argument("--out", required=True, metavar="DIR", help="benchmark root folder")
-    bench.add_argument("--sequences", type=int, default=24, help="number of sequences (24)")
-    bench.add_argument("--frames", type=int, default=150, help="frames per sequence (150)")
-    bench.add_argument("--seed", type=int, default=0, help="first seed (sequence i uses seed+i)")
-    bench.add_argument("--size", type=image_size, default=(320, 240), metavar="WxH",
-                       help="frame size (default 320x240)")
+    bench.add_argument("--sequences", type=_bounded_int(1, EXPORT_MAX_SEQUENCES, "sequences"),
+                       default=24, help=f"number of sequences, 1 to {EXPORT_MAX_SEQUENCES} (24)")
+    bench.add_argument("--frames", type=_bounded_int(2, EXPORT_MAX_FRAMES, "frames"),
+                       default=150, help=f"frames per sequence, 2 to {EXPORT_MAX_FRAMES} (150)")
+    bench.add_argument("--seed", type=integer_at_least(0), default=0,
+                       help="first seed (sequence i uses seed+i)")
+    bench.add_argument("--size", type=_export_size, default=(320, 240), metavar="WxH",
+                       help="frame size, each side 16 to 4096 (default 320x240)")
     bench.add_argument("--overwrite", action="store_true", help="replace existing sequences")
     bench.set_defaults(func=run_benchmark)

@@ -145,3 +145,45 @@ def test_bad_input_is_named(tmp_path):
     with pytest.raises(ValueError, match="standoff_m"):
         PilotConfig(standoff_m=-1.0)
     assert main(["export", "noon", "--frames", "3", "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["export", "urban_night", "--size", "100000x100000"],
+         "argument --size: each side must be 16 to 4096 pixels"),
+        (["export", "urban_night", "--frames", "1000000000"],
+         "argument --frames: at most 108000 frames"),
+        (["export", "urban_night", "--seed", "-1"], "argument --seed: expected an integer >= 0"),
+        (["export-benchmark", "--sequences", "100000"],
+         "argument --sequences: at most 1000 sequences"),
+        (["export-benchmark", "--frames", "1"], "argument --frames: expected an integer >= 2"),
+    ],
+)
+def test_export_bounds_are_usage_errors(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--out", str(tmp_path / "x")])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("error", [RuntimeError("disk on fire"), KeyboardInterrupt()])
+def test_failed_export_leaves_nothing_and_the_next_one_runs(error, tmp_path, monkeypatch):
+    spec = preset_spec("urban_night", frames=3, seed=0, name="seq", **SMALL)
+
+    def broken(stats):
+        raise error
+
+    monkeypatch.setattr("sim.export.compute_attributes", broken)
+    with pytest.raises(type(error)):
+        export_sequence(spec, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["names.txt"]  # no (hidden) sequence
+    monkeypatch.undo()
+    export_sequence(spec, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["names.txt", "seq"]
+    assert len(load_otb_sequence(tmp_path / "seq")) == 3
+    with pytest.raises(FileExistsError, match="exists"):
+        export_sequence(spec, tmp_path)
+    export_sequence(spec, tmp_path, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["names.txt", "seq"]
