@@ -36,3 +36,34 @@ def integer_at_least(low: int) -> Callable[[str], int]:
 
     parse.__name__ = f"integer_at_least_{low}"
     return parse
+
+
+def integer_between(low: int, high: int, unit: str = "") -> Callable[[str], int]:
+    """An argparse type accepting integers in ``[low, high]`` (a count with a hard limit).
+
+    ``unit`` names what is counted in the message (``"at most 10000 frames"``).
+    """
+    at_least = integer_at_least(low)
+
+    def parse(text: str) -> int:
+        value = at_least(text)
+        if value > high:
+            what = f" {unit}" if unit else ""
+            raise argparse.ArgumentTypeError(f"at most {high}{what}, got {value}")
+        return value
+
+    parse.__name__ = f"integer_between_{low}_{high}"
+    return parse
+
+
+def image_size_within(low: int, high: int) -> Callable[[str], tuple[int, int]]:
+    """An argparse type like :func:`image_size` with each side in ``[low, high]`` pixels."""
+    def parse(text: str) -> tuple[int, int]:
+        width, height = image_size(text)
+        if not (low <= width <= high and low <= height <= high):
+            raise argparse.ArgumentTypeError(f"each side must be {low} to {high} pixels, "
+                                             f"got {text!r}")
+        return width, height
+
+    parse.__name__ = f"image_size_within_{low}_{high}"
+    return parse

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 import adtrack
-from adtrack.arguments import image_size, integer_at_least
+from adtrack.arguments import image_size_within, integer_at_least, integer_between
 from adtrack.eval.datasets import load_otb_sequence, read_frame
 from adtrack.eval.metrics import score_sequence, valid_mask
 from adtrack.files import atomic_write
@@ -51,34 +51,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="track a synthetic night sequence (no files needed) and report FPS, DP, AUC",
     )
     demo.add_argument(
-        "--frames", type=_demo_frames, default=150,
+        "--frames", type=integer_between(2, DEMO_MAX_FRAMES, "frames"), default=150,
         help=f"number of frames, 2 to {DEMO_MAX_FRAMES} (default 150)",
     )
     demo.add_argument("--seed", type=integer_at_least(0), default=0,
                       help="scene and noise seed (default 0)")
     demo.add_argument(
-        "--size", type=_demo_size, default=(640, 360), metavar="WxH",
+        "--size", type=image_size_within(*DEMO_SIDE_PX), default=(640, 360), metavar="WxH",
         help=f"frame size, each side {DEMO_SIDE_PX[0]} to {DEMO_SIDE_PX[1]} (default 640x360)",
     )
     _common_options(demo)
     demo.set_defaults(func=run_demo)
-
-
-def _demo_frames(text: str) -> int:
-    value = integer_at_least(2)(text)
-    if value > DEMO_MAX_FRAMES:
-        raise argparse.ArgumentTypeError(f"at most {DEMO_MAX_FRAMES} frames, got {value}")
-    return value
-
-
-def _demo_size(text: str) -> tuple[int, int]:
-    width, height = image_size(text)
-    low, high = DEMO_SIDE_PX
-    if not (low <= width <= high and low <= height <= high):
-        raise argparse.ArgumentTypeError(
-            f"each side must be {low} to {high} pixels, got {text!r}"
-        )
-    return width, height
 
 
 def _common_options(parser: argparse.ArgumentParser) -> None:

@@ -65,7 +65,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from adtrack.arguments import image_size, integer_at_least
+from adtrack.arguments import image_size_within, integer_at_least, integer_between
 from adtrack.eval.datasets import UAV123_ATTRIBUTES
 from adtrack.files import current_umask
 
@@ -86,26 +86,6 @@ DEFAULT_CAMERA_HZ = 30.0
 EXPORT_SIDE_PX = (16, 4096)
 EXPORT_MAX_FRAMES = 108_000
 EXPORT_MAX_SEQUENCES = 1000
-
-
-def _bounded_int(low: int, high: int, what: str):
-    def parse(text: str) -> int:
-        value = integer_at_least(low)(text)
-        if value > high:
-            raise argparse.ArgumentTypeError(f"at most {high} {what}, got {value}")
-        return value
-
-    parse.__name__ = what.replace(" ", "_")
-    return parse
-
-
-def _export_size(text: str) -> tuple[int, int]:
-    width, height = image_size(text)
-    low, high = EXPORT_SIDE_PX
-    if not (low <= width <= high and low <= height <= high):
-        raise argparse.ArgumentTypeError(f"each side must be {low} to {high} pixels, "
-                                         f"got {text!r}")
-    return width, height
 
 
 def _wrap(angle: float) -> float:
@@ -604,7 +584,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("name", metavar="NAME",
                         help="world preset (urban_night, dusk, moonless_rural, day; see "
                         "sim.presets) or scenario (built-in name or .yaml file)")
-    export.add_argument("--frames", type=_bounded_int(2, EXPORT_MAX_FRAMES, "frames"),
+    export.add_argument("--frames", type=integer_between(2, EXPORT_MAX_FRAMES, "frames"),
                         default=150, help=f"frames, 2 to {EXPORT_MAX_FRAMES} (default 150; a "
                         "scenario's own duration when omitted for a scenario)")
     export.add_argument("--seed", type=integer_at_least(0), default=None,
@@ -613,7 +593,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("--out", required=True, metavar="DIR", help="dataset root folder")
     export.add_argument("--target", choices=("car", "pedestrian", "drone"), default=None,
                         help="target kind for a world preset (default: the preset's car)")
-    export.add_argument("--size", type=_export_size, default=(320, 240), metavar="WxH",
+    export.add_argument("--size", type=image_size_within(*EXPORT_SIDE_PX), default=(320, 240),
+                        metavar="WxH",
                         help="frame size, each side 16 to 4096 (default 320x240)")
     export.add_argument("--sequence-name", default=None, help="folder name of the sequence")
     export.add_argument("--overwrite", action="store_true", help="replace an existing folder")
@@ -624,13 +605,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Simulate SEQUENCES sequences (presets x pilot/target variants) and write "
         "them under DIR with names.txt, so that the OPE toolkit scores them like any dataset.")
     bench.add_argument("--out", required=True, metavar="DIR", help="benchmark root folder")
-    bench.add_argument("--sequences", type=_bounded_int(1, EXPORT_MAX_SEQUENCES, "sequences"),
+    bench.add_argument("--sequences", type=integer_between(1, EXPORT_MAX_SEQUENCES, "sequences"),
                        default=24, help=f"number of sequences, 1 to {EXPORT_MAX_SEQUENCES} (24)")
-    bench.add_argument("--frames", type=_bounded_int(2, EXPORT_MAX_FRAMES, "frames"),
+    bench.add_argument("--frames", type=integer_between(2, EXPORT_MAX_FRAMES, "frames"),
                        default=150, help=f"frames per sequence, 2 to {EXPORT_MAX_FRAMES} (150)")
     bench.add_argument("--seed", type=integer_at_least(0), default=0,
                        help="first seed (sequence i uses seed+i)")
-    bench.add_argument("--size", type=_export_size, default=(320, 240), metavar="WxH",
+    bench.add_argument("--size", type=image_size_within(*EXPORT_SIDE_PX), default=(320, 240),
+                       metavar="WxH",
                        help="frame size, each side 16 to 4096 (default 320x240)")
     bench.add_argument("--overwrite", action="store_true", help="replace existing sequences")
     bench.set_defaults(func=run_benchmark)

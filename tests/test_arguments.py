@@ -6,7 +6,7 @@ import argparse
 
 import pytest
 
-from adtrack.arguments import image_size, integer_at_least
+from adtrack.arguments import image_size, image_size_within, integer_at_least, integer_between
 from adtrack.cli import main
 
 
@@ -41,3 +41,17 @@ def test_commands_name_the_bad_argument(argv: list[str], message: str,
         main(argv)
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_bounded_integers_and_sizes_name_the_limit():
+    frames = integer_between(2, 10, "frames")
+    assert frames("2") == 2 and frames("10") == 10
+    with pytest.raises(argparse.ArgumentTypeError, match="at most 10 frames, got 11"):
+        frames("11")
+    with pytest.raises(argparse.ArgumentTypeError, match=">= 2"):
+        frames("1")
+    size = image_size_within(16, 64)
+    assert size("16x64") == (16, 64)
+    for bad in ("15x20", "20x65"):
+        with pytest.raises(argparse.ArgumentTypeError, match="each side must be 16 to 64"):
+            size(bad)
