@@ -22,15 +22,17 @@ import numpy as np
 import scipy.fft
 
 from adtrack.config import TrackerConfig
+from adtrack.rounding import cmul
 
 
 @dataclass
 class _Admm:
     """State of one filter's ADMM: spectra ``g``, ``h``, multiplier ``l``, penalty, buffers.
 
-    ``x``, ``g``, ``l`` are ``(C, rows, cols//2+1)`` complex64; ``h`` and the h-step
-    buffer ``work`` are stored grid row first, ``(rows, C, cols//2+1)``, so that the
-    row transforms of the h-step are single matrix products.  All are allocated
+    All are complex64 spectra stored grid row first, ``(rows, C, cols//2+1)`` (the
+    transpose of the tracker's ``(C, rows, cols//2+1)``), so that the row transforms
+    of the h-step are single matrix products and the element-wise steps run over
+    contiguous memory; ``sxx`` is ``(rows, cols//2+1)`` float32.  All are allocated
     once per training and updated in place.
     """
 
@@ -45,11 +47,16 @@ class _Admm:
 
     @classmethod
     def start(cls, x: np.ndarray, penalty: float, regulariser: float) -> _Admm:
-        sxx = (x.real**2 + x.imag**2).sum(axis=0)
-        g, l = np.zeros_like(x), np.zeros_like(x)
-        rows_first = (x.shape[1], x.shape[0], x.shape[2])
-        h, work = np.zeros(rows_first, x.dtype), np.zeros(rows_first, x.dtype)
-        return cls(x, sxx, g, h, l, work, penalty, regulariser)
+        """Zero state for the ``(C, rows, cols//2+1)`` complex64 sample spectrum ``x``."""
+        rows_first = np.ascontiguousarray(x.transpose(1, 0, 2))
+        sxx = _energy(rows_first)
+        g, work = np.empty_like(rows_first), np.empty_like(rows_first)
+        h, l = np.zeros_like(rows_first), np.zeros_like(rows_first)
+        return cls(rows_first, sxx, g, h, l, work, penalty, regulariser)
+
+    def filter(self) -> np.ndarray:
+        """The filter ``g`` in the tracker's layout, ``(C, rows, cols//2+1)`` complex64."""
+        return np.ascontiguousarray(self.g.transpose(1, 0, 2))
 
 
 class DualFilterTrainer:
@@ -103,7 +110,7 @@ class DualFilterTrainer:
         if xf_m is None:
             for i in range(n_ctx):
                 self._iterate(ctx, None, ctx.penalty, last=i == n_ctx - 1, h_read_later=False)
-            return ctx.g, None
+            return ctx.filter(), None
         tgt = _Admm.start(xf_m, cfg.admm_penalty, cfg.admm_lambda_target)
         coupled = self.coupling != 0
         if cfg.admm_schedule == "official":
@@ -116,7 +123,7 @@ class DualFilterTrainer:
                 if i < n_tgt:
                     self._iterate(tgt, ctx, tgt.penalty, last=i == n_tgt - 1,
                                   h_read_later=coupled and i + 1 < n_ctx)
-        return ctx.g, tgt.g
+        return ctx.filter(), tgt.filter()
 
     def _official_schedule(self, ctx: _Admm, tgt: _Admm) -> None:
         """The reference code's order (``run_training.m``), quirks kept on purpose.
@@ -194,20 +201,21 @@ class DualFilterTrainer:
 #
 # The element-wise steps fused into single passes over the complex64 spectra, in
 # numpy's float32 arithmetic: a complex product rounds as numpy's SIMD loop does
-# (:func:`_cmul`), a division by a real ``d`` multiplies by ``1 / d`` (numpy's complex
-# division by ``d + 0j``), sums over channels run in channel order.
+# (:func:`adtrack.rounding.cmul`), a division by a real ``d`` multiplies by ``1 / d``
+# (numpy's complex division by ``d + 0j``), sums over channels run in channel order.
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _fma32(a: float, b: float, c: float) -> np.float32:  # pragma: no cover - compiled
-    """``round32(a * b + c)`` for float32 values: the product is exact in float64."""
-    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _cmul(ar: float, ai: float, br: float, bi: float) -> tuple:  # pragma: no cover - compiled
-    """Complex64 product ``(ar + i ai)(br + i bi)`` rounded as numpy's (fused multiply-add)."""
-    return _fma32(ar, br, -np.float32(ai * bi)), _fma32(ar, bi, np.float32(ai * br))
+@numba.njit(cache=True, nogil=True)
+def _energy(x: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``S_xx = sum_c |x_c|^2``, ``(rows, freqs)`` float32, of ``x`` (rows, C, freqs)."""
+    rows, channels, freqs = x.shape
+    sxx = np.zeros((rows, freqs), np.float32)
+    for r in range(rows):
+        for c in range(channels):
+            for k in range(freqs):
+                re, im = x[r, c, k].real, x[r, c, k].imag
+                sxx[r, k] += re * re + im * im
+    return sxx
 
 
 @numba.njit(cache=True, nogil=True)
@@ -215,30 +223,30 @@ def _g_step(
     x: np.ndarray, sxx: np.ndarray, h: np.ndarray, l: np.ndarray, label: np.ndarray,
     neg_inv_mu: float, label_scale: float, t_mu: float, g: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """g-step of one filter, written into ``g`` (C, rows, freqs) complex64.
+    """g-step of one filter, written into ``g``; spectra are (rows, C, freqs) complex64.
 
     ``a = h + l * (-1/mu)``; ``s = sum_c conj(x) a``; ``y = label / (T mu)``;
     ``coef = y - (S_xx y + s) / (S_xx + T mu)``; ``g = a + x coef``.  ``sxx`` and
     ``label`` are (rows, freqs) float32 / complex64; ``t_mu = T mu``.
     """
-    channels, rows, freqs = x.shape
+    rows, channels, freqs = x.shape
     m = np.float32(neg_inv_mu)
     ys = np.float32(label_scale)
     tm = np.float32(t_mu)
     s_re = np.empty(freqs, np.float32)
     s_im = np.empty(freqs, np.float32)
-    for r in range(rows):  # one grid row at a time: its (C, freqs) slices stay in cache
+    for r in range(rows):
         s_re[:] = 0.0
         s_im[:] = 0.0
         for c in range(channels):
             for k in range(freqs):
-                a_re = np.float32(l[c, r, k].real * m) + h[r, c, k].real
-                a_im = np.float32(l[c, r, k].imag * m) + h[r, c, k].imag
-                g[c, r, k] = complex(a_re, a_im)
-                p_re, p_im = _cmul(x[c, r, k].real, -x[c, r, k].imag, a_re, a_im)
+                a_re = np.float32(l[r, c, k].real * m) + h[r, c, k].real
+                a_im = np.float32(l[r, c, k].imag * m) + h[r, c, k].imag
+                g[r, c, k] = complex(a_re, a_im)
+                p_re, p_im = cmul(x[r, c, k].real, -x[r, c, k].imag, a_re, a_im)
                 s_re[k] += p_re
                 s_im[k] += p_im
-        for k in range(freqs):
+        for k in range(freqs):  # s becomes coef
             d = sxx[r, k]
             y_re = np.float32(label[r, k].real * ys)
             y_im = np.float32(label[r, k].imag * ys)
@@ -247,8 +255,8 @@ def _g_step(
             s_im[k] = y_im - np.float32((np.float32(d * y_im) + s_im[k]) * scl)
         for c in range(channels):
             for k in range(freqs):
-                p_re, p_im = _cmul(x[c, r, k].real, x[c, r, k].imag, s_re[k], s_im[k])
-                g[c, r, k] = complex(g[c, r, k].real + p_re, g[c, r, k].imag + p_im)
+                p_re, p_im = cmul(x[r, c, k].real, x[r, c, k].imag, s_re[k], s_im[k])
+                g[r, c, k] = complex(g[r, c, k].real + p_re, g[r, c, k].imag + p_im)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -258,22 +266,21 @@ def _h_rhs(
 ) -> np.ndarray:  # pragma: no cover - compiled
     """Right-hand side of the h-step, ``g mu + l + (coupling / T) h_other``, into ``out``.
 
-    ``g``, ``l`` are (C, rows, freqs) complex64; ``other_h`` and ``out`` (rows, C, freqs)
-    complex64.  The last term is skipped when ``coupling_per_cell == 0``.  Returns ``out``.
+    All (rows, C, freqs) complex64; the last term is skipped when
+    ``coupling_per_cell == 0``.  Returns ``out``.
     """
     m = np.float32(mu)
     w = np.float32(coupling_per_cell)
-    coupled = coupling_per_cell != 0.0
-    channels, rows, freqs = g.shape
-    for r in range(rows):
-        for c in range(channels):
-            for k in range(freqs):
-                re = np.float32(g[c, r, k].real * m) + l[c, r, k].real
-                im = np.float32(g[c, r, k].imag * m) + l[c, r, k].imag
-                if coupled:
-                    re += np.float32(other_h[r, c, k].real * w)
-                    im += np.float32(other_h[r, c, k].imag * w)
-                out[r, c, k] = complex(re, im)
+    flat_g, flat_l, flat_o, flat = g.ravel(), l.ravel(), other_h.ravel(), out.ravel()
+    if coupling_per_cell == 0.0:
+        for i in range(flat.size):
+            flat[i] = complex(np.float32(flat_g[i].real * m) + flat_l[i].real,
+                              np.float32(flat_g[i].imag * m) + flat_l[i].imag)
+        return out
+    for i in range(flat.size):
+        re = np.float32(flat_g[i].real * m) + flat_l[i].real
+        im = np.float32(flat_g[i].imag * m) + flat_l[i].imag
+        flat[i] = complex(re + np.float32(flat_o[i].real * w), im + np.float32(flat_o[i].imag * w))
     return out
 
 
@@ -281,15 +288,36 @@ def _h_rhs(
 def _multiplier_step(
     g: np.ndarray, h: np.ndarray, penalty: float, l: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    """Multiplier update ``l += penalty * (g - h)`` in place.
-
-    ``g``, ``l`` are (C, rows, freqs) complex64, ``h`` (rows, C, freqs) complex64.
-    """
+    """Multiplier update ``l += penalty * (g - h)`` in place, all (rows, C, freqs) complex64."""
     p = np.float32(penalty)
-    channels, rows, freqs = g.shape
-    for r in range(rows):
-        for c in range(channels):
+    flat_g, flat_h, flat_l = g.ravel(), h.ravel(), l.ravel()
+    for i in range(flat_l.size):
+        d_re = np.float32(flat_g[i].real - flat_h[i].real) * p
+        d_im = np.float32(flat_g[i].imag - flat_h[i].imag) * p
+        flat_l[i] = complex(flat_l[i].real + d_re, flat_l[i].imag + d_im)
+
+
+@numba.njit(cache=True, nogil=True)
+def blend_spectra(
+    model: np.ndarray, sample: np.ndarray, phase: np.ndarray, rate: float
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Model update ``(1 - rate) model + rate (sample phase)``: a new (C, rows, freqs) complex64.
+
+    ``model`` and ``sample`` are (C, rows, freqs) complex64 spectra, ``phase`` the
+    (rows, freqs) complex64 shift moving the sample to the new position; numpy's
+    complex64 rounding (:func:`adtrack.rounding.cmul`).
+    """
+    channels, rows, freqs = model.shape
+    w = np.float32(rate)
+    keep = np.float32(1.0) - w
+    out = np.empty_like(model)
+    for c in range(channels):
+        for r in range(rows):
             for k in range(freqs):
-                d_re = np.float32(g[c, r, k].real - h[r, c, k].real) * p
-                d_im = np.float32(g[c, r, k].imag - h[r, c, k].imag) * p
-                l[c, r, k] = complex(l[c, r, k].real + d_re, l[c, r, k].imag + d_im)
+                p_re, p_im = cmul(sample[c, r, k].real, sample[c, r, k].imag,
+                                   phase[r, k].real, phase[r, k].imag)
+                out[c, r, k] = complex(
+                    np.float32(keep * model[c, r, k].real) + np.float32(w * p_re),
+                    np.float32(keep * model[c, r, k].imag) + np.float32(w * p_im),
+                )
+    return out

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import scipy.fft
 
-from adtrack.admm import DualFilterTrainer
+from adtrack.admm import DualFilterTrainer, blend_spectra
 from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak, response_map
 from adtrack.enhancer import enhance, log_average_luminance
@@ -236,10 +236,9 @@ class ADTrack:
             1j * shift[1] * geo.col_freqs[: z.shape[2]]
         )[None, :]
         phase = phase.astype(np.complex64)
-        rate = np.float32(cfg.learning_rate)
-        self._model_xf = (1 - rate) * self._model_xf + rate * (z * phase)
+        self._model_xf = blend_spectra(self._model_xf, z, phase, cfg.learning_rate)
         if z_m is not None:
-            self._model_xf_m = (1 - rate) * self._model_xf_m + rate * (z_m * phase)
+            self._model_xf_m = blend_spectra(self._model_xf_m, z_m, phase, cfg.learning_rate)
         self._tick("training", start)
         self._train()
 
