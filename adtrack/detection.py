@@ -9,8 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.fft
+
+from adtrack.rounding import cmul
 
 
 @dataclass(frozen=True)
@@ -39,12 +42,28 @@ def fused_response_spectrum(
 ) -> np.ndarray:
     """Half spectrum of the fused response, ``(rows, cols//2+1)`` complex64.
 
-    ``g``, ``z`` (and ``g_m``, ``z_m``) are ``(C, rows, cols//2+1)`` half spectra.
+    ``g``, ``z`` (and ``g_m``, ``z_m``) are ``(C, rows, cols//2+1)`` complex64 half
+    spectra; ``sum_c conj(g) z + weight * sum_c conj(g_m) z_m`` in numpy's complex64
+    rounding, the channel sums in channel order (:func:`_correlate`, :func:`adtrack.rounding.cmul`).
     """
-    spectrum = (g.conj() * z).sum(axis=0)
+    spectrum = _correlate(g, z)
     if g_m is not None and weight:
-        spectrum += np.float32(weight) * (g_m.conj() * z_m).sum(axis=0)
+        spectrum += np.float32(weight) * _correlate(g_m, z_m)
     return spectrum
+
+
+@numba.njit(cache=True, nogil=True)
+def _correlate(g: np.ndarray, z: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``sum_c conj(g_c) z_c``, ``(rows, freqs)`` complex64, of two (C, rows, freqs) complex64."""
+    channels, rows, freqs = g.shape
+    total = np.zeros((rows, freqs), np.complex64)
+    for c in range(channels):
+        for r in range(rows):
+            for k in range(freqs):
+                re, im = cmul(g[c, r, k].real, -g[c, r, k].imag, z[c, r, k].real,
+                               z[c, r, k].imag)
+                total[r, k] = complex(total[r, k].real + re, total[r, k].imag + im)
+    return total
 
 
 def response_map(spectrum_half: np.ndarray, grid_hw: tuple[int, int]) -> np.ndarray:
