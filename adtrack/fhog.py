@@ -54,6 +54,8 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from adtrack.rounding import fma32
+
 __all__ = ["fhog", "fhog_batch", "fhog_num_channels"]
 
 # Constants of gradientMex v3.30 (single precision, as in the C++ source).
@@ -148,11 +150,10 @@ def _fhog(images: np.ndarray, cell_size: int, n_orients: int, clip: float) -> np
     layout = _layout(height, width, cell_size)
     batch = images if images.ndim == 4 else images[..., np.newaxis]
     out = np.empty((images.shape[0], layout.hb, layout.wb, 3 * n_orients + 4), np.float32)
-    for i in range(images.shape[0]):
-        _fhog_image(
-            batch[i], cell_size, n_orients, clip, np.float32(1e-4 / 4 / cell_size**4),
-            layout.base, layout.weight, layout.blocks, _orientation_table(n_orients), out[i],
-        )
+    _fhog_images(
+        batch, cell_size, n_orients, clip, np.float32(1e-4 / 4 / cell_size**4),
+        layout.base, layout.weight, layout.blocks, _orientation_table(n_orients), out,
+    )
     return out
 
 
@@ -267,6 +268,17 @@ def _neighbours(n: int) -> tuple:  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
+def _fhog_images(
+    images: np.ndarray, cell: int, n_orients: int, clip: float, eps: float,
+    base: np.ndarray, weight: np.ndarray, blocks: np.ndarray, table: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`_fhog_image` of each of ``images`` (N, H, W, C) into ``out`` (N, hb, wb, 3n + 4)."""
+    for i in range(images.shape[0]):
+        _fhog_image(images[i], cell, n_orients, clip, eps, base, weight, blocks, table, out[i])
+
+
+@numba.njit(cache=True, nogil=True)
 def _fhog_image(
     image: np.ndarray, cell: int, n_orients: int, clip: float, eps: float,
     base: np.ndarray, weight: np.ndarray, blocks: np.ndarray, table: np.ndarray,
@@ -281,25 +293,92 @@ def _fhog_image(
     of the ``_Layout`` arrays ``base``/``weight``/``blocks`` added cell by cell in
     (k, pixel) order, and the block normalisation with ``eps`` and ``clip``.
     """
-    height, width = image.shape[0], image.shape[1]
+    mag, bins = _gradient_bins(image, table)
+    hist = _cell_histograms(mag, bins, base, weight, 3 * n_orients, out.shape[0] * out.shape[1])
+    _normalise(hist, blocks, n_orients, clip, eps, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def _gradient_bins(image: np.ndarray, table: np.ndarray) -> tuple:  # pragma: no cover - compiled
+    """Per-pixel magnitude (float32) and sensitive bin (intp), flat ``(H * W,)`` row-major.
+
+    Per channel in float32, ``gx = (I[y, x + 1] - I[y, x - 1]) / 2`` and likewise ``gy``
+    inside, one-sided differences on the first and last column/row; the channel of the
+    strictly largest ``gx^2 + gy^2`` wins (the first on ties).  The orientation key is
+    ``trunc(1e4 gx / max(|g|, 1e-10)) + 10010``, plus ``_NEG_KEY`` where ``gy < 0``, looked
+    up in ``table`` (:func:`_orientation_table`).  Works on planar float32 rows so that
+    the inner loops vectorise.
+    """
+    height, width, channels = image.shape
+    planes = np.empty((channels, height, width), np.float32)
+    for y in range(height):
+        for x in range(width):
+            for c in range(channels):
+                planes[c, y, x] = image[y, x, c]
+    mag = np.empty(height * width, np.float32)
+    bins = np.empty(height * width, np.intp)
+    y0, y1, sy = _neighbours(height)
+    gx, gy = np.empty(width, np.float32), np.empty(width, np.float32)
+    best = np.empty(width, np.float32)
+    best_gx, best_gy = np.empty(width, np.float32), np.empty(width, np.float32)
+    keys = np.empty(width, np.int32)
+    half, steps = np.float32(0.5), np.float32(_ACOS_STEPS)
+    offset, negative = np.int32(_ACOS_STEPS + _ACOS_MARGIN), np.int32(_NEG_KEY)
+    for y in range(height):
+        for c in range(channels):
+            row, up, down = planes[c, y], planes[c, y0[y]], planes[c, y1[y]]
+            gx[0] = row[1] - row[0]
+            for x in range(1, width - 1):
+                gx[x] = (row[x + 1] - row[x - 1]) * half
+            gx[width - 1] = row[width - 1] - row[width - 2]
+            for x in range(width):
+                gy[x] = (down[x] - up[x]) * sy[y]
+                m2 = gx[x] * gx[x] + gy[x] * gy[x]
+                larger = c == 0 or m2 > best[x]
+                best[x] = m2 if larger else best[x]
+                best_gx[x] = gx[x] if larger else best_gx[x]
+                best_gy[x] = gy[x] if larger else best_gy[x]
+        first = y * width
+        for x in range(width):
+            magnitude = np.sqrt(best[x])
+            mag[first + x] = magnitude
+            ratio = np.float32(best_gx[x] * steps) / max(magnitude, _TINY)
+            keys[x] = np.int32(ratio) + offset + (negative if best_gy[x] < 0 else 0)
+        for x in range(width):
+            bins[first + x] = table[keys[x]]
+    return mag, bins
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell_histograms(
+    mag: np.ndarray, bins: np.ndarray, base: np.ndarray, weight: np.ndarray, n_rows: int,
+    n_cells: int,
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Bilinear cell histograms ``(n_rows, n_cells)`` float32 (sensitive bins in the first rows).
+
+    Votes ``mag[p] * weight[k, p]`` are added in (k, pixel) order, in float32.
+    """
+    hist = np.zeros((n_rows, n_cells), np.float32)
+    for k in range(4):
+        for p in range(mag.size):
+            hist[bins[p], base[k, p]] += mag[p] * weight[k, p]
+    return hist
+
+
+@numba.njit(cache=True, nogil=True)
+def _normalise(
+    hist: np.ndarray, blocks: np.ndarray, n_orients: int, clip: float, eps: float,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Block-normalised, clipped channels of ``hist`` ``(3n, hb * wb)`` into ``out``.
+
+    ``out`` is ``(hb, wb, 3n + 4)`` float32; the insensitive rows ``2n..3n`` of ``hist``
+    are filled first.
+    """
     hb, wb = out.shape[0], out.shape[1]
     n_cells = hb * wb
     n_bins, n_hist = 2 * n_orients, 3 * n_orients
     half = np.float32(0.5)
-    mag = np.empty(height * width, np.float32)
-    bins = np.empty(height * width, np.intp)
-    y0, y1, sy = _neighbours(height)
-    for y in range(height):
-        # One-sided differences on the first and last column, central ones inside.
-        _pixel_gradient(image, y, y0[y], y1[y], sy[y], 0, 0, 1, np.float32(1.0), table, mag, bins)
-        for x in range(1, width - 1):
-            _pixel_gradient(image, y, y0[y], y1[y], sy[y], x, x - 1, x + 1, half, table, mag, bins)
-        _pixel_gradient(image, y, y0[y], y1[y], sy[y], width - 1, width - 2, width - 1,
-                        np.float32(1.0), table, mag, bins)
-    hist = np.zeros((n_hist, n_cells), np.float32)
-    for k in range(4):
-        for p in range(height * width):
-            hist[bins[p], base[k, p]] += mag[p] * weight[k, p]
     energy = np.zeros(n_cells, np.float32)
     for o in range(n_orients):
         for m in range(n_cells):
@@ -313,15 +392,18 @@ def _fhog_image(
             total = ((energy[m] + energy[m + wb]) + energy[m + 1]) + energy[m + wb + 1]
             norm[by * (wb - 1) + bx] = np.float32(1.0) / np.sqrt(total + np.float32(eps))
     limit = np.float32(clip)
+    factor = np.empty((4, wb), np.float32)
     clipped = np.empty((4, n_hist, wb), np.float32)
     texture = np.empty(wb, np.float32)
     for row in range(hb):  # a row of cells at a time, the inner loops over its cells
         first = row * wb
         for b in range(4):
+            for col in range(wb):
+                factor[b, col] = norm[blocks[b, first + col]]
+        for b in range(4):
             for o in range(n_hist):
                 for col in range(wb):
-                    factor = norm[blocks[b, first + col]]
-                    clipped[b, o, col] = min(hist[o, first + col] * factor, limit)
+                    clipped[b, o, col] = min(hist[o, first + col] * factor[b, col], limit)
         for o in range(n_hist):
             for col in range(wb):
                 total = ((clipped[0, o, col] + clipped[1, o, col]) + clipped[2, o, col])
@@ -330,40 +412,10 @@ def _fhog_image(
             texture[:] = 0.0
             for o in range(n_bins):
                 for col in range(wb):
-                    # Fused multiply-add in bin order, as the BLAS product this replaced
-                    # (the float32 product is exact in float64).
-                    texture[col] = np.float32(
-                        np.float64(_TEXTURE_WEIGHT) * np.float64(clipped[b, o, col])
-                        + np.float64(texture[col])
-                    )
+                    # Fused multiply-add in bin order, as the BLAS product this replaced.
+                    texture[col] = fma32(_TEXTURE_WEIGHT, clipped[b, o, col], texture[col])
             for col in range(wb):
                 out[row, col, n_hist + b] = texture[col]
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _pixel_gradient(
-    image: np.ndarray, y: int, y0: int, y1: int, sy: float, x: int, x0: int, x1: int,
-    sx: float, table: np.ndarray, mag: np.ndarray, bins: np.ndarray,
-) -> None:  # pragma: no cover - compiled
-    """Magnitude and sensitive bin of pixel ``(y, x)`` of ``image`` (H, W, C), into flat arrays.
-
-    ``gx = (I[y, x1] - I[y, x0]) * sx`` and ``gy = (I[y1, x] - I[y0, x]) * sy`` per channel
-    in float32; the channel of the strictly largest ``gx^2 + gy^2`` wins (the first on
-    ties).  The orientation key is ``trunc(1e4 gx / max(|g|, 1e-10)) + 10010``, plus
-    ``_NEG_KEY`` where ``gy < 0``, looked up in ``table`` (:func:`_orientation_table`).
-    """
-    best, best_gx, best_gy = np.float32(-1.0), np.float32(0.0), np.float32(0.0)
-    for c in range(image.shape[2]):
-        gx = (np.float32(image[y, x1, c]) - np.float32(image[y, x0, c])) * sx
-        gy = (np.float32(image[y1, x, c]) - np.float32(image[y0, x, c])) * sy
-        m2 = gx * gx + gy * gy
-        if m2 > best:
-            best, best_gx, best_gy = m2, gx, gy
-    p = y * image.shape[1] + x
-    mag[p] = np.sqrt(best)
-    ratio = np.float32(best_gx * np.float32(_ACOS_STEPS)) / max(mag[p], _TINY)
-    key = int(ratio) + _ACOS_STEPS + _ACOS_MARGIN + (_NEG_KEY if best_gy < 0 else 0)
-    bins[p] = table[key]
 
 
 # ------------------------------------------------------------------------ validation

@@ -92,7 +92,7 @@ def make_scale_space(
 def _features(patches: list[np.ndarray], space: ScaleSpace, cell_size: int) -> np.ndarray:
     """fHOG of resampled patches, one flattened column per patch: ``(D, len(patches))`` float32."""
     resized = np.stack([resize_auto(p, space.model_hw) for p in patches])
-    hog = fhog_batch(resized.astype(np.float32), cell_size)
+    hog = fhog_batch(resized, cell_size)
     return hog.reshape(len(patches), -1).T
 
 
@@ -119,7 +119,7 @@ def sample_scales(
     if rows.min() == rows.max() or cols.min() == cols.max():
         depth = (space.model_hw[0] // cell_size) * (space.model_hw[1] // cell_size)
         return np.zeros((depth * fhog_num_channels(), len(factors)), dtype=np.float32)
-    base = frame[rows[:, None], cols[None, :]]
+    base = crop(frame, pos, largest)  # frame[rows[:, None], cols[None, :]], a view inside
     if enhanced:
         base = enhance(base, enhancer_delta).image
     centre = (base.shape[0] // 2 - 1, base.shape[1] // 2 - 1)
