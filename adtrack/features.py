@@ -94,43 +94,100 @@ def cell_means(image: np.ndarray, cell_size: int = 4) -> np.ndarray:
     if rows < 1 or cols < 1:
         raise ValueError(f"image of shape {image.shape} is smaller than one {cell} x {cell} cell")
     planes = image if image.ndim == 3 else image[:, :, np.newaxis]
-    means = _pool_cells(planes, cell)
+    means = _pool_cells(np.ascontiguousarray(planes), cell)
     return means if image.ndim == 3 else means[:, :, 0]
 
 
 @numba.njit(cache=True, nogil=True)
 def _pool_cells(planes: np.ndarray, cell: int) -> np.ndarray:  # pragma: no cover - compiled
-    """Cell means ``(H // cell, W // cell, C)`` float32 of ``(H, W, C)`` float32 planes.
+    """Cell means ``(H // cell, W // cell, D)`` float32 of C-contiguous ``(H, W, D)`` float32.
 
     MATLAB's order in float32: running sums down each column (``cumsum(I, 1)``, kept at
     every cell's bottom row), then along each kept row (``cumsum(., 2)``, kept at every
-    cell's right column), then the 4-term box sums of consecutive corner rows.
+    cell's right column), then the 4-term box sums of consecutive corner rows
+    (:func:`_add_row`, :func:`_emit_cell_row`).
     """
     rows, cols, depth = planes.shape[0] // cell, planes.shape[1] // cell, planes.shape[2]
+    flat = planes.reshape(planes.shape[0], planes.shape[1] * depth)
+    down = np.zeros(cols * cell * depth, np.float32)
+    corners = np.zeros((2, cols + 1, depth), np.float32)
+    out = np.empty((rows, cols, depth), np.float32)
+    for i in range(rows):
+        for r in range(i * cell, (i + 1) * cell):
+            _add_row(down, flat[r])
+        _emit_cell_row(down, cell, corners, i, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _pool_colour(
+    image: np.ndarray, pixel_table: np.ndarray, with_gray: bool, cell: int
+) -> np.ndarray:  # pragma: no cover - compiled
+    """:func:`_pool_cells` of the per-pixel gray and colour-names planes of an RGB patch.
+
+    ``image`` is ``(H, W, 3)`` uint8; plane ``d`` of a pixel is
+    ``pixel_table[cn_index(pixel), d]`` (``pixel_table`` ``(32768, D)`` float32), except
+    plane 0 which, ``with_gray``, is the :func:`_gray_pixels` value (luma of
+    ``single(I) / 255`` summed in float64, rounded to float32, minus 0.5 in float32), as
+    the official code computes them.  The planes are formed one pixel row at a time.
+    Returns ``(H // cell, W // cell, D)`` float32.
+    """
+    depth = pixel_table.shape[1]
+    rows, cols = image.shape[0] // cell, image.shape[1] // cell
     width = cols * cell
-    inv = np.float32(cell * cell)
-    down = np.zeros((width, depth), np.float32)
-    upper = np.zeros((cols + 1, depth), np.float32)
-    lower = np.zeros((cols + 1, depth), np.float32)
-    total = np.zeros(depth, np.float32)
+    c0, c1, c2 = GRAY_COEFFICIENTS
+    first = 1 if with_gray else 0
+    line = np.empty(width * depth, np.float32)
+    down = np.zeros(width * depth, np.float32)
+    corners = np.zeros((2, cols + 1, depth), np.float32)
     out = np.empty((rows, cols, depth), np.float32)
     for i in range(rows):
         for r in range(i * cell, (i + 1) * cell):
             for x in range(width):
-                for d in range(depth):
-                    down[x, d] += planes[r, x, d]
-        total[:] = 0.0
-        for x in range(width):
-            for d in range(depth):
-                total[d] += down[x, d]
-            if x % cell == cell - 1:
-                lower[x // cell + 1] = total
-        for j in range(cols):
-            for d in range(depth):
-                box = ((lower[j + 1, d] - lower[j, d]) - upper[j + 1, d]) + upper[j, d]
-                out[i, j, d] = box / inv
-        upper, lower = lower, upper
+                red, green, blue = image[r, x, 0], image[r, x, 1], image[r, x, 2]
+                row = pixel_table[(red >> 3) + ((green >> 3) << 5) + ((blue >> 3) << 10)]
+                for d in range(first, depth):
+                    line[x * depth + d] = row[d]
+                if with_gray:
+                    luma = np.float64(np.float32(red) / _SCALE) * c0
+                    luma += np.float64(np.float32(green) / _SCALE) * c1
+                    luma += np.float64(np.float32(blue) / _SCALE) * c2
+                    line[x * depth] = np.float32(luma) - _HALF
+            _add_row(down, line)
+        _emit_cell_row(down, cell, corners, i, out)
     return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _add_row(down: np.ndarray, row: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Running column sums: ``down += row[:down.size]`` (flat float32, one pixel row)."""
+    for j in range(down.size):
+        down[j] += row[j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _emit_cell_row(
+    down: np.ndarray, cell: int, corners: np.ndarray, i: int, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """Cell row ``i`` of ``out`` (rows, cols, D) from the column sums ``down`` (cols*cell*D).
+
+    Running sums of ``down`` along the row, kept at every cell's right column, give the
+    integral image's corner row ``i + 1``; ``corners`` (2, cols + 1, D) holds it and
+    corner row ``i`` (zero column first), alternating by the parity of ``i``.
+    """
+    cols, depth = out.shape[1], out.shape[2]
+    upper, lower = corners[i % 2], corners[(i + 1) % 2]
+    inv = np.float32(cell * cell)
+    total = lower[0].copy()  # zeros
+    for j in range(cols):
+        for x in range(j * cell * depth, (j + 1) * cell * depth, depth):
+            for d in range(depth):
+                total[d] += down[x + d]
+        lower[j + 1] = total
+    for j in range(cols):
+        for d in range(depth):
+            box = ((lower[j + 1, d] - lower[j, d]) - upper[j + 1, d]) + upper[j, d]
+            out[i, j, d] = box / inv
 
 
 def _gray_pixels(image: np.ndarray) -> np.ndarray:
@@ -147,35 +204,6 @@ def _gray_pixels(image: np.ndarray) -> np.ndarray:
     gray = luma.astype(np.float32)
     gray -= _HALF
     return gray
-
-
-@numba.njit(cache=True, nogil=True)
-def _colour_planes(
-    image: np.ndarray, pixel_table: np.ndarray, with_gray: bool, height: int, width: int
-) -> np.ndarray:  # pragma: no cover - compiled
-    """Per-pixel planes ``(height, width, D)`` float32 of the top-left part of an RGB patch.
-
-    ``image`` is ``(H, W, 3)`` uint8; plane ``d`` is ``pixel_table[cn_index(pixel), d]``
-    (``pixel_table`` ``(32768, D)`` float32), except plane 0 which, ``with_gray``, is the
-    :func:`_gray_pixels` value (luma of ``single(I) / 255`` summed in float64, rounded to
-    float32, minus 0.5 in float32), as the official code computes them.
-    """
-    depth = pixel_table.shape[1]
-    planes = np.empty((height, width, depth), np.float32)
-    c0, c1, c2 = GRAY_COEFFICIENTS
-    first = 1 if with_gray else 0
-    for r in range(height):
-        for x in range(width):
-            red, green, blue = image[r, x, 0], image[r, x, 1], image[r, x, 2]
-            row = pixel_table[(red >> 3) + ((green >> 3) << 5) + ((blue >> 3) << 10)]
-            for d in range(first, depth):
-                planes[r, x, d] = row[d]
-            if with_gray:
-                luma = np.float64(np.float32(red) / _SCALE) * c0
-                luma += np.float64(np.float32(green) / _SCALE) * c1
-                luma += np.float64(np.float32(blue) / _SCALE) * c2
-                planes[r, x, 0] = np.float32(luma) - _HALF
-    return planes
 
 
 def gray_feature(image: np.ndarray, cell_size: int = 4) -> np.ndarray:
@@ -331,11 +359,9 @@ class FeatureExtractor:
         out = np.empty((rows, cols, self.n_channels(colour)), np.float32)
         if with_cn or self.use_gray:
             if with_cn:
-                planes = _colour_planes(image, self._pixel_table, self.use_gray, rows * cell,
-                                        cols * cell)
+                pooled = _pool_colour(image, self._pixel_table, self.use_gray, cell)
             else:
-                planes = _gray_pixels(image)[:, :, np.newaxis]
-            pooled = _pool_cells(planes, cell)
+                pooled = _pool_cells(_gray_pixels(image)[:, :, np.newaxis], cell)
             if self.use_gray:
                 out[:, :, 0] = pooled[:, :, 0]
             if with_cn:
