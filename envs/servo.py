@@ -529,8 +529,12 @@ class VisualServo:
             max(0.0, 1.0 - self._lost_s / cfg.hold_decay_s)
         last = self.command.setpoint
         vx = _slew(scale * coast.vx_forward, last.vx_forward, cfg.accel_limit_mps2 * self.dt)
-        yaw_rate = scale * coast.yaw_rate if coast.vx_forward == 0.0 or vx == 0.0 else \
-            coast.yaw_rate * vx / coast.vx_forward  # the same arc while slew-limited
+        if scale == 1.0 and vx == coast.vx_forward:  # no decay: the coasting yaw rate
+            yaw_rate = coast.yaw_rate
+        elif coast.vx_forward == 0.0 or vx == 0.0:
+            yaw_rate = scale * coast.yaw_rate
+        else:  # the same arc, also while the decay is slew-limited
+            yaw_rate = coast.yaw_rate * vx / coast.vx_forward
         yaw_rate = _slew(yaw_rate, last.yaw_rate, cfg.max_yaw_accel * self.dt)
         return ServoCommand(VelocitySetpoint(vx, 0.0, 0.0, yaw_rate), 0.0, 0.0, "hold")
 

@@ -154,6 +154,17 @@ def test_hold_decays_to_hover_on_the_analytic_ramp():
     assert s.update(measure(centred())).mode == "track"
 
 
+def test_hold_decays_a_turn_on_the_spot():
+    s = servo(hold_s=3.0, hold_decay_s=1.0, max_yaw_accel=4.0)
+    for _ in range(20):  # at the reference size, left of the centre: turn, no speed
+        tracked = s.update(measure(centred(du=-20.0))).setpoint
+    assert tracked.vx_forward == 0.0 and tracked.yaw_rate < -0.1
+    hold = [s.update(measure(None, TrackStatus.LOST)).setpoint for _ in range(30)]
+    for k, sp in enumerate(hold, start=1):
+        assert sp.vx_forward == 0.0
+        assert sp.yaw_rate == pytest.approx(max(0.0, 1.0 - k * DT) * tracked.yaw_rate)
+
+
 def test_hold_decay_faster_than_the_accel_limit_follows_the_limit_on_the_same_arc():
     s = servo(hold_s=4.0, hold_decay_s=0.5, max_accel_mps2=5.0, max_yaw_accel=4.0)
     v0 = pursue(s, 200)  # at the 15 m/s limit: 30 m/s^2 asked, 5 m/s^2 allowed
