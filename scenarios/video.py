@@ -110,10 +110,20 @@ def _draw_box(canvas: np.ndarray, box: tuple[float, ...], scale: int,
     cv2.rectangle(canvas, (round(x), round(y)), (round(x + w), round(y + h)), colour, thickness)
 
 
+_OUTLINE_OFFSETS = tuple((dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy)
+
+
 def _text(canvas: np.ndarray, text: str, origin: tuple[int, int], size: float,
           colour: tuple[int, int, int] = (255, 255, 255)) -> None:
-    """White text with a dark outline (readable on any background)."""
-    cv2.putText(canvas, text, origin, _FONT, size, (0, 0, 0), 3, cv2.LINE_AA)
+    """White text with a dark outline (readable on any background).
+
+    The outline is the same one-pixel text drawn one pixel off in the eight
+    directions: a thicker stroke would also widen OpenCV's glyph advance, so the
+    outline would drift away from the text along the line.
+    """
+    x, y = origin
+    for dx, dy in _OUTLINE_OFFSETS:
+        cv2.putText(canvas, text, (x + dx, y + dy), _FONT, size, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(canvas, text, origin, _FONT, size, colour, 1, cv2.LINE_AA)
 
 
