@@ -47,7 +47,10 @@ def streamed_run(tmp_path_factory):
         result = run(RunOptions(scenario="urban_night_car", duration_s=FRAMES / 25.0,
                                 resolution=(WIDTH, HEIGHT), video=False, progress=False,
                                 out=tmp_path_factory.mktemp("run") / "run",
-                                mavlink=f"udpout:127.0.0.1:{port}"))
+                                mavlink=f"udpout:127.0.0.1:{port}",
+                                # exact message counts: no watchdog stop if a first-use
+                                # compile (numba) pauses a frame for over a second
+                                mavlink_options={"stall_timeout_s": None}))
         datagrams = drain(sock)
     finally:
         sock.close()

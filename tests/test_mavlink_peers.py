@@ -44,7 +44,10 @@ def fly(tmp_path, url: str, duration_s: float = 1.0,
     keeper = RecordKeeper()
     result = run(RunOptions(scenario="urban_night_car", duration_s=duration_s,
                             resolution=(160, 120), video=False, progress=False,
-                            out=tmp_path / "run", mavlink=url, realtime=realtime),
+                            out=tmp_path / "run", mavlink=url, realtime=realtime,
+                            # exact message counts: no watchdog stop if a first-use
+                            # compile (numba) pauses a frame for over a second
+                            mavlink_options={"stall_timeout_s": None}),
                  observers=[keeper])
     return keeper.records, result.metrics
 
