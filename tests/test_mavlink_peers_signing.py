@@ -57,7 +57,7 @@ def from_bridge(messages) -> list:
 
 
 @pytest.mark.parametrize(("router_passphrase", "expected"),
-                         [(PASSPHRASE, 25), ("another-passphrase", 0)])
+                         [(PASSPHRASE, 25 + 5), ("another-passphrase", 0)])
 def test_signed_run_passes_a_strict_mavproxy_only_with_the_same_key(tmp_path,
                                                                     router_passphrase,
                                                                     expected):
@@ -69,7 +69,9 @@ def test_signed_run_passes_a_strict_mavproxy_only_with_the_same_key(tmp_path,
             result = run(RunOptions(scenario="urban_night_car", duration_s=1.0,
                                     resolution=(160, 120), video=False, progress=False,
                                     out=tmp_path / "run", mavlink=f"udpout:127.0.0.1:{master}",
-                                    mavlink_options={"signing_passphrase": PASSPHRASE}))
+                                    # exact counts: no watchdog stop on a compile pause
+                                    mavlink_options={"signing_passphrase": PASSPHRASE,
+                                                     "stall_timeout_s": None}))
             heard = []
             while (m := listener.recv_match(blocking=True, timeout=2.0)) is not None:
                 heard.append(m)
@@ -80,6 +82,7 @@ def test_signed_run_passes_a_strict_mavproxy_only_with_the_same_key(tmp_path,
     assert result.metrics["mavlink"]["signing"]["enabled"] is True
     for messages, where in ((from_bridge(heard), "listener"),
                             (from_bridge(read_tlog(router.tlog, KEY)), "tlog")):
+        # the 25 frames' setpoints, then the 5 zero-velocity stops of the safe end
         setpoints = [m for m in messages if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
         assert len(setpoints) == expected, where
         assert all(m.get_signed() and m._link_id == 0 for m in messages), where
