@@ -171,7 +171,13 @@ def shift_scale_sample(
 
 
 class ScaleFilter:
-    """The DSST filter: numerator ``(D, S)`` complex64 and denominator ``(S,)`` float32."""
+    """The DSST filter: numerator ``(D, S)`` complex64 and denominator ``(S,)`` float32.
+
+    The transform of the sample last given to :meth:`best_scale` is kept, and
+    :meth:`update` reuses it when handed that same array object (the shifted
+    training sample is the detection sample itself when the best scale is the
+    centre one); samples must not be modified in place in between.
+    """
 
     def __init__(self, space: ScaleSpace, config: TrackerConfig) -> None:
         self.space = space
@@ -179,10 +185,18 @@ class ScaleFilter:
         self.learning_rate = config.scale_learning_rate
         self.num: np.ndarray | None = None
         self.den: np.ndarray | None = None
+        self._detected: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _transform(self, sample: np.ndarray) -> np.ndarray:
+        """FFT of ``sample`` (D, S) along the scales, reused for the last detection sample."""
+        if self._detected is not None and self._detected[0] is sample:
+            return self._detected[1]
+        return scipy.fft.fft(sample, axis=1, workers=1)
 
     def update(self, sample: np.ndarray) -> None:
         """Blend the filter learnt from ``sample`` (D, S) into the model (first call: replace)."""
-        sample_f = scipy.fft.fft(sample, axis=1, workers=1)
+        sample_f = self._transform(sample)
+        self._detected = None
         num = self.space.label_f[None, :] * sample_f.conj()
         den = (sample_f.real**2 + sample_f.imag**2).sum(axis=0)
         if self.num is None:
@@ -195,6 +209,7 @@ class ScaleFilter:
     def best_scale(self, sample: np.ndarray) -> int:
         """Index of the scale with the largest filter response to ``sample`` (first maximum)."""
         sample_f = scipy.fft.fft(sample, axis=1, workers=1)
+        self._detected = (sample, sample_f)
         response = np.real(
             scipy.fft.ifft((self.num * sample_f).sum(axis=0) / (self.den + self.regulariser))
         )
