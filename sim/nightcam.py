@@ -528,10 +528,8 @@ def electron_rate(
     k = sensor.electrons_per_second_per_nit()
     rate = albedo * lux
     rate *= np.float32(k / math.pi)
-    if sky.any():
-        sky_rgb = (3.0 * k * environment.sky_luminance_cd_m2) * np.asarray(environment.sky_colour)
-        for c in range(3):
-            rate[c][sky] = np.float32(sky_rgb[c])
+    sky_rgb = (3.0 * k * environment.sky_luminance_cd_m2) * np.asarray(environment.sky_colour)
+    np.copyto(rate, sky_rgb.astype(np.float32)[:, None, None], where=sky[None])
     if sensor.vignetting_exponent > 0.0:
         rate *= vignetting_map(intrinsics, float(sensor.vignetting_exponent))
     return rate

@@ -110,6 +110,20 @@ def _rotation_vector(rotation: np.ndarray) -> np.ndarray:
     return skew * (angle / (2.0 * math.sin(angle)))
 
 
+def _mean_in_box(planes: np.ndarray, mask: np.ndarray,
+                 box: tuple[float, float, float, float]) -> float | None:
+    """Mean of ``planes`` (C, H, W) over the pixels of ``mask`` (H, W), None when empty.
+
+    ``box`` is the mask's tight ``(x, y, w, h)`` box (:func:`sim.groundtruth.mask_box`,
+    NaN when empty): only that window is read, the pixels are the same.
+    """
+    x, y, w, h = box
+    if not math.isfinite(x):
+        return None
+    rows, cols = slice(int(y), int(y + h)), slice(int(x), int(x + w))
+    return float(planes[:, rows, cols][:, mask[rows, cols]].mean())
+
+
 def _pose_dict(pose: CameraPose) -> dict[str, list[float]]:
     return {"position_m": pose.position.tolist(), "rotation": pose.rotation.tolist()}
 
@@ -264,7 +278,7 @@ class Session:
             "targets": [
                 {"name": t.name, "kind": t.kind, "position_m": np.asarray(t.position).tolist(),
                  "velocity_mps": np.asarray(t.velocity).tolist(), "yaw_rad": float(t.yaw),
-                 "illuminance_lux": float(shot.lux[:, mask].mean()) if mask.any() else None,
+                 "illuminance_lux": _mean_in_box(shot.lux, mask, truth.visible_box),
                  "truth": truth.to_dict()}
                 for t, truth, mask in zip(targets, truths, masks, strict=True)
             ],
