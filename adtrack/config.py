@@ -74,6 +74,35 @@ class TrackerConfig:
         ``redetect_confirm`` (2 frames): frames in a row it needs it to be re-acquired.
         ``redetect_max_windows`` (8): windows searched per frame (>= 2; each ~4 ms with the
         default geometry, plus one to refine the best).
+    Limits (not in the ADTrack code, which has none; on the recorded sequences only the
+    centre clamp below is ever reached, on one run; ``docs/bad_input.md``)
+        ``min_box_side`` (1 px): :meth:`~adtrack.tracker.ADTrack.init` raises ``ValueError``
+        for a first box narrower or shorter than this.  The reference code floors the box
+        to whole pixels (a side under 1 px is a zero-size target there) while it sizes the
+        search area from the exact box, so below 1 px the 160 x 160 search window (and the
+        40 x 40 cell grid) would grow as ``1 / side`` (a 0.1 px box: 1600 x 1600, ~5 s
+        per frame; 0.01 px: 16000 x 16000).  From 1 px up the window is at most
+        ``template_size``.
+        Box size: a first box wider or taller than the image, or centred outside it, is cut
+        to its part inside the image (:func:`adtrack.tracker.limit_box`), so the frame-pixel
+        crops (``search_area_scale`` x the box, and the scale samples) stay within a
+        bounded multiple of the image area: per-frame time is bounded by the frame size
+        whatever the box.  The search window in patch pixels is ``template_size`` (160),
+        as the official code sets ``image_sample_size = 160^2``.  While tracking, the
+        scale factor stays within the scale space's limits (the target at most the image
+        size, the window at least 5 patch pixels, as in the code) and the target centre is
+        clamped to the image grown by half the target size (``-h/2 <= row <= H - 1 + h/2``,
+        likewise columns), so the box always overlaps or touches the image (on the
+        recorded sequences this changes only ``bacf`` on truck2, which ran off to
+        x = 36649 px).
+        ``min_search_contrast`` (1.0 gray levels): a frame whose search window has a pixel
+        standard deviation (raw frame, all channels, sampled on a grid of at most 64 x 64
+        points) below this, or whose response is not finite, has no signal: the box stays
+        where it was (size and position), nothing is learnt (filters, scale model,
+        APCE mean, re-detection state) and the confidence is 0, which
+        :mod:`envs.loss` reads as lost.  Real frames have JPEG and sensor noise far
+        above it (the lowest over the ground-truth windows of the 9 recorded sequences is
+        11.8, wakeboard10); 0 disables the check.
     """
 
     search_area_scale: float = 5.0
@@ -127,11 +156,15 @@ class TrackerConfig:
     redetect_confirm: int = 2
     redetect_max_windows: int = 8
 
+    min_box_side: float = 1.0
+    min_search_contrast: float = 1.0
+
     def __post_init__(self) -> None:
         positive = (
             "search_area_scale", "template_size", "cell_size", "output_sigma_factor",
             "hog_orientations", "admm_penalty", "admm_penalty_max", "scale_step", "enhancer_delta",
             "scale_sigma_factor", "scale_model_max_area", "num_scales", "redetect_after",
+            "min_box_side",
             "redetect_confirm", "redetect_max_windows", "redetect_memory",
         )
         for name in positive:
@@ -141,7 +174,7 @@ class TrackerConfig:
         non_negative = (
             "mask_sigmas", "response_weight", "coupling", "admm_lambda", "admm_lambda_target",
             "scale_lambda", "admm_iterations", "admm_iterations_target", "newton_iterations",
-            "redetect_below", "redetect_accept",
+            "redetect_below", "redetect_accept", "min_search_contrast",
         )
         for name in non_negative:
             value = getattr(self, name)

@@ -34,7 +34,13 @@ from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak, response_map
 from adtrack.enhancer import enhance, log_average_luminance
 from adtrack.features import FeatureExtractor, is_colour_frame
-from adtrack.frames import matlab_round, sample_patch, validate_box, validate_frame
+from adtrack.frames import (
+    centred_indices,
+    matlab_round,
+    sample_patch,
+    validate_box,
+    validate_frame,
+)
 from adtrack.geometry import Geometry, make_geometry
 from adtrack.mask import mask_to_cells, target_aware_mask
 from adtrack.redetect import Candidate, Redetector, Verdict
@@ -92,6 +98,51 @@ def response_quality(response: np.ndarray) -> tuple[float, float]:
     std = float(side.std()) if side.size else 0.0
     psr = (peak - float(side.mean())) / std if std > 0 else 0.0
     return psr, apce
+
+
+#: Grid points per side on which :func:`search_contrast` samples a window.
+_CONTRAST_POINTS = 64
+
+
+def limit_box(box: np.ndarray, frame_shape: tuple[int, ...], min_side: float) -> np.ndarray:
+    """The first ``(x, y, w, h)`` box within the tracker's limits (``TrackerConfig``, Limits).
+
+    Along an axis where the box is longer than the image, or its centre is outside
+    the image, the box is cut to its part inside the image (``[0, W]``, ``[0, H]``);
+    any other box is returned unchanged.
+
+    Raises
+    ------
+    ValueError
+        If the width or height (after that cut) is below ``min_side`` pixels.
+    """
+    x, y, w, h = (float(v) for v in box)
+    height, width = frame_shape[:2]
+    if w > width or not 0 <= x + w / 2 <= width - 1:
+        x, w = max(x, 0.0), min(x + w, float(width)) - max(x, 0.0)
+    if h > height or not 0 <= y + h / 2 <= height - 1:
+        y, h = max(y, 0.0), min(y + h, float(height)) - max(y, 0.0)
+    if w < min_side or h < min_side:
+        raise ValueError(
+            f"box width and height (inside the {width}x{height} image) must be at least "
+            f"TrackerConfig.min_box_side = {min_side:g} px, got w={w:g}, h={h:g}"
+        )
+    return np.array([x, y, w, h])
+
+
+def search_contrast(image: np.ndarray, centre: np.ndarray, size_hw: np.ndarray) -> float:
+    """Standard deviation (gray levels) of the raw pixels of a window, all channels.
+
+    The ``size_hw`` window around ``centre`` (``(row, col)`` px, replicated borders
+    as the samples are cut) is read on a regular grid of at most
+    ``_CONTRAST_POINTS`` x ``_CONTRAST_POINTS`` points, so the cost does not depend
+    on the window size.
+    """
+    picks = []
+    for c, n, limit in zip(centre, size_hw, image.shape[:2], strict=True):
+        idx = centred_indices(float(c), max(int(n), 1), limit)
+        picks.append(idx[np.linspace(0, idx.size - 1, min(idx.size, _CONTRAST_POINTS)).astype(int)])
+    return float(image[picks[0][:, None], picks[1][None, :]].std())
 
 
 @dataclass(frozen=True)
@@ -158,10 +209,14 @@ class ADTrack:
         ------
         TypeError, ValueError
             For a frame that is not ``(H, W, 3)``/``(H, W)`` uint8 or is empty, and
-            for a box that is non-finite, non-positive or entirely outside the image.
+            for a box that is non-finite, non-positive or entirely outside the image;
+            ``ValueError`` for a side below ``TrackerConfig.min_box_side``.  A box larger
+            than the image is cut to the image (see :func:`limit_box`).
         """
         frame = validate_frame(frame)
-        x, y, w, h = validate_box(box, frame.shape)
+        x, y, w, h = limit_box(
+            validate_box(box, frame.shape), frame.shape, self.base_config.min_box_side
+        )
         self._frame_shape = frame.shape
         self._colour = is_colour_frame(frame)
         image = self._image(frame)
@@ -206,15 +261,25 @@ class ADTrack:
         frame = validate_frame(frame, self._frame_shape)
         image = self._image(frame)
         if self._redetector is not None and self._redetector.searching:
+            if not self._has_signal(image, self._pos, np.asarray(image.shape[:2])):
+                return self._no_signal()
             return self._search(image)
         geo, cfg = self._geo, self.config
 
         previous = self._pos
         centre = previous + self._velocity if cfg.motion_prior else previous
+        window_hw = matlab_round(np.asarray(geo.patch_hw) * self._scale)
+        if not self._has_signal(image, centre, window_hw):
+            return self._no_signal()
         found = self._detect(image, centre)
-        z, z_m, translation = found.z, found.z_m, found.translation
+        if not np.isfinite(found.response).all():
+            return self._no_signal()
+        z, z_m = found.z, found.z_m
         psr, apce, response = found.psr, found.apce, found.response
-        self._pos = centre + translation
+        translation = found.translation
+        self._pos = self._inside(centre + translation)
+        if not np.array_equal(self._pos, centre + translation):
+            translation = self._pos - centre
         self._velocity = self._pos - previous
         confidence = self._confidence(apce)
         if self._redetector is not None:
@@ -266,6 +331,33 @@ class ADTrack:
             response=np.fft.fftshift(response),
         )
 
+    # ------------------------------------------------------------ no signal
+
+    def _has_signal(self, image: np.ndarray, centre: np.ndarray, size_hw: np.ndarray) -> bool:
+        """Whether the window has contrast (``TrackerConfig.min_search_contrast``)."""
+        threshold = self.config.min_search_contrast
+        return threshold <= 0 or search_contrast(image, centre, size_hw) >= threshold
+
+    def _no_signal(self) -> TrackResult:
+        """Result of a frame with no signal: the held box, confidence 0, nothing learnt.
+
+        Position and scale stay, the motion prior restarts from rest, and neither the
+        model, the scale filter, the APCE mean nor the re-detection state changes.
+        """
+        self._velocity = np.zeros(2)
+        return TrackResult(box=self._box(), score=0.0, psr=0.0, apce=0.0, confidence=0.0)
+
+    def _inside(self, pos: np.ndarray) -> np.ndarray:
+        """``pos`` (row, col px) clamped to the image grown by half the target size.
+
+        The box so always overlaps (or touches) the image (``TrackerConfig``, Limits).
+        The faithful code has no clamp; on the recorded sequences it changes only
+        ``bacf`` on truck2, whose box ran off to x = 36649 px on a 1280 px frame.
+        """
+        height, width = self._frame_shape[:2]
+        half = self._target_hw() / 2
+        return np.clip(pos, -half, np.array([height - 1.0, width - 1.0]) + half)
+
     # ----------------------------------------------------------- re-detection
 
     def _unlearnt(
@@ -306,11 +398,12 @@ class ADTrack:
         found = self._detect(image, best.peak_centre)
         candidate = Candidate(found.peak_centre, found.psr)
         if self._redetector.observe(candidate, self._target_hw()):
-            self._pos = candidate.centre
+            self._pos = self._inside(candidate.centre)
             self._velocity = np.zeros(2)
         accepted = candidate.psr >= self._redetector.accept_psr
         return TrackResult(
-            box=self._box(candidate.centre if accepted else self._pos), score=found.score,
+            box=self._box(self._inside(candidate.centre) if accepted else self._pos),
+            score=found.score,
             psr=found.psr, apce=found.apce,
             confidence=self._confidence(found.apce) if accepted else 0.0,
             response=np.fft.fftshift(found.response),
