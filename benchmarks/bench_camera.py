@@ -4,7 +4,8 @@ Usage::
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_camera.py [--frames 30] [--preset NAME]
 
-For each renderer (TinyRenderer; EGL when its plugin loads) and size (320x240,
+For each renderer (OpenGL when an EGL context starts; TinyRenderer; PyBullet's EGL
+plugin when it loads) and size (320x240,
 640x480) it flies the drone after the preset's target for a warm-up, then reports
 the median per frame of
 
@@ -16,8 +17,9 @@ the median per frame of
   rate, light sources in view), ``blur`` (flow + motion blur at the frame's motion),
   ``sensor`` (auto-exposure, noise, ADC, tone map).
 
-Times are thread CPU time (``time.thread_time``) of this process's thread; EGL's
-llvmpipe renders on its own threads, so its wall time is shown too. Figures, not
+Times are thread CPU time (``time.thread_time``) of this process's thread; the EGL
+plugin's llvmpipe renders on its own threads, so its wall time is shown too (the
+OpenGL renderer rasterises in the calling thread, ``LP_NUM_THREADS=0``). Figures, not
 assertions: the machine is shared.
 """
 
@@ -30,6 +32,7 @@ import time
 import cv2
 import numpy as np
 
+from sim import glrender
 from sim.control import pursuit_setpoint
 from sim.nightcam import electron_rate, exposure_flow, illuminance, motion_blur, splat_emitters
 from sim.presets import world_config
@@ -117,18 +120,24 @@ def bench(preset: str, renderer: str, size: tuple[int, int], frames: int) -> dic
         world.close()
 
 
+def _egl_loads() -> bool:
+    """Whether PyBullet's EGL plugin loads in this process."""
+    import pybullet as p
+
+    probe = p.connect(p.DIRECT)
+    try:
+        return load_egl(probe) is not None
+    finally:
+        p.disconnect(probe)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=30)
     parser.add_argument("--preset", default="urban_night")
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    import pybullet as p
-
-    probe = p.connect(p.DIRECT)
-    egl_ok = load_egl(probe) is not None
-    p.disconnect(probe)
-    renderers = ["tiny", "egl"] if egl_ok else ["tiny"]
+    renderers = ["gl", "tiny", "egl"] if glrender.available() else ["tiny", "egl"]
     columns = ("session", "session_wall", "physics", "render", "night", "truth", "lighting",
                "blur", "sensor")
     print(f"preset {args.preset}, {args.frames} frames; median ms per frame "
@@ -136,6 +145,11 @@ def main() -> None:
     print(f"{'renderer':8s} {'size':>8s} " + " ".join(f"{c:>12s}" for c in columns)
           + "  blur_samples lights")
     for renderer in renderers:
+        # The EGL plugin is probed last: once it has started Mesa in this process,
+        # LP_NUM_THREADS is fixed, and the OpenGL renderer's rasteriser would run on
+        # threads this benchmark does not time.
+        if renderer == "egl" and not _egl_loads():
+            continue
         for size in ((320, 240), (640, 480)):
             r = bench(args.preset, renderer, size, args.frames)
             print(f"{renderer:8s} {size[0]:>4d}x{size[1]:<3d} "
