@@ -19,7 +19,8 @@ drone:
   height_m: 2
 success:
   min_lock_fraction: 0.4
-# Regression: BACF loses the drone for over 2 s (10-12 s in), ADTrack for under 1 s.
+# Regression: ADTrack locks about half the frames (IoU >= 0.3) with no loss of 0.5 s;
+# BACF locks clearly fewer, so it is expected to stay below that level.
 regression:  # baseline: python -m scenarios.regression --baseline evasive_drone_dusk
   resolution: [320, 240]
   duration_s: 12
@@ -27,8 +28,8 @@ regression:  # baseline: python -m scenarios.regression --baseline evasive_drone
   expect:
     - tracker: adtrack
       outcome: holds
-      min_lock_fraction: 0.17  # measured 0.223 (seed 0); margin 0.05
-      max_longest_loss_s: 1.3  # measured 0.760 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.42  # measured 0.470 (seed 0); margin 0.05
+      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
     - tracker: bacf
       outcome: fails
-      min_longest_loss_s: 1.7  # measured 2.240 s (seed 0); margin 0.5 s
+      max_lock_fraction: 0.35  # measured 0.297 (seed 0); margin 0.05

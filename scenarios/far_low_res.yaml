@@ -10,17 +10,18 @@ drone:
   height_m: 20
 success:
   min_lock_fraction: 0.4
-# Regression: ADTrack's box does not shrink with the receding car, so its IoU falls
-# below 0.3 (while on the car) and the servo falls back; BACF holds lock.
+# Regression: on the OpenGL frames ADTrack keeps the 5-10 px car locked for the 6 s;
+# BACF's box loses the overlap (IoU < 0.3) for almost half the frames while the servo
+# falls back, so it is expected to stay below ADTrack's level.
 regression:  # baseline: python -m scenarios.regression --baseline far_low_res
   resolution: [320, 240]
   duration_s: 6
   seeds: [0]
   expect:
     - tracker: adtrack
-      outcome: fails
-      max_lock_fraction: 0.63  # measured 0.573 (seed 0); margin 0.05
-    - tracker: bacf
       outcome: holds
       min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
       max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
+    - tracker: bacf
+      outcome: fails
+      max_lock_fraction: 0.61  # measured 0.560 (seed 0); margin 0.05

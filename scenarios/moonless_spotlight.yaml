@@ -19,8 +19,8 @@ drone:
   height_m: 10
 success:
   min_lock_fraction: 0.4
-# Regression: both trackers lose the car for more than 3 s; the bounds guard the
-# measured level.
+# Regression: both trackers lose the car (ADTrack for about 1 s, BACF for about 2 s);
+# the bounds guard the measured level.
 regression:  # baseline: python -m scenarios.regression --baseline moonless_spotlight
   resolution: [160, 120]
   duration_s: 8
@@ -28,9 +28,9 @@ regression:  # baseline: python -m scenarios.regression --baseline moonless_spot
   expect:
     - tracker: adtrack
       outcome: holds
-      min_lock_fraction: 0.5  # measured 0.555 (seed 0); margin 0.05
-      max_longest_loss_s: 3.7  # measured 3.160 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.52  # measured 0.575 (seed 0); margin 0.05
+      max_longest_loss_s: 1.7  # measured 1.120 s (seed 0); margin 0.5 s
     - tracker: bacf
       outcome: holds
-      min_lock_fraction: 0.49  # measured 0.540 (seed 0); margin 0.05
-      max_longest_loss_s: 3.9  # measured 3.400 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.52  # measured 0.570 (seed 0); margin 0.05
+      max_longest_loss_s: 2.7  # measured 2.120 s (seed 0); margin 0.5 s
