@@ -455,18 +455,19 @@ class GimbalCamera:
         client = world.client  # type: ignore[attr-defined]
         renderer = self.renderer_for(world)
         if renderer == "gl":
-            buffers = self._gl_renderer(client, world).render(pose, self.intrinsics, cfg.near_m,
-                                                              cfg.far_m)
+            buffers = self._gl_renderer(world).render(pose, self.intrinsics, cfg.near_m,
+                                                      cfg.far_m)
         else:
             buffers = render_view(client, pose, self.intrinsics, cfg.near_m, cfg.far_m, renderer)
         return View(pose=pose, buffers=buffers)
 
-    def _gl_renderer(self, client: int, world: object) -> glrender.GLRenderer:
+    def _gl_renderer(self, world: object) -> glrender.GLRenderer:
         """This camera's OpenGL renderer for ``world`` (made on first use, one per world)."""
         if self._gl is None or self._gl_world is None or self._gl_world() is not world:
             if self._gl is not None:
                 self._gl.close()
-            self._gl = glrender.GLRenderer(client, self.config.width, self.config.height,
+            self._gl = glrender.GLRenderer(world.client,  # type: ignore[attr-defined]
+                                           self.config.width, self.config.height,
                                            getattr(world, "assets", None))
             self._gl_world = weakref.ref(world)
         return self._gl

@@ -294,11 +294,6 @@ def pursuit_setpoint(position: np.ndarray, rotation: np.ndarray, target_position
 Vec3 = tuple[float, float, float]
 
 
-def cross3(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
-    """Cross product of two 3-vectors (much cheaper than ``np.cross`` for one pair)."""
-    return np.array(_cross(a, b))
-
-
 def _cross(a: Sequence[float], b: Sequence[float]) -> Vec3:
     """``a x b`` of two 3-vectors as a tuple of floats."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])

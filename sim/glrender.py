@@ -289,6 +289,7 @@ class _Draw:
     buffers: tuple  # the vertex and index buffers the vertex array draws from
     ranges: np.ndarray  # (C, 2) int: first index and index count of each chunk
     corners: np.ndarray  # (C, 8, 3) float: each chunk's bounding-box corners, visual frame
+    centres: np.ndarray  # (C, 3) float: each chunk's box centre, visual frame
 
 
 class GLRenderer:
@@ -396,7 +397,7 @@ class GLRenderer:
                                              [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")],
                                              index_buffer=ibo, index_element_size=4)
                 self._draws.append(_Draw(body, vao, texture, rgba, _matrix(shape[5], shape[6]),
-                                         (vbo, ibo), ranges, corners))
+                                         (vbo, ibo), ranges, corners, corners.mean(axis=1)))
         self._bodies = bodies
         most = max((len(draw.ranges) for draw in self._draws), default=1)
         if self._commands.size < 20 * most:
@@ -472,7 +473,7 @@ class GLRenderer:
                                               far_m))
             if seen.size == 0:
                 continue
-            centres = draw.corners[seen].mean(axis=1) @ model[:3, :3].T + model[:3, 3]
+            centres = draw.centres[seen] @ model[:3, :3].T + model[:3, 3]
             distances = np.linalg.norm(centres - pose.position, axis=1)
             order = np.argsort(distances, kind="stable")
             batches.append((float(distances[order[0]]), draw, model, seen[order]))

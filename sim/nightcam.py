@@ -57,6 +57,7 @@ import numba
 import numpy as np
 
 from sim.camera import CameraPose, Intrinsics
+from sim.kernels import VECTOR_KERNEL
 from sim.lights import (
     WHITE,
     AmbientLight,
@@ -302,13 +303,9 @@ def _tile_bounds(z: np.ndarray, sky: np.ndarray, col_slopes: np.ndarray,
                 bounds[j, ty, tx] = bound
 
 
-#: Compiler settings of the lighting kernels: IEEE arithmetic on finite inputs
-#: (no NaN or infinity reaches them), numpy's error model (no division checks), so
-#: that the per-pixel loops vectorise.
-_KERNEL = dict(cache=True, nogil=True, error_model="numpy", fastmath={"nnan", "ninf", "nsz"})
 
 
-@numba.njit(**_KERNEL)
+@numba.njit(**VECTOR_KERNEL)
 def _add_light(tile: np.ndarray, acc: np.ndarray, light: np.ndarray, min_d2: np.float32,
                n: int) -> None:  # pragma: no cover - compiled
     """Add one local light (a ``params`` row of :func:`_light_kernel`) to a tile.
@@ -340,7 +337,7 @@ def _add_light(tile: np.ndarray, acc: np.ndarray, light: np.ndarray, min_d2: np.
         acc[2, i] += e * w2
 
 
-@numba.njit(**_KERNEL)
+@numba.njit(**VECTOR_KERNEL)
 def _light_kernel(position: np.ndarray, normal: np.ndarray, sky: np.ndarray,
                   sky_terms: np.ndarray, suns: np.ndarray, params: np.ndarray,
                   refresh: np.ndarray, bounds: np.ndarray, absolute: float,
@@ -626,7 +623,7 @@ def splat_emitters(
     return count
 
 
-@numba.njit(**_KERNEL)
+@numba.njit(**VECTOR_KERNEL)
 def _flow_kernel(position: np.ndarray, sky: np.ndarray, point_velocity: np.ndarray,
                  v_cam: np.ndarray, w_cam: np.ndarray, exposure_s: float, fx: float, fy: float,
                  cx: float, cy: float, flow: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -716,7 +713,7 @@ def exposure_flow(
 BLUR_SEGMENT = 64
 
 
-@numba.njit(inline="always", **_KERNEL)
+@numba.njit(inline="always", **VECTOR_KERNEL)
 def _add_run(flat: np.ndarray, plane: int, w: int, start: int, scratch: np.ndarray, first: int,
              count: int) -> None:  # pragma: no cover - compiled
     """Add the bilinear samples of a run of segment pixels to their accumulators.
@@ -743,7 +740,7 @@ def _add_run(flat: np.ndarray, plane: int, w: int, start: int, scratch: np.ndarr
             scratch[k + acc * seg] += top + fy * (bottom - top)
 
 
-@numba.njit(**_KERNEL)
+@numba.njit(**VECTOR_KERNEL)
 def _blur_kernel(rate: np.ndarray, flow: np.ndarray, offsets: np.ndarray,
                  out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Average of bilinear samples of ``rate`` at ``p + s flow(p)``, ``s`` in ``offsets``.
@@ -803,7 +800,7 @@ def _blur_kernel(rate: np.ndarray, flow: np.ndarray, offsets: np.ndarray,
                 o2[k] = scratch[4 * seg + k] * inv
 
 
-@numba.njit(**_KERNEL)
+@numba.njit(**VECTOR_KERNEL)
 def _longest_squared(flow: np.ndarray) -> np.float32:  # pragma: no cover - compiled
     """Largest ``du^2 + dv^2`` of a (2, H, W) flow."""
     best = np.float32(0.0)

@@ -38,6 +38,8 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from sim.kernels import VECTOR_KERNEL
+
 #: Rec. 709 luminance weights used for metering.
 LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 
@@ -383,10 +385,6 @@ class NoiseSource:
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 
-#: Options of the compiled read-out loops: numpy's error model (no division
-#: checks) and no NaN/inf, so the per-pixel arithmetic vectorises.
-_KERNEL = dict(cache=True, nogil=True, error_model="numpy", fastmath={"nnan", "ninf", "nsz"})
-
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _splitmix_uniforms(key, index):  # pragma: no cover - compiled
@@ -522,7 +520,7 @@ def poisson_small(mean: np.ndarray, uniform_a: np.ndarray, uniform_b: np.ndarray
     return out
 
 
-@numba.njit(**_KERNEL)
+@numba.njit(**VECTOR_KERNEL)
 def _expose_kernel(rate, prnu, dark, t, bank_a, bank_b, rows, key,
                    exact_below, full_well, read_noise, dn_per_e, offset, top, cdf, guide, lut,
                    raw, image):  # pragma: no cover - compiled
