@@ -47,6 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
+from adtrack.cells import cell_means
+
 __all__ = [
     "CN_TABLE_ENV",
     "N_BINS",
@@ -475,7 +477,7 @@ def colour_names(image: np.ndarray, table: np.ndarray, cell_size: int = 4) -> np
     -------
     ndarray, (H // cell_size, W // cell_size, 10), float32
         Cell means computed as the official code does (single-precision integral image,
-        see :func:`adtrack.features.cell_means`); bit-exact with it for the same table.
+        see :func:`adtrack.cells.cell_means`); bit-exact with it for the same table.
 
     Raises
     ------
@@ -483,8 +485,6 @@ def colour_names(image: np.ndarray, table: np.ndarray, cell_size: int = 4) -> np
         For an image that is not uint8 (H, W, 3), a table of the wrong shape, or a bad
         ``cell_size``.
     """
-    from adtrack.features import cell_means  # deferred: adtrack.features imports this module
-
     table = np.asarray(table)
     if table.shape != (N_BINS, N_CN_CHANNELS):
         raise ValueError(f"table must have shape ({N_BINS}, {N_CN_CHANNELS}), got {table.shape}")
