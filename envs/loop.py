@@ -147,6 +147,21 @@ class LoopConfig:
         camera = replace(self.session.camera, renderer=renderer)
         return replace(self, session=replace(self.session, camera=camera))
 
+    def vehicle_world(self) -> WorldConfig:
+        """The world with the simulated drone's autopilot held to the servo's vehicle limits.
+
+        ``servo.vehicle_max_speed_mps``, ``vehicle_max_accel_mps2`` and
+        ``vehicle_max_lean_rad`` (when set) tighten the drone's horizontal speed,
+        horizontal acceleration and tilt limits
+        (:meth:`sim.control.ControllerGains.limited`), so the simulated vehicle flies
+        within the limits the servo assumes, as a real autopilot does.
+        """
+        servo = self.servo
+        gains = self.world.controller.limited(speed_mps=servo.vehicle_max_speed_mps,
+                                              accel_mps2=servo.vehicle_max_accel_mps2,
+                                              lean_rad=servo.vehicle_max_lean_rad)
+        return replace(self.world, controller=gains)
+
 
 @dataclass(frozen=True)
 class LoopStep:
@@ -267,7 +282,7 @@ class PursuitLoop:
         self.tracker_name = tracker
         self.controller_name = controller
         camera = config.session.camera
-        self.world = World(config.world, seed=config.seed,
+        self.world = World(config.vehicle_world(), seed=config.seed,
                            egl=needs_egl_plugin(camera))
         try:
             self.session = Session(self.world, config.session, seed=config.seed)

@@ -45,7 +45,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -250,6 +250,10 @@ class RunOptions:
         Further :class:`envs.mavlink.BridgeConfig` fields over the scenario's
         ``mavlink`` mapping (e.g. ``{"component_id": 100}``); an error without a
         MAVLink url (``mavlink`` or the scenario's ``mavlink.url``).
+    controller_options : mapping
+        Further :class:`envs.servo.ServoConfig` fields over the scenario's
+        ``controller`` mapping (e.g. ``{"vehicle_max_speed_mps": 10.0}``: the
+        autopilot's limits, docs/mavlink.md).
     """
 
     scenario: str = DEFAULT_SCENARIO
@@ -264,6 +268,7 @@ class RunOptions:
     mavlink: str | None = None
     realtime: bool = False
     mavlink_options: Mapping[str, Any] = field(default_factory=dict)
+    controller_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -287,6 +292,7 @@ def configured_scenario(options: RunOptions) -> Scenario:
         data["camera"]["width"], data["camera"]["height"] = options.resolution
     if options.duration_s is not None:
         data["duration_s"] = options.duration_s
+    data["controller"] = {**data["controller"], **options.controller_options}
     source = f"{base.source}{OVERRIDDEN}"
     return scenario_from_mapping(data, name=base.name, source=source)
 
@@ -446,11 +452,14 @@ def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options
 # ----------------------------------------------------------------------------- command line
 
 
-def _mavlink_option(text: str) -> tuple[str, Any]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"MAVLink option must be KEY=VALUE, got {text!r}")
-    return key.strip(), yaml.safe_load(value)
+def _option_pair(kind: str) -> Callable[[str], tuple[str, Any]]:
+    """An argparse type reading ``KEY=VALUE`` (the value as YAML) for ``kind`` options."""
+    def parse(text: str) -> tuple[str, Any]:
+        key, sep, value = text.partition("=")
+        if not sep or not key.strip():
+            raise argparse.ArgumentTypeError(f"{kind} option must be KEY=VALUE, got {text!r}")
+        return key.strip(), yaml.safe_load(value)
+    return parse
 
 
 def _run_command(args: argparse.Namespace) -> int:
@@ -461,7 +470,8 @@ def _run_command(args: argparse.Namespace) -> int:
                          out=None if args.out is None else Path(args.out), video=args.video,
                          resolution=args.resolution, duration_s=args.duration,
                          progress=not args.quiet, mavlink=args.mavlink, realtime=args.realtime,
-                         mavlink_options=dict(args.mavlink_option))
+                         mavlink_options=dict(args.mavlink_option),
+                         controller_options=dict(args.controller_option))
     result = run(options)
     m = result.metrics
     first = "never" if m["first_loss_s"] is None else f"{m['first_loss_s']:.2f} s"
@@ -524,12 +534,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--realtime", action="store_true",
                         help="pace the run to wall time so that a MAVLink peer sees real "
                              "rates (needs a MAVLink url)")
-    parser.add_argument("--mavlink-option", metavar="KEY=VALUE", type=_mavlink_option,
+    parser.add_argument("--mavlink-option", metavar="KEY=VALUE", type=_option_pair("MAVLink"),
                         action="append", default=[],
                         help="a MAVLink bridge setting (envs.mavlink.BridgeConfig field, "
                              "YAML value), e.g. component_id=100, signing_key_file=key.bin; "
                              "repeatable; needs a MAVLink url (--mavlink or the scenario's "
                              "mavlink.url)")
+    parser.add_argument("--controller-option", metavar="KEY=VALUE", type=_option_pair("controller"),
+                        action="append", default=[],
+                        help="a controller setting (envs.servo.ServoConfig field, YAML value) "
+                             "over the scenario's controller section, e.g. the autopilot's "
+                             "limits vehicle_max_speed_mps=10, vehicle_max_lean_rad=0.52; "
+                             "repeatable")
     parser.set_defaults(func=_run_command)
 
 

@@ -29,9 +29,11 @@ Cascade (all loops at the physics rate)
 ---------------------------------------
 1. Velocity PI (world frame) -> commanded acceleration, limited vertically to
    ``[-max_accel_down, max_accel_up]`` and horizontally to the tilt limit
-   ``|a_xy| <= (g + a_z) tan(max_tilt)``; the integrator stops when the output
-   saturates in the direction of the error (conditional integration) and is
-   clamped to ``velocity_i_limit``.
+   ``|a_xy| <= (g + a_z) tan(max_tilt)`` (and to ``max_accel_xy_mps2`` if set); the
+   integrator stops when the output saturates in the direction of the error
+   (conditional integration) and is clamped to ``velocity_i_limit``. Before that, the
+   horizontal part of the setpoint is scaled down to ``max_speed_xy_mps`` if set, as
+   an autopilot caps a velocity setpoint at its own speed limit.
 2. Thrust vector ``f = m (a + g e_z)``: desired body z is ``f / |f|``, collective
    thrust is ``f . (R e_z)``; desired heading is the integral of the yaw rate,
    kept within ``max_yaw_lead`` of the actual heading.
@@ -51,7 +53,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -163,6 +165,13 @@ class ControllerGains:
         Body-rate I gains, 1/s^2.
     rate_i_limit : (3,) float
         Clamp of the rate integrator output, rad/s^2.
+    max_speed_xy_mps : float or None
+        Horizontal speed limit of the autopilot, m/s (ArduCopter ``WPNAV_SPEED``, PX4
+        ``MPC_XY_VEL_MAX``): a faster setpoint is flown at this speed in its direction.
+        None: no limit.
+    max_accel_xy_mps2 : float or None
+        Horizontal acceleration limit, m/s^2 (``WPNAV_ACCEL``, ``MPC_ACC_HOR``), on top of
+        the tilt limit. None: the tilt limit only.
     """
 
     velocity_p: tuple[float, float, float] = (2.4, 2.4, 4.0)
@@ -177,6 +186,8 @@ class ControllerGains:
     rate_p: tuple[float, float, float] = (22.0, 22.0, 10.0)
     rate_i: tuple[float, float, float] = (5.0, 5.0, 2.0)
     rate_i_limit: tuple[float, float, float] = (20.0, 20.0, 10.0)
+    max_speed_xy_mps: float | None = None
+    max_accel_xy_mps2: float | None = None
 
     def __post_init__(self) -> None:
         owner = "ControllerGains"
@@ -206,6 +217,27 @@ class ControllerGains:
             self, "max_yaw_lead_rad",
             check.positive(owner, "max_yaw_lead_rad", self.max_yaw_lead_rad),
         )
+        for name in ("max_speed_xy_mps", "max_accel_xy_mps2"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, check.positive(owner, name, getattr(self, name)))
+
+    def limited(self, speed_mps: float | None = None, accel_mps2: float | None = None,
+                lean_rad: float | None = None) -> ControllerGains:
+        """These gains with a vehicle's limits: each the smaller of its own and the given one.
+
+        Parameters
+        ----------
+        speed_mps, accel_mps2 : float or None
+            Horizontal speed (m/s) and acceleration (m/s^2) limits; None keeps this one.
+        lean_rad : float or None
+            Tilt limit, radians; None keeps ``max_tilt_rad``.
+        """
+        def tighter(own: float | None, given: float | None) -> float | None:
+            return own if given is None else given if own is None else min(own, given)
+
+        return replace(self, max_speed_xy_mps=tighter(self.max_speed_xy_mps, speed_mps),
+                       max_accel_xy_mps2=tighter(self.max_accel_xy_mps2, accel_mps2),
+                       max_tilt_rad=tighter(self.max_tilt_rad, lean_rad))
 
 
 @dataclass(frozen=True)
@@ -376,6 +408,9 @@ class VelocityController:
         self._kwi = tuple(gains.rate_i)
         self._wi_lim = tuple(gains.rate_i_limit)
         self._tan_tilt = math.tan(gains.max_tilt_rad)
+        self._max_speed_xy = math.inf if gains.max_speed_xy_mps is None else gains.max_speed_xy_mps
+        self._max_accel_xy = math.inf if gains.max_accel_xy_mps2 is None else \
+            gains.max_accel_xy_mps2
         self._inertia = tuple(params.inertia_kg_m2)
         self._alloc_inv = tuple(tuple(row) for row in np.linalg.inv(params.allocation_matrix())
                                 .tolist())
@@ -399,7 +434,7 @@ class VelocityController:
         raw = [kv[i] * error[i] + vel_int[i] for i in range(3)]
         accel = raw.copy()
         accel[2] = _clamp(raw[2], -g.max_accel_down, g.max_accel_up)
-        limit = (GRAVITY + accel[2]) * self._tan_tilt
+        limit = min((GRAVITY + accel[2]) * self._tan_tilt, self._max_accel_xy)
         norm_xy = math.hypot(raw[0], raw[1])
         if norm_xy > limit:
             shrink = limit / norm_xy
@@ -468,8 +503,11 @@ class VelocityController:
         yaw = math.atan2(R[1][0], R[0][0])
         c, s = math.cos(yaw), math.sin(yaw)
         sp = setpoint
-        wanted = (sp.vx_forward * c + sp.vy_right * s, sp.vx_forward * s - sp.vy_right * c,
-                  -sp.vz_down)
+        east, north = sp.vx_forward * c + sp.vy_right * s, sp.vx_forward * s - sp.vy_right * c
+        speed_xy = math.hypot(east, north)
+        if speed_xy > self._max_speed_xy:
+            east, north = (v * self._max_speed_xy / speed_xy for v in (east, north))
+        wanted = (east, north, -sp.vz_down)
         accel = self._acceleration(tuple(wanted[i] - velocity[i] for i in range(3)))
         f = (m * accel[0], m * accel[1], m * accel[2] + m * GRAVITY)
 

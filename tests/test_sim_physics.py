@@ -257,3 +257,51 @@ def test_setpoint_from_world_roundtrip(yaw_enu):
     sp = VelocitySetpoint.from_world(v, yaw_enu, yaw_rate=0.2)
     assert sp.world_velocity(yaw_enu) == pytest.approx(v)
     assert sp.vz_down == pytest.approx(-0.5) and sp.yaw_rate == 0.2
+
+
+def make_limited_quad(client, **limits):
+    with tempfile.TemporaryDirectory() as folder:
+        quad = Quadrotor(client, DEFAULT, ControllerGains(**limits), DT,
+                         AssetBuilder(client, Path(folder)))
+    quad.reset((0.0, 0.0, 50.0), 0.0)
+    return quad
+
+
+def test_speed_limit_flies_a_faster_setpoint_at_the_limit_in_its_direction(client):
+    quad = make_limited_quad(client, max_speed_xy_mps=4.0)
+    # heading north: forward = +y ENU, right = +x ENU; asked 10 m/s at atan2(8, 6).
+    quad.set_velocity_setpoint(VelocitySetpoint(vx_forward=8.0, vy_right=6.0))
+    states = simulate(quad, 6.0)
+    v = states[-1].velocity
+    assert v[0] == pytest.approx(4.0 * 0.6, abs=0.05)
+    assert v[1] == pytest.approx(4.0 * 0.8, abs=0.05)
+    assert max(math.hypot(s.velocity[0], s.velocity[1]) for s in states) < 4.0 * 1.2
+
+
+def test_horizontal_accel_limit_bounds_the_speed_ramp(client):
+    quad = make_limited_quad(client, max_accel_xy_mps2=1.5)
+    quad.set_velocity_setpoint(VelocitySetpoint(vx_forward=10.0))
+    states = simulate(quad, 2.0)
+    # commanded acceleration <= 1.5 m/s^2 (drag only slows it): v(2 s) <= 3 m/s; the
+    # attitude loop needs a few tenths of a second to lean, so it is not far below.
+    assert states[-1].velocity[1] <= 1.5 * 2.0 + 1e-6
+    assert states[-1].velocity[1] > 1.5 * (2.0 - 0.4)
+
+
+def test_lean_limit_bounds_the_tilt_while_accelerating(client):
+    quad = make_limited_quad(client, max_tilt_rad=0.2)
+    quad.set_velocity_setpoint(VelocitySetpoint(vx_forward=15.0))
+    states = simulate(quad, 3.0)
+    tilt = np.array([math.acos(min(1.0, s.rotation[2, 2])) for s in states])
+    assert tilt.max() < 0.2 + 0.03       # attitude-loop overshoot only
+    assert np.median(tilt[HZ:]) > 0.2 - 0.03  # it leans at the limit while accelerating
+
+
+def test_limited_gains_keep_the_tighter_limit():
+    gains = ControllerGains(max_tilt_rad=0.5, max_speed_xy_mps=12.0)
+    tight = gains.limited(speed_mps=8.0, accel_mps2=2.5, lean_rad=0.7)
+    assert (tight.max_speed_xy_mps, tight.max_accel_xy_mps2, tight.max_tilt_rad) == \
+        (8.0, 2.5, 0.5)
+    assert gains.limited() == gains
+    with pytest.raises(ValueError, match="max_speed_xy_mps"):
+        ControllerGains(max_speed_xy_mps=0.0)
