@@ -6,7 +6,8 @@ One :meth:`PursuitLoop.step` is one camera frame:
    passed to :meth:`~PursuitLoop.step`) while the physics advances to the next
    frame time, the gimbal moving at its commanded rates
    (:meth:`sim.session.Session.step`: physics, render, night camera model, truth);
-2. the tracker updates on the 8-bit frame (:mod:`adtrack`);
+2. the tracker updates on the 8-bit frame (any tracker of :mod:`adtrack.interface`,
+   named by a spec: an ADTrack preset, an adapter or a plugin);
 3. the loss detector turns its confidence into a status (:mod:`envs.loss`);
 4. the controller (:mod:`envs.servo`) computes the next vehicle setpoint and gimbal
    rates from the tracked box (``"ibvs"``) or from the ground-truth box
@@ -25,23 +26,30 @@ with status ``TRACKING`` while that box overlaps the image and ``LOST`` otherwis
 the tracker, if any, still runs on every frame so that it can be scored on an
 ideally flown trajectory.
 
+A tracker that fails on a frame (its ``update`` raises, or returns a box that is not
+finite, has no area or lies wholly outside the image, or a confidence that is not
+finite) does not stop the loop: the frame has no track and status ``LOST``, the
+failure is logged once per run (tracker spec, frame index, reason) and counted
+(:attr:`PursuitLoop.tracker_errors`, :attr:`LoopStep.tracker_error`), and the
+tracker is asked again on the next frame.
+
 Coordinates and units are those of :mod:`sim`: boxes ``(x, y, w, h)`` in 0-based
 pixels, world ENU metres, setpoints in the body-yaw frame (:mod:`sim.control`).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pybullet as p
 
-import adtrack
 from adtrack.eval.metrics import iou as box_iou
-from adtrack.tracker import ADTrack, TrackResult
+from adtrack.interface import Tracker, TrackOutput, check_spec, confidence_level, create_tracker
 from envs.loss import LossConfig, LossDetector, TrackStatus
 from envs.servo import ServoCommand, ServoConfig, ServoInput, VisualServo
 from sim.camera import needs_egl_plugin
@@ -51,11 +59,10 @@ from sim.quadrotor import QuadState
 from sim.session import Session, SessionConfig
 from sim.world import World, WorldConfig
 
-if TYPE_CHECKING:
-    from scenarios.schema import Scenario
-
 #: Built-in controllers (None: no controller, setpoints come from :meth:`PursuitLoop.step`).
 CONTROLLERS = ("ibvs", "oracle")
+#: Logger of tracker failures (one warning per run, :meth:`PursuitLoop.step`).
+LOG = logging.getLogger(__name__)
 #: Stages timed per frame, milliseconds, in :attr:`LoopStep.stage_ms`.
 STAGES = ("physics", "render", "night", "truth", "tracker", "controller")
 
@@ -75,7 +82,8 @@ class LoopConfig:
     loss : LossConfig
         Loss-detector thresholds.
     tracker_overrides : mapping or tuple of (str, value) pairs
-        :class:`adtrack.config.TrackerConfig` fields applied to the chosen preset;
+        Keyword overrides of the tracker's factory: :class:`adtrack.config.TrackerConfig`
+        fields for a preset, the factory's own arguments for another tracker;
         stored as a sorted tuple of pairs (immutable and picklable, so that a
         configuration can go to a subprocess).
     seed : int
@@ -114,18 +122,13 @@ class LoopConfig:
             raise ValueError(f"{owner}.duration_s must be > 0, got {self.duration_s!r}")
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> LoopConfig:
-        """The loop configuration of a :class:`scenarios.schema.Scenario`."""
-        return cls(
-            world=scenario.world_config(),
-            session=SessionConfig(camera=scenario.camera_config(),
-                                  night=scenario.night_camera_config(),
-                                  camera_hz=float(scenario.camera.fps)),
-            servo=ServoConfig.from_mapping(dict(scenario.controller)),
-            tracker_overrides=tuple(scenario.tracker.overrides.items()),
-            seed=scenario.seed,
-            duration_s=float(scenario.duration_s),
-        )
+    def from_scenario(cls, scenario: Any) -> LoopConfig:
+        """The loop configuration of a scenario: ``scenario.loop_config()``.
+
+        Kept for callers of earlier versions; a :class:`scenarios.schema.Scenario`
+        makes its own with :meth:`~scenarios.schema.Scenario.loop_config`.
+        """
+        return loop_config_of(scenario)
 
     @property
     def frame_period_s(self) -> float:
@@ -163,6 +166,27 @@ class LoopConfig:
         return replace(self.world, controller=gains)
 
 
+def loop_config_of(source: Any) -> LoopConfig:
+    """``source`` itself if it is a :class:`LoopConfig`, else ``source.loop_config()``.
+
+    Raises
+    ------
+    TypeError
+        When ``source`` is neither (the message names its type).
+    """
+    if isinstance(source, LoopConfig):
+        return source
+    make = getattr(source, "loop_config", None)
+    if not callable(make):
+        raise TypeError(f"expected a LoopConfig or an object with loop_config() (such as a "
+                        f"scenarios.schema.Scenario), got {type(source).__name__}")
+    config = make()
+    if not isinstance(config, LoopConfig):
+        raise TypeError(f"{type(source).__name__}.loop_config() returned "
+                        f"{type(config).__name__}, not a LoopConfig")
+    return config
+
+
 @dataclass(frozen=True)
 class LoopStep:
     """One camera frame of the loop.
@@ -177,9 +201,10 @@ class LoopStep:
         The camera frame (RGB).
     truth : sim.groundtruth.GroundTruth
         Ground truth of the target (visible and projected boxes, visibility).
-    track : adtrack.TrackResult or None
-        The tracker's result (its init result on frame 0); None without a tracker
-        and while it is stopped (:meth:`PursuitLoop.stop_tracking`).
+    track : adtrack.interface.TrackOutput or None
+        The tracker's result (its init result on frame 0; ADTrack's is an
+        :class:`adtrack.TrackResult`); None without a tracker, while it is stopped
+        (:meth:`PursuitLoop.stop_tracking`) and on a frame it failed on.
     status : TrackStatus
         Loss-detector status (the oracle's visibility status without a tracker).
     iou : float
@@ -203,13 +228,15 @@ class LoopStep:
         physics, render, night and truth as timed by the session, tracker and
         controller by the loop (``time.thread_time``, the session's clock: on a
         shared machine CPU time does not include waiting for a core).
+    tracker_error : str or None
+        Why the tracker failed on this frame (see the module docstring), else None.
     """
 
     index: int
     time_s: float
     image: np.ndarray
     truth: GroundTruth
-    track: TrackResult | None
+    track: TrackOutput | None
     status: TrackStatus
     iou: float
     setpoint: VelocitySetpoint
@@ -220,6 +247,7 @@ class LoopStep:
     drone: QuadState
     crashed: bool
     stage_ms: dict[str, float]
+    tracker_error: str | None = None
 
     @property
     def terminated(self) -> bool:
@@ -243,11 +271,14 @@ class PursuitLoop:
 
     Parameters
     ----------
-    scenario : scenarios.schema.Scenario or LoopConfig
-        What to simulate (a scenario goes through :meth:`LoopConfig.from_scenario`).
+    scenario : LoopConfig or an object with ``loop_config()``
+        What to simulate: a :class:`LoopConfig`, or something that makes one, such as
+        a :class:`scenarios.schema.Scenario` (see :func:`loop_config_of`).
     tracker : str or None
-        Tracker preset of :data:`adtrack.PRESETS` (with the configuration's tracker
-        overrides), or None for no tracker (then the status is the oracle's).
+        Tracker spec (:mod:`adtrack.interface`: a preset of :data:`adtrack.PRESETS`, an
+        adapter such as ``cv2_mil`` or ``dlib``, ``module:factory`` or a plugin name),
+        built with the configuration's tracker overrides at each reset and retarget, or
+        None for no tracker (then the status is the oracle's).
     controller : {"ibvs", "oracle"} or None
         Servo on the tracked box, on the ground-truth box, or no controller (the
         caller passes setpoints to :meth:`step`). ``"ibvs"`` needs a tracker.
@@ -261,17 +292,15 @@ class PursuitLoop:
         world the simulator rejects.
     """
 
-    def __init__(self, scenario: Scenario | LoopConfig, tracker: str | None = "adtrack",
+    def __init__(self, scenario: Any, tracker: str | None = "adtrack",
                  controller: str | None = "ibvs",
                  resolution: tuple[int, int] | None = None) -> None:
-        config = scenario if isinstance(scenario, LoopConfig) else LoopConfig.from_scenario(
-            scenario)
+        config = loop_config_of(scenario)
         if resolution is not None:
             width, height = resolution
             config = config.with_resolution(width, height)
-        if tracker is not None and tracker not in adtrack.PRESETS:
-            raise ValueError(f"tracker must be one of {sorted(adtrack.PRESETS)} or None, "
-                             f"got {tracker!r}")
+        if tracker is not None:
+            check_spec(tracker)
         if controller is not None and controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {CONTROLLERS} or None, "
                              f"got {controller!r}")
@@ -294,7 +323,11 @@ class PursuitLoop:
         self.loss = LossDetector(config.loss, period)
         self.servo = VisualServo(config.servo, self.intrinsics, period) \
             if controller is not None else None
-        self.tracker: ADTrack | None = None
+        self.tracker: Tracker | None = None
+        #: Frames of this episode the tracker failed on, and the first failure
+        #: (``{"frame": index, "error": reason}``) or None.
+        self.tracker_errors = 0
+        self.first_tracker_error: dict[str, Any] | None = None
         self._tracking = False
         self._setpoint = VelocitySetpoint()
         self._gimbal_rates = (0.0, 0.0)
@@ -338,12 +371,14 @@ class PursuitLoop:
                 f"the target is not visible in the first frame (projected box "
                 f"{truth.projected_box}, visibility {truth.visibility:.2f}); change the "
                 f"drone start or the gimbal's initial pitch")
-        self.loss.reset()
+        self.tracker_errors = 0
+        self.first_tracker_error = None
         track = None
         start = time.thread_time()
         if self.tracker_name is not None:
-            self.tracker = adtrack.create(self.tracker_name, **dict(self.config.tracker_overrides))
-            track = self.tracker.init(frame.image, box)
+            self.tracker, track = self._start_tracker(frame.image, box, frame.index)
+        else:
+            self.loss.reset()
         self._tracking = self.tracker is not None
         tracker_ms = 1e3 * (time.thread_time() - start)
         start = time.thread_time()
@@ -391,12 +426,15 @@ class PursuitLoop:
         truth = frame.truth
 
         start = time.thread_time()
-        track = self.tracker.update(frame.image) if self._tracking else None
+        track, error = self._update_tracker(frame.image, frame.index) if self._tracking else \
+            (None, None)
         tracker_ms = 1e3 * (time.thread_time() - start)
 
         start = time.thread_time()
         if self.tracker_name is not None and not self._tracking:
             status = TrackStatus.LOST
+        elif error is not None:
+            status = self.loss.fail()
         elif track is not None:
             status = self.loss.update(track.confidence,
                                       overlaps_image(track.box, self.width, self.height))
@@ -411,15 +449,18 @@ class PursuitLoop:
             self.session.camera.gimbal.set_rates(*self._gimbal_rates)
         controller_ms = 1e3 * (time.thread_time() - start)
         iou = math.nan if track is None else self._iou(track.box, truth)
-        self.last = self._record(frame, track, status, iou, command, tracker_ms, controller_ms)
+        self.last = self._record(frame, track, status, iou, command, tracker_ms, controller_ms,
+                                 error)
         return self.last
 
     def retarget(self, box: object) -> None:
         """Restart the tracker on ``box`` of the last frame; the servo follows it from now.
 
-        The loss detector restarts (status ``TRACKING``) and, with the ``"ibvs"``
-        controller, the servo restarts with ``box`` as its reference size. The next
-        :meth:`step` tracks the region into the next frame.
+        A tracker with a ``retarget(frame, box)`` method is restarted through it;
+        otherwise a fresh one is built from the spec and initialised. The loss
+        detector restarts (status ``TRACKING``) and, with the ``"ibvs"`` controller,
+        the servo restarts with ``box`` as its reference size. The next :meth:`step`
+        tracks the region into the next frame.
 
         Parameters
         ----------
@@ -429,7 +470,7 @@ class PursuitLoop:
         Raises
         ------
         RuntimeError
-            Before :meth:`reset`, or without a tracker.
+            Before :meth:`reset`, without a tracker, or when the tracker fails to start.
         ValueError
             For a box that is not finite, has no area or lies outside the image.
         """
@@ -444,11 +485,18 @@ class PursuitLoop:
         if not overlaps_image(region, self.width, self.height):
             raise ValueError(f"retarget box {tuple(region.tolist())} lies outside the "
                              f"{self.width}x{self.height} image")
-        tracker = adtrack.create(self.tracker_name, **dict(self.config.tracker_overrides))
-        tracker.init(self.last.image, region)
-        self.tracker = tracker
+        restart = getattr(self.tracker, "retarget", None)
+        if callable(restart):
+            try:
+                restart(self.last.image, tuple(float(v) for v in region))
+            except Exception as exc:
+                raise RuntimeError(f"tracker {self.tracker_name!r} failed to retarget on "
+                                   f"frame {self.last.index}: {type(exc).__name__}: "
+                                   f"{exc}") from exc
+            self.loss.reset(confidence_level(self.tracker))
+        else:
+            self.tracker, _ = self._start_tracker(self.last.image, region, self.last.index)
         self._tracking = True
-        self.loss.reset()
         if self.servo is not None and self.controller_name == "ibvs":
             self.servo.reset(region)
 
@@ -480,12 +528,62 @@ class PursuitLoop:
 
     # -- helpers
 
+    def _start_tracker(self, image: np.ndarray, box: np.ndarray,
+                       index: int) -> tuple[Tracker, Any]:
+        """A new tracker from the spec, initialised on ``box``; the loss detector restarted
+        with its declared confidence level (or to calibrate one)."""
+        name = self.tracker_name
+        assert name is not None
+        tracker = create_tracker(name, **dict(self.config.tracker_overrides))
+        try:
+            result = tracker.init(image, tuple(float(v) for v in box))
+        except Exception as exc:
+            raise RuntimeError(f"tracker {name!r} failed to initialise on frame {index}: "
+                               f"{type(exc).__name__}: {exc}") from exc
+        self.loss.reset(confidence_level(tracker))
+        return tracker, result
+
+    def _update_tracker(self, image: np.ndarray, index: int) -> tuple[Any, str | None]:
+        """The tracker's result on this frame, or ``(None, reason)`` when it failed."""
+        assert self.tracker is not None
+        try:
+            result = self.tracker.update(image)
+            reason = self._bad_result(result)
+        except Exception as exc:  # a plugin's failure is a lost frame, not a crashed run
+            reason = f"update raised {type(exc).__name__}: {exc}"
+        if reason is None:
+            return result, None
+        self.tracker_errors += 1
+        if self.first_tracker_error is None:
+            self.first_tracker_error = {"frame": index, "error": reason}
+            LOG.warning("tracker %r failed on frame %d: %s (the frame counts as lost; "
+                        "later failures are counted, not logged)", self.tracker_name, index,
+                        reason)
+        return None, reason
+
+    def _bad_result(self, result: Any) -> str | None:
+        """Why a tracker result is unusable (see the module docstring), or None."""
+        try:
+            box = np.asarray(result.box, dtype=np.float64).reshape(4)
+            confidence = float(result.confidence)
+        except (AttributeError, TypeError, ValueError) as exc:
+            return f"update returned no (x, y, w, h) box and confidence ({exc})"
+        if _finite_box(box) is None:
+            return f"update returned the box {tuple(box.tolist())} (not finite or no area)"
+        x, y, w, h = box
+        if x > self.width or y > self.height or x + w < 0 or y + h < 0:
+            return (f"update returned the box {tuple(box.tolist())} outside the "
+                    f"{self.width}x{self.height} image")
+        if not math.isfinite(confidence):
+            return f"update returned the confidence {confidence!r}"
+        return None
+
     def _oracle_status(self, truth: GroundTruth) -> TrackStatus:
         box = _finite_box(truth.projected_box)
         seen = box is not None and overlaps_image(box, self.width, self.height)
         return TrackStatus.TRACKING if seen else TrackStatus.LOST
 
-    def _servo_input(self, track: TrackResult | None, status: TrackStatus,
+    def _servo_input(self, track: TrackOutput | None, status: TrackStatus,
                      truth: GroundTruth) -> ServoInput:
         if self.controller_name == "oracle":
             status = self._oracle_status(truth)
@@ -507,9 +605,9 @@ class PursuitLoop:
         touching = p.getContactPoints(bodyA=world.drone.body_id, physicsClientId=world.client)
         return bool(touching) or drone.position[2] <= 0.0
 
-    def _record(self, frame: Any, track: TrackResult | None, status: TrackStatus, iou: float,
+    def _record(self, frame: Any, track: TrackOutput | None, status: TrackStatus, iou: float,
                 command: ServoCommand | None, tracker_ms: float,
-                controller_ms: float) -> LoopStep:
+                controller_ms: float, tracker_error: str | None = None) -> LoopStep:
         drone = self.world.drone.state()
         gimbal = self.session.camera.gimbal
         stage = {name: float(self.session.last_timing_ms.get(name, 0.0)) for name in STAGES}
@@ -521,5 +619,5 @@ class PursuitLoop:
             gimbal_rates=self._gimbal_rates,
             servo_mode=None if command is None else command.mode,
             gimbal_pitch_rad=gimbal.pitch_rad, gimbal_yaw_rad=gimbal.yaw_rad, drone=drone,
-            crashed=self._crashed(drone), stage_ms=stage,
+            crashed=self._crashed(drone), stage_ms=stage, tracker_error=tracker_error,
         )

@@ -135,7 +135,6 @@ from sim.targets import GROUND_KINDS  # noqa: E402
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
-    from scenarios.records import FrameRecord
 
 log = logging.getLogger(__name__)
 
@@ -413,9 +412,12 @@ class MavlinkBridge:
 
     # ------------------------------------------------------------------ observer protocol
 
-    def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord | None = None
-                 ) -> None:
-        """Send this frame's messages and serve incoming ones (pacing first if realtime)."""
+    def on_frame(self, loop: PursuitLoop, step: LoopStep, record: object = None) -> None:
+        """Send this frame's messages and serve incoming ones (pacing first if realtime).
+
+        ``record`` is the runner's row of the frame (observer protocol); the bridge
+        reads everything from ``step``.
+        """
         self._loop = loop
         self._last = step
         self._frames += 1

@@ -13,8 +13,11 @@ import numpy as np
 from gymnasium import spaces
 
 from envs._fields import from_mapping
-from envs.loop import LoopConfig, LoopStep, PursuitLoop
+from envs.loop import LoopConfig, LoopStep, PursuitLoop, loop_config_of
 from envs.loss import TrackStatus
+from envs.privileged import PrivilegedLoop
+from envs.scenario_loaders import load_loop_config
+from envs.tracker_model import TrackerErrorModel
 from sim import validation as check
 from sim.control import VelocitySetpoint
 
@@ -185,7 +188,7 @@ class NightPursuitEnv(gym.Env):
     |-----------------|-----------------------|-------------------|-------------------------------|
     | scenario        | name, path, Scenario, | "urban_night_car" | built-in scenario name, YAML  |
     |                 | LoopConfig            |                   | path, or a configuration      |
-    | tracker         | str or None           | "adtrack"         | preset; None: raw images      |
+    | tracker         | str or None           | "adtrack"         | spec; None: raw images        |
     | resolution      | (int, int) or None    | None              | camera (W, H), px; None: the  |
     |                 |                       |                   | scenario's                    |
     | render_mode     | "rgb_array" or None   | None              | HUD frame from ``render()``   |
@@ -199,6 +202,12 @@ class NightPursuitEnv(gym.Env):
     | max_gimbal_rate | float                 | 1.5               | gimbal-rate scale, rad/s      |
     | reward          | RewardConfig, mapping | None              | reward weights (None: the     |
     |                 | or None               |                   | defaults)                     |
+    | observation_    | "tracker" or "model"  | "tracker"         | "model": privileged fast mode |
+    | source          |                       |                   | (:mod:`envs.privileged`)      |
+    | error_model     | TrackerErrorModel,    | None              | "model" mode's parameters     |
+    |                 | JSON path or None     |                   | (None: the fitted ones)       |
+    | servo           | "ibvs" or "oracle"    | "ibvs"            | law of ``servo_action()`` and |
+    |                 |                       |                   | of the gimbal                 |
 
     ``reset(seed=s)`` starts the episode of seed ``s`` (the same episode as
     ``adtrack run --seed s``); the first ``reset()`` of an env never seeded runs the
@@ -214,9 +223,18 @@ class NightPursuitEnv(gym.Env):
     :mod:`envs.vector` (picklable factories, one thread per worker, Stable-Baselines3's
     ``SubprocVecEnv``).
 
+    ## Privileged mode
+
+    ``observation_source="model"`` (the id ``adtrack/NightPursuitPrivileged-v0``)
+    keeps the world, dynamics, targets, reward and episode ends, but renders no
+    frame and runs no tracker: the track is the ground truth passed through the
+    fitted tracker-error model (:mod:`envs.tracker_model`, :mod:`envs.privileged`),
+    about 14 times faster. For training; evaluate in the full loop.
+
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; ``observation_source``, ``error_model`` and ``servo``
+      added later (defaults unchanged).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -227,7 +245,9 @@ class NightPursuitEnv(gym.Env):
                  lost_timeout_s: float = 2.0, max_speed_mps: float = 15.0,
                  max_lateral_mps: float = 5.0, max_climb_mps: float = 3.0,
                  max_yaw_rate: float = 1.5, max_gimbal_rate: float = 1.5,
-                 reward: RewardConfig | dict[str, Any] | None = None) -> None:
+                 reward: RewardConfig | dict[str, Any] | None = None,
+                 observation_source: str = "tracker", error_model: Any = None,
+                 servo: str = "ibvs") -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
@@ -248,10 +268,11 @@ class NightPursuitEnv(gym.Env):
         self.render_mode = render_mode
         self.agent_gimbal = bool(agent_gimbal)
         self.include_image = bool(include_image) or tracker is None
-        self.loop = PursuitLoop(_loop_config(scenario), tracker=tracker,
-                                controller="ibvs" if tracker is not None else None,
-                                resolution=resolution)
+        self.loop = _make_loop(_loop_config(scenario), tracker, resolution, observation_source,
+                               error_model, servo, self.include_image or render_mode is not None)
         self.metadata = {**self.metadata, "render_fps": self.loop.config.session.camera_hz}
+        if isinstance(self.loop, PrivilegedLoop):
+            self.metadata["render_modes"] = []  # no camera frame to show
         w, h = self.loop.width, self.loop.height
         gimbal = self.loop.config.session.camera.gimbal
         low_pitch, high_pitch = gimbal.pitch_limits_rad
@@ -392,7 +413,7 @@ class NightPursuitEnv(gym.Env):
             setpoint=(sp.vx_forward, sp.vy_right, sp.vz_down, sp.yaw_rate),
             camera_fps=float(self.metadata["render_fps"]))
         title = f"NightPursuit-v0  {self.loop.tracker_name or 'raw image'}"
-        bgr = compose(step.image, overlay, None if track is None else track.response, title)
+        bgr = compose(step.image, overlay, getattr(track, "response", None), title)
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
     def close(self) -> None:
@@ -469,15 +490,39 @@ class NightPursuitEnv(gym.Env):
         }
 
 
-def _loop_config(scenario: Any) -> LoopConfig:
-    """A :class:`LoopConfig` from a scenario name, path, Scenario or LoopConfig."""
-    if isinstance(scenario, LoopConfig):
-        return scenario
-    from scenarios.schema import Scenario, load_scenario
+#: Where the observation's track comes from (``observation_source``).
+OBSERVATION_SOURCES = ("tracker", "model")
 
+
+def _make_loop(config: LoopConfig, tracker: str | None, resolution: tuple[int, int] | None,
+               source: str, error_model: Any, servo: str,
+               needs_image: bool) -> PursuitLoop | PrivilegedLoop:
+    """The full loop (rendered frames, real tracker) or the privileged one (error model)."""
+    if source not in OBSERVATION_SOURCES:
+        raise ValueError(f"observation_source must be one of {OBSERVATION_SOURCES}, "
+                         f"got {source!r}")
+    if servo not in ("ibvs", "oracle"):
+        raise ValueError(f"servo must be 'ibvs' or 'oracle', got {servo!r}")
+    if source == "tracker":
+        return PursuitLoop(config, tracker=tracker,
+                           controller=servo if tracker is not None else None,
+                           resolution=resolution)
+    if tracker is None or needs_image:
+        raise ValueError("observation_source='model' makes no camera frame: it needs a tracker "
+                         "to imitate and no include_image / render_mode")
+    if error_model is not None and not isinstance(error_model, TrackerErrorModel):
+        error_model = TrackerErrorModel.load(error_model)
+    return PrivilegedLoop(config, error_model, controller=servo, resolution=resolution,
+                          imitated=tracker)
+
+
+def _loop_config(scenario: Any) -> LoopConfig:
+    """A :class:`LoopConfig` from a scenario name or path (:mod:`envs.scenario_loaders`),
+    a :class:`LoopConfig`, or an object with ``loop_config()`` (a Scenario)."""
     if isinstance(scenario, (str, Path)):
-        scenario = load_scenario(scenario)
-    if not isinstance(scenario, Scenario):
+        return load_loop_config(scenario)
+    try:
+        return loop_config_of(scenario)
+    except TypeError:
         raise TypeError(f"scenario must be a name, a path, a Scenario or a LoopConfig, "
-                        f"got {type(scenario).__name__}")
-    return LoopConfig.from_scenario(scenario)
+                        f"got {type(scenario).__name__}") from None

@@ -47,8 +47,13 @@ import yaml
 
 import adtrack
 from adtrack.config import TrackerConfig
+from adtrack.interface import check_spec
+from envs.loop import LoopConfig
+from envs.mavlink import BridgeConfig
+from envs.servo import ServoConfig
 from scenarios import DEFAULT_SCENARIO
 from sim.camera import CameraConfig, GimbalConfig
+from sim.isp import ISP_PRESETS, IspConfig, isp_preset
 from sim.lights import WHITE, SpotLight
 from sim.nightcam import (
     ENVIRONMENT_PRESETS,
@@ -59,8 +64,9 @@ from sim.nightcam import (
 )
 from sim.presets import PRESET_NAMES, TARGETS, world_config
 from sim.sensor import SENSOR_PRESETS, SensorConfig, sensor_preset
+from sim.session import SessionConfig
 from sim.targets import TARGET_KINDS, EvasiveFlight, RoadMotion, TargetSpec, WaypointMotion
-from sim.world import FLICKER_MODES, DroneStart, LampConfig, WorldConfig
+from sim.world import FLICKER_MODES, DroneStart, EmissiveConfig, LampConfig, WorldConfig
 
 #: Package holding the built-in scenario files.
 _PACKAGE = "scenarios"
@@ -132,6 +138,8 @@ def _no_overrides() -> Mapping[str, Any]:
 
 
 _REQUIRED = dataclasses.MISSING
+#: ``world.layout`` keys that override ``sim.world.EmissiveConfig`` fields.
+_EMISSIVE_KEYS = ("window_lit_fraction", "sign_fraction", "strip_fraction")
 
 
 # ----------------------------------------------------------------------------- sections
@@ -145,6 +153,17 @@ class LayoutSection:
                                          "position).", low=0)
     bridge: bool | None = _key(None, "Put a bridge across a road.")
     trees: int | None = _key(None, "Number of trees.", low=0, high=2000)
+    blocks: tuple[int, int] | None = _key(None, "Urban layouts: blocks east-west and "
+                                                "north-south.", low=1, high=12)
+    window_lit_fraction: float | None = _key(None, "Probability that a window is lit "
+                                                   "(seeded by layout_seed).", low=0.0,
+                                             high=1.0)
+    sign_fraction: float | None = _key(None, "Probability that a road-facing building face "
+                                             "has an illuminated shop sign (urban).",
+                                       low=0.0, high=1.0)
+    strip_fraction: float | None = _key(None, "Probability that a road-facing building face "
+                                              "has an LED strip on its roof line (urban).",
+                                        low=0.0, high=1.0)
 
 
 @dataclass(frozen=True)
@@ -236,9 +255,14 @@ class LightingSection:
                                  "Fraction of a visible light source's flux spread as a halo "
                                  "(veiling glare of headlights and lamps).", low=0.0, high=1.0,
                                  high_open=True)
-    glare_sigma_px: float = _key(LightingConfig.glare_sigma_px,
-                                 "Standard deviation of the glare halo.", unit="px", low=0.0,
-                                 high=50.0, low_open=True)
+    glare_sigma_px: float | None = _key(LightingConfig.glare_sigma_px,
+                                        "Standard deviation of the glare halo; null: from "
+                                        "glare_sigma_deg and the lens.", unit="px", low=0.0,
+                                        high=50.0, low_open=True)
+    glare_sigma_deg: float = _key(LightingConfig.glare_sigma_deg,
+                                  "Standard deviation of the glare halo as a field angle "
+                                  "(the lens's veiling-glare spread; fx * radians(this) px).",
+                                  unit="deg", low=0.0, high=10.0, low_open=True)
     lamps: LampsSection = field(default_factory=LampsSection,
                                metadata=_meta_of("Street-lamp overrides."))
     spotlight: SpotlightSection | None = field(
@@ -284,6 +308,19 @@ class SensorSection:
     overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
         "Any SensorConfig field, e.g. gain_max: 32 (written next to preset, not under "
         "'overrides')."))
+
+
+@dataclass(frozen=True)
+class IspSection:
+    """Camera ISP preset (``sim.isp``) plus any ``sim.isp.IspConfig`` field as an override key."""
+
+    EXTRA: ClassVar[type] = IspConfig
+
+    preset: str | None = _key(None, "ISP preset (null: the one named like the sensor preset).",
+                              choices=tuple(ISP_PRESETS))
+    overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+        "Any IspConfig field, e.g. jpeg_quality: 60 or denoise: none (written next to "
+        "preset, not under 'overrides')."))
 
 
 @dataclass(frozen=True)
@@ -399,14 +436,21 @@ class TargetSection:
 
 @dataclass(frozen=True)
 class TrackerSection:
-    """Tracker preset plus any ``adtrack.config.TrackerConfig`` field as an override key."""
+    """Tracker spec plus, for a preset, any ``adtrack.config.TrackerConfig`` field as a key.
+
+    A tracker that is not a preset takes its factory's keyword arguments in ``options``.
+    """
 
     EXTRA: ClassVar[type] = TrackerConfig
 
-    preset: str = _key("adtrack", "Tracker preset (adtrack run --tracker overrides it).",
-                       choices=tuple(adtrack.PRESETS))
+    preset: str = _key("adtrack", "Tracker spec: a preset, a built-in adapter (cv2_mil, dlib, "
+                                  "static), module:factory or an installed plugin's name "
+                                  "(docs/trackers.md); adtrack run --tracker overrides it.")
+    options: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+        "Keyword arguments of a non-preset tracker's factory (module:factory or plugin)."))
     overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
-        "Any TrackerConfig field, e.g. learning_rate: 0.02 (written next to preset)."))
+        "Any TrackerConfig field, e.g. learning_rate: 0.02 (written next to preset; presets "
+        "only)."))
 
 
 @dataclass(frozen=True)
@@ -444,8 +488,8 @@ class OcclusionSection:
 class ExpectationSection:
     """Expected outcome of one tracker in the regression runs (null bounds are not checked)."""
 
-    tracker: str = _required("Tracker preset the expectation is about.",
-                             choices=tuple(adtrack.PRESETS))
+    tracker: str = _required("Tracker spec the expectation is about (a preset, an adapter, "
+                             "module:factory or a plugin; docs/trackers.md).")
     outcome: str = _key("holds", "holds: the tracker keeps the target (bounds min_lock_fraction, "
                                  "max_longest_loss_s, occlusion); fails: a weaker tracker is "
                                  "expected to lose it (bounds max_lock_fraction, "
@@ -504,6 +548,8 @@ class Scenario:
                                      metadata=_meta_of("Lighting."))
     camera: CameraSection = field(default_factory=CameraSection, metadata=_meta_of("Camera."))
     sensor: SensorSection = field(default_factory=SensorSection, metadata=_meta_of("Sensor."))
+    isp: IspSection = field(default_factory=IspSection,
+                            metadata=_meta_of("Image processing after the sensor."))
     drone: DroneSection = field(default_factory=DroneSection,
                                metadata=_meta_of("Chasing drone start."))
     targets: tuple[TargetSection, ...] = _key((), "targets[0] replaces the preset's target; "
@@ -572,8 +618,11 @@ class Scenario:
             env = self.environment()
             layout = base.layout
             overrides = {k: v for k, v in _values(self.world.layout).items() if v is not None}
+            glow = {k: overrides.pop(k) for k in _EMISSIVE_KEYS if k in overrides}
             with self._sim_errors("lighting.lamps"):
                 lamps = self._lamps(layout.lamps)
+            if glow:
+                overrides["emissive"] = replace(layout.emissive or EmissiveConfig(), **glow)
             layout = replace(layout, lamps=lamps, **overrides)
             wind = replace(base.wind, **{k: v for k, v in _values(self.world.wind).items()
                                          if v is not None})
@@ -606,19 +655,42 @@ class Scenario:
         return self._with_overrides("sensor", lambda **kw: sensor_preset(self.sensor_preset, **kw),
                                     self.sensor.overrides)
 
+    def isp_config(self) -> IspConfig:
+        """The :class:`sim.isp.IspConfig`: the preset (default: the sensor's) with overrides."""
+        name = self.isp.preset or self.sensor_preset
+        return self._with_overrides("isp", lambda **kw: isp_preset(name, **kw),
+                                    self.isp.overrides)
+
     def night_camera_config(self) -> NightCameraConfig:
-        """The :class:`sim.nightcam.NightCameraConfig` (sensor, sky, glare)."""
+        """The :class:`sim.nightcam.NightCameraConfig` (sensor, sky, glare, ISP)."""
         with self._sim_errors("lighting"):
             lighting = LightingConfig(glare_fraction=self.lighting.glare_fraction,
-                                      glare_sigma_px=self.lighting.glare_sigma_px)
+                                      glare_sigma_px=self.lighting.glare_sigma_px,
+                                      glare_sigma_deg=self.lighting.glare_sigma_deg)
         return NightCameraConfig(sensor=self.sensor_config(), environment=self.environment(),
-                                 lighting=lighting)
+                                 lighting=lighting, isp=self.isp_config())
 
-    def tracker_config(self) -> TrackerConfig:
-        """The tracker preset's :class:`adtrack.config.TrackerConfig` with the override keys."""
+    def tracker_config(self) -> TrackerConfig | None:
+        """The tracker preset's :class:`adtrack.config.TrackerConfig` with the override keys
+        (None when the tracker is not a preset)."""
+        if self.tracker.preset not in adtrack.PRESETS:
+            return None
         preset = adtrack.PRESETS[self.tracker.preset]
         return self._with_overrides("tracker", lambda **kw: replace(preset, **kw),
                                     self.tracker.overrides)
+
+    def loop_config(self) -> LoopConfig:
+        """The :class:`envs.loop.LoopConfig` of this scenario: what the closed loop runs."""
+        return LoopConfig(
+            world=self.world_config(),
+            session=SessionConfig(camera=self.camera_config(),
+                                  night=self.night_camera_config(),
+                                  camera_hz=float(self.camera.fps)),
+            servo=ServoConfig.from_mapping(dict(self.controller)),
+            tracker_overrides=tuple({**self.tracker.overrides, **self.tracker.options}.items()),
+            seed=self.seed,
+            duration_s=float(self.duration_s),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a plain mapping that :func:`scenario_from_mapping` reads back."""
@@ -1010,6 +1082,7 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
     scenario.world_config()
     scenario.camera_config()
     scenario.night_camera_config()
+    _check_tracker(scenario)
     scenario.tracker_config()
     _check_controller(scenario)
     _check_mavlink(scenario)
@@ -1083,6 +1156,10 @@ def _check_regression(scenario: Scenario) -> None:
             fail(f"{path}.tracker", f"a second expectation for {expectation.tracker!r}",
                  "one expectation per tracker")
         seen.add(expectation.tracker)
+        try:
+            check_spec(expectation.tracker)
+        except ValueError as exc:
+            fail(f"{path}.tracker", f"got {_excerpt(expectation.tracker)}", str(exc))
         allowed = ExpectationSection.BOUNDS[expectation.outcome]
         given = [name for bounds in ExpectationSection.BOUNDS.values() for name in bounds
                  if getattr(expectation, name) is not None]
@@ -1099,12 +1176,28 @@ def _unpickle(data: dict[str, Any], name: str, source: str) -> Scenario:
     return scenario_from_mapping(data, name=name, source=source)
 
 
-def _check_controller(scenario: Scenario) -> None:
-    """Validate ``controller`` with ``envs.servo.ServoConfig.from_mapping`` when available."""
+def _check_tracker(scenario: Scenario) -> None:
+    """``tracker.preset`` is a tracker spec; override keys go with presets, ``options`` not."""
+    section = scenario.tracker
     try:
-        from envs.servo import ServoConfig
-    except ImportError:
-        return
+        check_spec(section.preset)
+    except ValueError as exc:
+        raise ScenarioError(scenario.source, "tracker.preset", f"got {_excerpt(section.preset)}",
+                            str(exc)) from None
+    is_preset = section.preset in adtrack.PRESETS
+    if not is_preset and section.overrides:
+        raise ScenarioError(scenario.source, f"tracker.{next(iter(section.overrides))}",
+                            f"a TrackerConfig override for {section.preset!r}, not a preset",
+                            "override keys with a preset only; tracker.options for the "
+                            "keyword arguments of another tracker's factory")
+    if is_preset and section.options:
+        raise ScenarioError(scenario.source, "tracker.options",
+                            f"options for the preset {section.preset!r}",
+                            "TrackerConfig fields written next to preset")
+
+
+def _check_controller(scenario: Scenario) -> None:
+    """Validate ``controller`` with ``envs.servo.ServoConfig.from_mapping``."""
     known = ", ".join(f.name for f in fields(ServoConfig))
     with _Rewrap(scenario.source, "controller", f"keys {known} (see docs/envs.md)"):
         ServoConfig.from_mapping(dict(scenario.controller))
@@ -1112,8 +1205,6 @@ def _check_controller(scenario: Scenario) -> None:
 
 def _check_mavlink(scenario: Scenario) -> None:
     """Validate ``mavlink`` with ``envs.mavlink.BridgeConfig.from_mapping``."""
-    from envs.mavlink import BridgeConfig
-
     known = ", ".join(f.name for f in fields(BridgeConfig))
     with _Rewrap(scenario.source, "mavlink", f"keys {known} (see docs/mavlink.md)"):
         BridgeConfig.from_mapping(dict(scenario.mavlink))
