@@ -53,10 +53,12 @@ import math
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
+import cv2
 import numba
 import numpy as np
 
 from sim.camera import CameraPose, Intrinsics
+from sim.isp import Isp, IspConfig, isp_preset
 from sim.kernels import VECTOR_KERNEL
 from sim.lights import (
     WHITE,
@@ -173,9 +175,20 @@ class LightingConfig:
     min_distance_m : float
         Light-to-surface distances are floored at this, metres, > 0.
     glare_fraction : float
-        Fraction of a visible source's flux spread as a halo, in [0, 1).
-    glare_sigma_px : float
-        Standard deviation of the glare halo, pixels, > 0.
+        Fraction of a visible source's flux (point sources and emissive surfaces)
+        spread as a halo, in [0, 1).
+    glare_sigma_deg : float
+        Standard deviation of the glare halo as a field angle, degrees, > 0: the
+        lens's veiling-glare spread (scatter in the elements and at the barrel), a
+        property of the lens measured in angle (ISO 9358 measures veiling glare as a
+        function of field angle), so its size in pixels follows the focal length:
+        ``sigma_px = fx * radians(glare_sigma_deg)`` (:meth:`glare_sigma_for`). The
+        default 0.5 deg is 2.0 px at 320x240 with a 70 deg lens and 4.0 px at 640x480.
+        The diffraction core (Airy radius ``1.22 lambda N`` = 1.1 um at f/1.6, 555 nm)
+        is well inside a 2.9 um pixel and is not modelled.
+    glare_sigma_px : float or None
+        A fixed halo standard deviation in pixels instead (> 0); None: from
+        ``glare_sigma_deg`` and the lens.
     """
 
     cull_lux: float = 1e-4
@@ -183,7 +196,8 @@ class LightingConfig:
     cull_noise_fraction: float = 0.05
     min_distance_m: float = 0.05
     glare_fraction: float = 0.03
-    glare_sigma_px: float = 2.0
+    glare_sigma_deg: float = 0.5
+    glare_sigma_px: float | None = None
 
     def __post_init__(self) -> None:
         checks = (
@@ -192,11 +206,22 @@ class LightingConfig:
             ("cull_noise_fraction", 0.0 <= self.cull_noise_fraction < 1.0),
             ("min_distance_m", self.min_distance_m > 0.0),
             ("glare_fraction", 0.0 <= self.glare_fraction < 1.0),
-            ("glare_sigma_px", self.glare_sigma_px > 0.0),
+            ("glare_sigma_deg", 0.0 < self.glare_sigma_deg < 90.0),
+            ("glare_sigma_px", self.glare_sigma_px is None or self.glare_sigma_px > 0.0),
         )
         for name, ok in checks:
-            if not ok or not math.isfinite(getattr(self, name)):
-                raise ValueError(f"LightingConfig.{name} out of range, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if not ok or (value is not None and not math.isfinite(value)):
+                raise ValueError(f"LightingConfig.{name} out of range, got {value!r}")
+
+    def glare_sigma_for(self, intrinsics: Intrinsics) -> float:
+        """Standard deviation of the glare halo in pixels for this lens.
+
+        ``glare_sigma_px`` when set, else ``fx * radians(glare_sigma_deg)``.
+        """
+        if self.glare_sigma_px is not None:
+            return float(self.glare_sigma_px)
+        return float(intrinsics.fx * math.radians(self.glare_sigma_deg))
 
 
 @lru_cache(maxsize=8)
@@ -533,12 +558,60 @@ def electron_rate(
 
 
 @lru_cache(maxsize=16)
-def _glare_kernel(sigma_px: float) -> np.ndarray:
+def _glare_profile(sigma_px: float) -> np.ndarray:
+    """Normalised 1-D Gaussian of ``sigma_px`` over +-ceil(3 sigma) pixels, float32."""
     radius = max(1, math.ceil(3.0 * sigma_px))
     x = np.arange(-radius, radius + 1, dtype=np.float64)
     g = np.exp(-0.5 * (x / sigma_px) ** 2)
-    kernel = np.outer(g, g)
-    return (kernel / kernel.sum()).astype(np.float32)
+    return (g / g.sum()).astype(np.float32)
+
+
+@lru_cache(maxsize=16)
+def _glare_kernel(sigma_px: float) -> np.ndarray:
+    """The 2-D glare halo (outer product of :func:`_glare_profile`), summing to 1."""
+    g = _glare_profile(sigma_px).astype(np.float64)
+    return np.outer(g, g).astype(np.float32)
+
+
+def add_emission(rate: np.ndarray, emission: np.ndarray, intrinsics: Intrinsics,
+                 sensor: SensorConfig, config: LightingConfig = LightingConfig()) -> None:
+    """Add the light of emissive surfaces (lit windows, signs, LED strips) to ``rate`` in place.
+
+    A surface of luminance ``L`` cd/m^2 gives the same electron rate as a Lambertian
+    one of that luminance, ``k L cos^k(theta)`` with ``k`` from
+    :meth:`sim.sensor.SensorConfig.electrons_per_second_per_nit` (the image-plane
+    illuminance ``pi L T / (4 N^2)`` times the pixel area and the photon yield).
+    A fraction ``config.glare_fraction`` of it is spread by the lens's glare halo
+    (the same Gaussian as for point sources, :meth:`LightingConfig.glare_sigma_for`):
+    the bloom round saturated windows and signs. Flux that the halo carries beyond
+    the image border is lost; the rest is conserved.
+
+    Parameters
+    ----------
+    rate : (3, H, W) float32
+        Electron-rate image (e-/s), modified in place.
+    emission : (3, H, W) float32
+        Emitted luminance per channel, cd/m^2 (:attr:`sim.render.RenderBuffers.emission`).
+    intrinsics : Intrinsics
+    sensor : SensorConfig
+    config : LightingConfig
+    """
+    if emission.shape != rate.shape:
+        raise ValueError(f"emission must have the shape of the rate image {rate.shape}, "
+                         f"got {emission.shape}")
+    if not emission.any():
+        return
+    glow = emission * np.float32(sensor.electrons_per_second_per_nit())
+    if sensor.vignetting_exponent > 0.0:
+        glow *= vignetting_map(intrinsics, float(sensor.vignetting_exponent))
+    fraction = config.glare_fraction
+    if fraction > 0.0:
+        g = _glare_profile(round(config.glare_sigma_for(intrinsics), 6))
+        for plane in glow:
+            halo = cv2.sepFilter2D(plane, -1, g, g, borderType=cv2.BORDER_CONSTANT)
+            plane *= np.float32(1.0 - fraction)
+            plane += np.float32(fraction) * halo
+    rate += glow
 
 
 def _add_patch(image: np.ndarray, patch: np.ndarray, row: int, col: int) -> None:
@@ -587,7 +660,7 @@ def splat_emitters(
     focal_m = intrinsics.fx * sensor.pixel_pitch_m
     aperture_m2 = math.pi * (focal_m / (2.0 * sensor.f_number)) ** 2
     per_lumen = sensor.electrons_per_lumen()
-    kernel = _glare_kernel(float(config.glare_sigma_px))
+    kernel = _glare_kernel(round(config.glare_sigma_for(intrinsics), 6))
     radius = kernel.shape[0] // 2
     count = 0
     for light in lights:
@@ -847,23 +920,28 @@ def motion_blur(rate: np.ndarray, flow: np.ndarray, max_samples: int) -> tuple[n
 
 @dataclass(frozen=True)
 class NightCameraConfig:
-    """Everything the night camera needs besides the world: sensor, sky, numerics.
+    """Everything the night camera needs besides the world: sensor, sky, numerics, ISP.
 
     Parameters
     ----------
     sensor : SensorConfig
     environment : Environment
     lighting : LightingConfig
+    isp : IspConfig
+        Processing after the read-out (:mod:`sim.isp`); the default is the identity
+        (the sensor's frame), :meth:`preset` takes the same-named ISP preset.
     """
 
     sensor: SensorConfig = field(default_factory=lambda: sensor_preset("urban_night"))
     environment: Environment = field(default_factory=lambda: environment_preset("urban_night"))
     lighting: LightingConfig = field(default_factory=LightingConfig)
+    isp: IspConfig = field(default_factory=IspConfig)
 
     @classmethod
     def preset(cls, name: str) -> NightCameraConfig:
-        """Sensor and environment presets of the same name (``day``, ``dusk``, ...)."""
-        return cls(sensor=sensor_preset(name), environment=environment_preset(name))
+        """Sensor, environment and ISP presets of the same name (``day``, ``dusk``, ...)."""
+        return cls(sensor=sensor_preset(name), environment=environment_preset(name),
+                   isp=isp_preset(name))
 
 
 @dataclass(frozen=True)
@@ -893,7 +971,10 @@ class CapturedFrame:
     Attributes
     ----------
     image : (H, W, 3) uint8
-        Tone-mapped RGB.
+        The delivered RGB frame: :attr:`sensor_image` after the ISP.
+    sensor_image : (H, W, 3) uint8
+        The sensor's tone-mapped RGB before the ISP (the physics, for tests and
+        analysis; the same array as ``image`` when the ISP is the identity).
     raw : (3, H, W) uint16
         ADC codes per channel plane, black level included.
     rate : (3, H, W) float32
@@ -901,10 +982,12 @@ class CapturedFrame:
     lux : (3, H, W) float32
         Illuminance on the surfaces (before blur), lux per channel.
     metadata : dict
-        Per-frame values: exposure, gain, conversion gain, blur samples, sources in view.
+        Per-frame values: exposure, gain, conversion gain, blur samples, sources in
+        view, ISP parameters (``isp``).
     """
 
     image: np.ndarray
+    sensor_image: np.ndarray
     raw: np.ndarray
     rate: np.ndarray
     lux: np.ndarray
@@ -920,12 +1003,17 @@ class NightCamera:
     intrinsics : Intrinsics
     seed : int
         Seeds the sensor's fixed pattern and temporal noise.
+    frame_period_s : float or None
+        Frame period, seconds: bounds the exposure (:class:`sim.sensor.Sensor`).
     """
 
-    def __init__(self, config: NightCameraConfig, intrinsics: Intrinsics, seed: int) -> None:
+    def __init__(self, config: NightCameraConfig, intrinsics: Intrinsics, seed: int,
+                 frame_period_s: float | None = None) -> None:
         self.config = config
         self.intrinsics = intrinsics
-        self.sensor = Sensor(config.sensor, (intrinsics.height, intrinsics.width), seed)
+        self.sensor = Sensor(config.sensor, (intrinsics.height, intrinsics.width), seed,
+                             frame_period_s)
+        self.isp = Isp(config.isp)
         self._noise_floor_lux = self._noise_equivalent_lux()
 
     def _noise_equivalent_lux(self) -> float:
@@ -949,8 +1037,12 @@ class NightCamera:
         return self._noise_floor_lux
 
     def reset(self, seed: int) -> None:
-        """Restart temporal noise and auto-exposure (the fixed pattern stays: same sensor)."""
+        """Restart temporal noise, auto-exposure and the ISP's temporal filter.
+
+        The fixed pattern stays: same sensor.
+        """
         self.sensor.reset(seed)
+        self.isp.reset()
 
     def describe(self) -> dict[str, object]:
         """Every static parameter (sensor, environment, lighting, intrinsics), JSON-ready."""
@@ -959,6 +1051,7 @@ class NightCamera:
             "sensor": self.config.sensor.to_dict(),
             "environment": self.config.environment.to_dict(),
             "lighting": asdict(self.config.lighting),
+            "isp": self.config.isp.to_dict(),
             "intrinsics": {"width": intr.width, "height": intr.height, "hfov_rad": intr.hfov_rad,
                            "fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy},
             "sensor_seed": self.sensor.seed,
@@ -973,6 +1066,7 @@ class NightCamera:
         lights: list[LocalLight] | tuple[LocalLight, ...],
         environment: Environment | None = None,
         motion: ExposureMotion | None = None,
+        emission: np.ndarray | None = None,
     ) -> CapturedFrame:
         """Light the scene, expose and read out one frame.
 
@@ -990,6 +1084,9 @@ class NightCamera:
             Sky light of this frame; None uses ``config.environment``.
         motion : ExposureMotion or None
             Motion during the exposure; None for a still camera and scene.
+        emission : (3, H, W) float32 or None
+            Luminance of emissive surfaces, cd/m^2 per channel
+            (:attr:`sim.render.RenderBuffers.emission`, :func:`add_emission`); None: none.
         """
         cfg = self.config
         sensor_cfg = cfg.sensor
@@ -999,6 +1096,8 @@ class NightCamera:
         rate = electron_rate(albedo, lux, geometry.sky, env, self.intrinsics, sensor_cfg)
         in_view = splat_emitters(rate, depth_m, pose, self.intrinsics, lights, sensor_cfg,
                                  cfg.lighting)
+        if emission is not None:
+            add_emission(rate, emission, self.intrinsics, sensor_cfg, cfg.lighting)
         exposure = self.sensor.next_exposure(rate)
         samples = 1
         if sensor_cfg.motion_blur and motion is not None:
@@ -1015,7 +1114,8 @@ class NightCamera:
                                                   dtype=np.float64),
                                  point_velocity)
             rate, samples = motion_blur(rate, flow, sensor_cfg.motion_blur_max_samples)
-        raw, image = self.sensor.read_out(rate)
+        raw, sensor_image = self.sensor.read_out(rate)
+        image, isp_metadata = self.isp.process(sensor_image)
         metadata: dict[str, object] = {
             "exposure_s": exposure.exposure_s,
             "gain": exposure.gain,
@@ -1025,5 +1125,7 @@ class NightCamera:
             "lights": len(lights),
             "mean_surface_lux": float(lux[1][~geometry.sky].mean()) if not geometry.sky.all()
             else 0.0,
+            **isp_metadata,
         }
-        return CapturedFrame(image=image, raw=raw, rate=rate, lux=lux, metadata=metadata)
+        return CapturedFrame(image=image, sensor_image=sensor_image, raw=raw, rate=rate, lux=lux,
+                             metadata=metadata)

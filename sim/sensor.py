@@ -26,7 +26,10 @@ Hence, below saturation, ``Var[DN] = g**2 * (mu + read_noise_e**2 + row_noise_e*
 
 Auto-exposure meters the noise-free mean luminance of the rate image and moves
 ``t_exp * gain`` towards ``ae_target * full_well_e / mean_rate`` (a fraction
-``ae_speed`` per frame in log space), filling exposure time first, then gain.
+``ae_speed`` per frame in log space), filling exposure time first (at most
+``exposure_max_s`` and the frame period), then gain (at most ``gain_max``, the
+total analogue and digital gain): a scene darker than that product allows gives a
+dark frame. The ISP after the read-out is :mod:`sim.isp`.
 """
 
 from __future__ import annotations
@@ -273,7 +276,23 @@ def meter(rate: np.ndarray) -> float:
     return float(means @ LUMA.astype(np.float64))
 
 
-def auto_exposure(mean_rate_e_per_s: float, previous: Exposure, config: SensorConfig) -> Exposure:
+def longest_exposure_s(config: SensorConfig, frame_period_s: float | None) -> float:
+    """Longest exposure the sensor may use: ``exposure_max_s``, at most the frame period.
+
+    A video sensor integrates each frame within its frame period (rolling
+    read-out of the next frame starts when the period ends), so ``1 / fps``
+    bounds the exposure whatever ``exposure_max_s`` says; None: no frame rate given.
+    """
+    if frame_period_s is None:
+        return config.exposure_max_s
+    if not (math.isfinite(frame_period_s) and frame_period_s > 0.0):
+        raise ValueError(f"frame_period_s must be a positive number of seconds, "
+                         f"got {frame_period_s!r}")
+    return max(min(config.exposure_max_s, frame_period_s), config.exposure_min_s)
+
+
+def auto_exposure(mean_rate_e_per_s: float, previous: Exposure, config: SensorConfig,
+                  frame_period_s: float | None = None) -> Exposure:
     """Next exposure from a metered mean luminance rate.
 
     Parameters
@@ -283,15 +302,20 @@ def auto_exposure(mean_rate_e_per_s: float, previous: Exposure, config: SensorCo
     previous : Exposure
         The exposure of the previous frame (the starting point of the servo).
     config : SensorConfig
+    frame_period_s : float or None
+        Frame period, seconds: a further bound on the exposure time
+        (:func:`longest_exposure_s`); None: ``exposure_max_s`` only.
 
     Returns
     -------
     Exposure
         ``t * g`` moved a fraction ``ae_speed`` (in log space) towards
         ``ae_target * full_well_e / mean_rate``; time fills first (up to
-        ``exposure_max_s``), then gain; both clipped to their limits.
+        :func:`longest_exposure_s`), then gain (up to ``gain_max``); both clipped
+        to their limits. A scene too dark for ``t_max * gain_max`` stays dark:
+        the frame is not pulled up to the target.
     """
-    t_min, t_max = config.exposure_min_s, config.exposure_max_s
+    t_min, t_max = config.exposure_min_s, longest_exposure_s(config, frame_period_s)
     g_min, g_max = config.gain_min, config.gain_max
     floor = 1e-12
     wanted = config.ae_target * config.full_well_e / max(mean_rate_e_per_s, floor)
@@ -684,12 +708,18 @@ class Sensor:
         Image size ``(H, W)``; images are (3, H, W) planes.
     seed : int
         Seeds the fixed pattern (the physical sensor) and the temporal noise.
+    frame_period_s : float or None
+        Frame period, seconds: bounds every exposure (:func:`longest_exposure_s`,
+        the manual ``exposure_s`` too); None: ``exposure_max_s`` only.
     """
 
-    def __init__(self, config: SensorConfig, shape: tuple[int, int], seed: int) -> None:
+    def __init__(self, config: SensorConfig, shape: tuple[int, int], seed: int,
+                 frame_period_s: float | None = None) -> None:
         self.config = config
         self.shape = (int(shape[0]), int(shape[1]))
         self.seed = int(seed)
+        self.frame_period_s = frame_period_s
+        self.longest_exposure_s = longest_exposure_s(config, frame_period_s)
         self.pattern = FixedPattern.generate(self.shape, config, self.seed)
         self._lut = tone_lut(config)
         self.reset(self.seed)
@@ -697,12 +727,15 @@ class Sensor:
     def reset(self, seed: int) -> None:
         """Restart temporal noise from ``seed`` and auto-exposure from the configured values."""
         self.noise = NoiseSource(int(seed), self.config.noise_bank_size)
-        self.exposure = Exposure(self.config.exposure_s, self.config.gain)
+        period = self.frame_period_s
+        start = self.config.exposure_s if period is None else min(self.config.exposure_s, period)
+        self.exposure = Exposure(start, self.config.gain)
 
     def next_exposure(self, rate: np.ndarray) -> Exposure:
         """Update and return the exposure for a frame whose mean rate image is ``rate``."""
         if self.config.auto_exposure:
-            self.exposure = auto_exposure(meter(rate), self.exposure, self.config)
+            self.exposure = auto_exposure(meter(rate), self.exposure, self.config,
+                                          self.frame_period_s)
         return self.exposure
 
     def read_out(self, rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

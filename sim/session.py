@@ -158,7 +158,8 @@ class Session:
         self.config = config
         self.camera = GimbalCamera(config.camera)
         self.camera.renderer_for(world)  # fail early on an impossible renderer request
-        self.night = NightCamera(config.night, self.camera.intrinsics, seed)
+        self.night = NightCamera(config.night, self.camera.intrinsics, seed,
+                                 frame_period_s=1.0 / config.camera_hz)
         self.seed = int(seed)
         self.last_timing_ms: dict[str, float] = {}
         self.index = 0
@@ -251,7 +252,7 @@ class Session:
         # Lamp flicker is averaged over the exposure that ends now.
         lights = world.lights(exposure_s=self.night.sensor.exposure.exposure_s)
         shot = self.night.capture(buffers.albedo, buffers.geometry, buffers.depth_m, view.pose,
-                                  lights, self.environment, motion)
+                                  lights, self.environment, motion, buffers.emission)
         t2 = time.thread_time()
         truths = []
         for mask, target in zip(masks, targets, strict=True):

@@ -1,0 +1,276 @@
+"""Image signal processor (ISP): what a drone camera does to the frame after the sensor.
+
+A consumer drone camera never delivers the read-out itself: its ISP denoises,
+applies a tone curve, sharpens and JPEG/H.264-compresses the image before anyone
+sees it. At night this is what makes real footage dark, clean and blocky instead
+of grainy. :class:`Isp` applies, in this order, to the sensor's display-encoded
+(H, W, 3) uint8 RGB frame (:func:`sim.sensor.tone_lut`):
+
+1. **Spatial denoise** (``denoise``): ``"gaussian"`` (``cv2.GaussianBlur``,
+   ``denoise_sigma_px``) or ``"bilateral"`` (``cv2.bilateralFilter``: Gaussian
+   spatial weights of ``denoise_sigma_px`` times Gaussian range weights of
+   ``denoise_sigma_levels`` 8-bit levels, so edges stronger than the noise
+   survive: the usual edge-preserving denoise of camera pipelines). On a flat
+   patch of white noise either filter divides the standard deviation by
+   ``sum(w) / sqrt(sum(w**2))`` of its spatial weights ``w`` (the bilateral once its
+   range sigma is large against the noise).
+2. **Temporal denoise** (``temporal_strength`` ``a``, 0: off): a recursive
+   filter ``y_t = a y_{t-1} + (1 - a) x_t`` on every pixel whose change
+   ``|x_t - y_{t-1}|`` (largest over the channels) is at most
+   ``temporal_threshold_levels``; moving pixels take ``x_t`` unchanged (the motion
+   detection of video denoisers, which avoids ghost trails). On static white
+   noise the steady-state variance falls by ``(1 - a) / (1 + a)``. Deterministic:
+   no random numbers, the state restarts with :meth:`Isp.reset`.
+3. **Tone curve** (``tone_black``, ``tone_gamma``): ``f(x) = clip((x - b) / (1 - b),
+   0, 1) ** g`` on ``x = value / 255``: monotone non-decreasing with the fixed points
+   ``f(x) = 0`` for ``x <= b`` and ``f(1) = 1``. The black clamp ``b`` hides the
+   residual noise floor of the shadows (cameras set their black point above the
+   noise so dark sky and roads read as black); ``g > 1`` deepens the shadows and
+   mid-tones while keeping highlights (the night "contrast" curve).
+4. **Sharpening** (``sharpen_amount`` ``k``, ``sharpen_sigma_px`` ``s``): unsharp
+   mask ``y = x + k (x - G_s * x)``: flat regions are unchanged, edges gain
+   ``k`` times their high-pass (restores the acutance denoising took away).
+5. **JPEG** (``jpeg_quality``, None: off): ``cv2.imencode`` / ``cv2.imdecode`` at
+   that quality (1..100; baseline JPEG with 4:2:0 chroma subsampling): the 8x8
+   block quantisation that removes the remaining fine grain and adds blocking.
+
+The default :class:`IspConfig` is the identity (every step off), so a camera
+without an ISP delivers the sensor's frame unchanged; :data:`ISP_PRESETS` holds the
+calibrated night cameras (``docs/night_camera.md``). OpenCV runs every filter on
+one thread when the caller set ``cv2.setNumThreads(1)``; about 2-3 ms per
+320x240 frame on one core (``benchmarks/bench_camera.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+
+import cv2
+import numpy as np
+
+#: Spatial denoise filters.
+DENOISE_KINDS = ("none", "gaussian", "bilateral")
+
+
+def _number(name: str, value: object, low: float, high: float, *, high_open: bool = False) -> None:
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok:
+        v = float(value)  # type: ignore[arg-type]
+        ok = math.isfinite(v) and low <= v and (v < high if high_open else v <= high)
+    if not ok:
+        bracket = ")" if high_open else "]"
+        raise ValueError(f"IspConfig.{name} must be in [{low}, {high}{bracket}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class IspConfig:
+    """Parameters of the ISP steps (see the module docstring for each step's law).
+
+    Parameters
+    ----------
+    denoise : {"none", "gaussian", "bilateral"}
+        Spatial denoise filter.
+    denoise_sigma_px : float
+        Standard deviation of the spatial weights, pixels, in [0.3, 5].
+    denoise_sigma_levels : float
+        Bilateral range standard deviation, 8-bit levels, in (0, 255].
+    temporal_strength : float
+        Weight ``a`` of the previous output in the recursive filter, [0, 0.95]; 0: off.
+    temporal_threshold_levels : float
+        Largest change (8-bit levels) still treated as static, [0, 255].
+    tone_black : float
+        Input level mapped to black, fraction of full scale, [0, 0.5).
+    tone_gamma : float
+        Exponent of the tone curve, [0.3, 4].
+    sharpen_amount : float
+        Unsharp-mask gain ``k``, [0, 4]; 0: off.
+    sharpen_sigma_px : float
+        Standard deviation of the unsharp mask's blur, pixels, [0.3, 5].
+    jpeg_quality : int or None
+        JPEG quality 1..100; None: no compression.
+    """
+
+    denoise: str = "none"
+    denoise_sigma_px: float = 1.0
+    denoise_sigma_levels: float = 20.0
+    temporal_strength: float = 0.0
+    temporal_threshold_levels: float = 12.0
+    tone_black: float = 0.0
+    tone_gamma: float = 1.0
+    sharpen_amount: float = 0.0
+    sharpen_sigma_px: float = 1.0
+    jpeg_quality: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.denoise not in DENOISE_KINDS:
+            raise ValueError(f"IspConfig.denoise must be one of {DENOISE_KINDS}, "
+                             f"got {self.denoise!r}")
+        _number("denoise_sigma_px", self.denoise_sigma_px, 0.3, 5.0)
+        _number("denoise_sigma_levels", self.denoise_sigma_levels, 1e-3, 255.0)
+        _number("temporal_strength", self.temporal_strength, 0.0, 0.95)
+        _number("temporal_threshold_levels", self.temporal_threshold_levels, 0.0, 255.0)
+        _number("tone_black", self.tone_black, 0.0, 0.5, high_open=True)
+        _number("tone_gamma", self.tone_gamma, 0.3, 4.0)
+        _number("sharpen_amount", self.sharpen_amount, 0.0, 4.0)
+        _number("sharpen_sigma_px", self.sharpen_sigma_px, 0.3, 5.0)
+        q = self.jpeg_quality
+        if q is not None and (isinstance(q, bool) or not isinstance(q, (int, np.integer))
+                              or not 1 <= q <= 100):
+            raise ValueError(f"IspConfig.jpeg_quality must be an integer in [1, 100] or null, "
+                             f"got {q!r}")
+
+    @property
+    def identity(self) -> bool:
+        """Whether every step is off (the frame passes unchanged)."""
+        return (self.denoise == "none" and self.temporal_strength == 0.0
+                and self.tone_black == 0.0 and self.tone_gamma == 1.0
+                and self.sharpen_amount == 0.0 and self.jpeg_quality is None)
+
+    def to_dict(self) -> dict[str, object]:
+        """Every parameter, JSON-ready."""
+        return asdict(self)
+
+
+#: ISP presets named like the sensor presets: a consumer drone camera's processing
+#: (calibrated against real night UAV frames, ``docs/night_camera.md``).
+ISP_PRESETS: dict[str, IspConfig] = {
+    "day": IspConfig(denoise="bilateral", denoise_sigma_px=0.8, denoise_sigma_levels=10.0,
+                     sharpen_amount=0.5, jpeg_quality=90),
+    "dusk": IspConfig(denoise="bilateral", denoise_sigma_px=1.0, denoise_sigma_levels=20.0,
+                      temporal_strength=0.3, sharpen_amount=0.4, jpeg_quality=85),
+    "urban_night": IspConfig(denoise="bilateral", denoise_sigma_px=1.2,
+                             denoise_sigma_levels=30.0, temporal_strength=0.5,
+                             tone_black=0.03, tone_gamma=1.3, sharpen_amount=0.3,
+                             jpeg_quality=80),
+    "moonless_rural": IspConfig(denoise="bilateral", denoise_sigma_px=1.5,
+                                denoise_sigma_levels=40.0, temporal_strength=0.6,
+                                tone_black=0.04, tone_gamma=1.3, sharpen_amount=0.2,
+                                jpeg_quality=80),
+}
+
+
+def isp_preset(name: str, **overrides: object) -> IspConfig:
+    """Return the named :data:`ISP_PRESETS` entry with fields replaced by ``overrides``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown preset or field name.
+    """
+    if name not in ISP_PRESETS:
+        raise ValueError(f"unknown ISP preset {name!r}; known: {sorted(ISP_PRESETS)}")
+    unknown = sorted(set(overrides) - {f.name for f in fields(IspConfig)})
+    if unknown:
+        raise ValueError(f"unknown IspConfig field(s) {unknown}")
+    return replace(ISP_PRESETS[name], **overrides)  # type: ignore[arg-type]
+
+
+def tone_curve_lut(black: float, gamma: float) -> np.ndarray:
+    """The tone curve ``f`` as a (256,) uint8 table: ``round(255 f(v / 255))``."""
+    x = np.arange(256, dtype=np.float64) / 255.0
+    y = np.clip((x - black) / (1.0 - black), 0.0, 1.0) ** gamma
+    return np.round(y * 255.0).astype(np.uint8)
+
+
+def spatial_weights(sigma_px: float, kind: str) -> np.ndarray:
+    """The 2-D spatial weights (unnormalised) ``kind`` uses at ``sigma_px``.
+
+    ``"gaussian"``: the outer product of ``cv2.getGaussianKernel`` at the size
+    ``cv2.GaussianBlur`` picks for 8-bit images (``round(6 sigma + 1)``, made odd);
+    ``"bilateral"``: ``exp(-r^2 / (2 sigma^2))`` on the disc of radius
+    ``round(1.5 sigma)`` (``cv2.bilateralFilter`` with ``d <= 0``).
+    """
+    if kind == "gaussian":
+        size = round(sigma_px * 3.0 * 2.0 + 1.0) | 1  # OpenCV: 8-bit images, 3 sigma
+        k = cv2.getGaussianKernel(size, sigma_px, cv2.CV_64F)[:, 0]
+        return np.outer(k, k)
+    if kind == "bilateral":
+        radius = max(round(sigma_px * 1.5), 1)
+        r = np.arange(-radius, radius + 1, dtype=np.float64)
+        r2 = r[:, None] ** 2 + r[None, :] ** 2
+        return np.where(r2 <= radius * radius, np.exp(-r2 / (2.0 * sigma_px**2)), 0.0)
+    raise ValueError(f"spatial_weights: kind must be 'gaussian' or 'bilateral', got {kind!r}")
+
+
+def noise_reduction(sigma_px: float, kind: str) -> float:
+    """Factor by which ``kind`` divides the std of white noise on a flat patch.
+
+    ``sum(w) / sqrt(sum(w^2))`` over :func:`spatial_weights` (a weighted mean of
+    independent samples).
+    """
+    w = spatial_weights(sigma_px, kind)
+    return float(w.sum() / math.sqrt(float((w * w).sum())))
+
+
+class Isp:
+    """A running ISP: the configured steps plus the temporal filter's state.
+
+    Parameters
+    ----------
+    config : IspConfig
+    """
+
+    def __init__(self, config: IspConfig) -> None:
+        self.config = config
+        self._tone = tone_curve_lut(config.tone_black, config.tone_gamma)
+        self._params = config.to_dict()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the temporal filter's previous frame."""
+        self._previous: np.ndarray | None = None
+
+    def process(self, image: np.ndarray) -> tuple[np.ndarray, dict[str, object]]:
+        """Run the steps on one frame.
+
+        Parameters
+        ----------
+        image : (H, W, 3) uint8
+            Display-encoded RGB from the sensor.
+
+        Returns
+        -------
+        image : (H, W, 3) uint8
+            The processed frame (``image`` itself when the ISP is the identity).
+        metadata : dict
+            ``{"isp": {every IspConfig field, "temporal_static_fraction": fraction
+            of pixels the temporal filter blended (0 without it)}}``.
+        """
+        cfg = self.config
+        static = 0.0
+        if cfg.identity:
+            return image, {"isp": {**self._params, "temporal_static_fraction": static}}
+        out = image
+        if cfg.denoise == "gaussian":
+            out = cv2.GaussianBlur(out, (0, 0), cfg.denoise_sigma_px,
+                                   borderType=cv2.BORDER_REFLECT_101)
+        elif cfg.denoise == "bilateral":
+            out = cv2.bilateralFilter(out, 0, cfg.denoise_sigma_levels, cfg.denoise_sigma_px,
+                                      borderType=cv2.BORDER_REFLECT_101)
+        if cfg.temporal_strength > 0.0:
+            current = out.astype(np.float32)
+            previous = self._previous
+            if previous is None or previous.shape != current.shape:
+                blended = current
+            else:
+                diff = previous - current
+                still = np.abs(diff).max(axis=2) <= cfg.temporal_threshold_levels
+                static = float(still.mean())
+                blended = current + np.float32(cfg.temporal_strength) * diff * still[..., None]
+            self._previous = blended
+            out = np.clip(blended + 0.5, 0.0, 255.0).astype(np.uint8)
+        if cfg.tone_black != 0.0 or cfg.tone_gamma != 1.0:
+            out = cv2.LUT(out, self._tone)
+        if cfg.sharpen_amount > 0.0:
+            blur = cv2.GaussianBlur(out, (0, 0), cfg.sharpen_sigma_px,
+                                    borderType=cv2.BORDER_REFLECT_101)
+            out = cv2.addWeighted(out, 1.0 + cfg.sharpen_amount, blur, -cfg.sharpen_amount, 0.0)
+        if cfg.jpeg_quality is not None:
+            ok, data = cv2.imencode(".jpg", out[:, :, ::-1],
+                                    [cv2.IMWRITE_JPEG_QUALITY, int(cfg.jpeg_quality)])
+            if not ok:
+                raise RuntimeError("cv2.imencode failed to write the JPEG")
+            out = cv2.imdecode(data, cv2.IMREAD_COLOR)[:, :, ::-1]
+        return np.ascontiguousarray(out), {"isp": {**self._params,
+                                                   "temporal_static_fraction": static}}
