@@ -13,9 +13,11 @@ import numpy as np
 from gymnasium import spaces
 
 from envs._fields import from_mapping
+from envs.hud import compose, overlay_of
 from envs.loop import LoopConfig, LoopStep, PursuitLoop, loop_config_of
 from envs.loss import TrackStatus
 from envs.privileged import PrivilegedLoop
+from envs.records import record_of
 from envs.scenario_loaders import load_loop_config
 from envs.tracker_model import TrackerErrorModel
 from sim import validation as check
@@ -393,27 +395,15 @@ class NightPursuitEnv(gym.Env):
 
         The camera frame scaled up to at least 640 pixels wide with the ground-truth
         box, the tracked box coloured by status, the response-map inset and the HUD
-        of :func:`scenarios.video.compose`.
+        of :func:`envs.hud.compose` (the run videos' HUD, from the same builder).
         """
         if self.render_mode is None or self.last_step is None:
             return None
-        from scenarios.video import Overlay, compose
-
         step = self.last_step
-        track = step.track
-        nan4 = (math.nan,) * 4
-        sp = step.setpoint
-        overlay = Overlay(
-            time_s=step.time_s, frame=step.index, truth_box=step.truth.visible_box,
-            track_box=nan4 if track is None else tuple(float(v) for v in track.box),
-            confidence=math.nan if track is None else track.confidence,
-            status=step.status.label, iou=step.iou, height_m=float(step.drone.position[2]),
-            speed_mps=float(np.linalg.norm(step.drone.velocity)),
-            gimbal_pitch_rad=step.gimbal_pitch_rad,
-            setpoint=(sp.vx_forward, sp.vy_right, sp.vz_down, sp.yaw_rate),
-            camera_fps=float(self.metadata["render_fps"]))
+        overlay = overlay_of(record_of(step), float(self.metadata["render_fps"]))
         title = f"NightPursuit-v0  {self.loop.tracker_name or 'raw image'}"
-        bgr = compose(step.image, overlay, getattr(track, "response", None), title)
+        response = None if step.track is None else getattr(step.track, "response", None)
+        bgr = compose(step.image, overlay, response, title)
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
     def close(self) -> None:

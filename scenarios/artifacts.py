@@ -9,7 +9,7 @@ its first frame to the confirmation into a *clip*. It keeps the clip of the firs
 loss and those of the longest others (at most ``clips`` when the run ends), so
 its memory is bounded whatever the run's length. :meth:`FrameKeeper.save` writes
 a few frames of each clip as PNGs with the boxes drawn as in the run video
-(:func:`scenarios.video.compose`: ground truth green; the track cyan, orange or
+(:func:`envs.hud.compose`: ground truth green; the track cyan, orange or
 red by status).
 """
 
@@ -25,11 +25,10 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from envs.hud import compose, overlay_of
 from envs.loss import frames_for
 from scenarios.metrics import LOSS_IOU, LOSS_MIN_S
 from scenarios.records import FrameRecord
-from scenarios.runner import overlay_of
-from scenarios.video import compose
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop

@@ -6,8 +6,8 @@ writes, from simulated data only (no third-party frames):
 ``pursuit_frame.png``
     One frame of the default night pursuit video (``adtrack run``: scenario
     ``urban_night_car``, tracker ``adtrack``, ``ibvs`` controller, seed 0), its last
-    frame, composed with its HUD by :func:`scenarios.video.compose` from the values
-    the video gets (:func:`scenarios.runner.overlay_of`).
+    frame, composed with its HUD by :func:`envs.hud.compose` from the values
+    the video gets (:func:`envs.hud.overlay_of`).
 ``ope_precision.png``, ``ope_success.png``
     The OPE plots of ``adtrack bench`` (trackers ``adtrack`` and ``bacf``) on a
     small synthetic benchmark written by ``adtrack export-benchmark`` (its night and
@@ -157,7 +157,7 @@ def _copy_png(source: Path, destination: Path) -> int:
 
 def _adtrack(*args: str) -> None:
     """Run ``adtrack ARGS`` (this interpreter's) and fail on a non-zero exit."""
-    command = [sys.executable, "-m", "adtrack.cli", *args]
+    command = [sys.executable, "-m", "scenarios.cli", *args]
     print("$ adtrack " + " ".join(args), flush=True)
     done = subprocess.run(command, stdout=subprocess.DEVNULL, check=False)
     if done.returncode != 0:
@@ -195,8 +195,7 @@ class FrameKeeper:
         self._start: float | None = None
 
     def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord) -> None:
-        from scenarios.runner import overlay_of
-        from scenarios.video import compose
+        from envs.hud import compose, overlay_of
 
         # frames per wall second after the first frame (world building and the
         # tracker's initialisation not counted), as the video's HUD counts loop time only

@@ -57,10 +57,12 @@ from tqdm import tqdm
 import adtrack
 from adtrack.arguments import image_size, integer_at_least
 from adtrack.files import current_umask
+from adtrack.interface import check_spec
+from envs.hud import overlay_of
 from scenarios import DEFAULT_SCENARIO
 from scenarios.metrics import LOCK_IOU, summarise
 from scenarios.records import CSV_COLUMNS, FrameRecord, csv_row, record_of
-from scenarios.video import Overlay, RunVideo
+from scenarios.video import RunVideo
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
@@ -228,7 +230,8 @@ class RunOptions:
     scenario : str
         Built-in name or path of a scenario file.
     tracker : str or None
-        Tracker preset (:data:`adtrack.PRESETS`).
+        Tracker spec (:mod:`adtrack.interface`: a preset of :data:`adtrack.PRESETS`, an
+        adapter, ``module:factory`` or a plugin name; docs/trackers.md).
     controller : {"ibvs", "oracle"}
     seed : int or None
     out : Path or None
@@ -273,9 +276,8 @@ class RunOptions:
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
-        if self.tracker is not None and self.tracker not in adtrack.PRESETS:
-            raise ValueError(f"tracker must be one of {sorted(adtrack.PRESETS)}, "
-                             f"got {self.tracker!r}")
+        if self.tracker is not None:
+            check_spec(self.tracker)
 
 
 def configured_scenario(options: RunOptions) -> Scenario:
@@ -284,8 +286,11 @@ def configured_scenario(options: RunOptions) -> Scenario:
 
     base = load_scenario(options.scenario)
     data = base.to_dict()
-    if options.tracker is not None:
-        data["tracker"]["preset"] = options.tracker
+    if options.tracker is not None and options.tracker != data["tracker"]["preset"]:
+        # a preset keeps the scenario's TrackerConfig overrides; another tracker takes none
+        # of them, and a factory's options belong to the scenario's own tracker only
+        data["tracker"] = {**data["tracker"], "preset": options.tracker, "options": {}} \
+            if options.tracker in adtrack.PRESETS else {"preset": options.tracker}
     if options.seed is not None:
         data["seed"] = options.seed
     if options.resolution is not None:
@@ -330,15 +335,6 @@ def scenario_record(scenario: Scenario) -> str:
 def default_run_dir(scenario: Scenario, controller: str) -> Path:
     """``runs/<scenario>-<tracker>-<controller>-seed<N>``."""
     return RUNS_DIR / f"{scenario.name}-{scenario.tracker.preset}-{controller}-seed{scenario.seed}"
-
-
-def overlay_of(record: FrameRecord, fps: float) -> Overlay:
-    return Overlay(time_s=record.time_s, frame=record.frame, truth_box=record.truth_box,
-                   track_box=record.track_box, confidence=record.confidence,
-                   status=record.status, iou=record.iou, height_m=record.position[2],
-                   speed_mps=float(np.linalg.norm(record.velocity)),
-                   gimbal_pitch_rad=record.gimbal[0], setpoint=record.setpoint,
-                   camera_fps=fps)
 
 
 @dataclass(frozen=True)
@@ -391,6 +387,9 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
                 loop.close()
             metrics = summarise(records, period, scenario.success, loop_wall,
                                 {"video": video_ms} if options.video else None)
+            metrics["tracker_errors"] = loop.tracker_errors
+            metrics["first_tracker_error"] = loop.first_tracker_error
+            metrics["confidence_calibration"] = loop.loss.calibration()
             for observer in observers:
                 block = observer.finish(tmp)
                 if block is not None:
@@ -436,7 +435,7 @@ def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options
             writer.writerow(csv_row(record))
             if video is not None:
                 t1 = time.perf_counter()
-                response = None if step.track is None else step.track.response
+                response = getattr(step.track, "response", None)
                 video.write(step.image, overlay_of(record, len(records) / loop_wall), response)
                 video_wall += time.perf_counter() - t1
             if len(records) % 25 == 0:
@@ -460,6 +459,14 @@ def _option_pair(kind: str) -> Callable[[str], tuple[str, Any]]:
             raise argparse.ArgumentTypeError(f"{kind} option must be KEY=VALUE, got {text!r}")
         return key.strip(), yaml.safe_load(value)
     return parse
+
+
+def _tracker_spec(text: str) -> str:
+    """An argparse type: a tracker spec (:func:`adtrack.interface.check_spec`)."""
+    try:
+        return check_spec(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _run_command(args: argparse.Namespace) -> int:
@@ -508,8 +515,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
                         help=f"built-in scenario name (see 'adtrack scenarios') or a .yaml "
                              f"path (default: {DEFAULT_SCENARIO})")
-    parser.add_argument("--tracker", choices=sorted(adtrack.PRESETS), default=None,
-                        help="tracker preset (default: the scenario's)")
+    parser.add_argument("--tracker", type=_tracker_spec, default=None, metavar="SPEC",
+                        help=f"tracker: a preset ({', '.join(adtrack.PRESETS)}), an adapter "
+                             f"(cv2_mil, dlib, static), module:factory or an installed "
+                             f"plugin (docs/trackers.md; default: the scenario's)")
     parser.add_argument("--controller", choices=CONTROLLERS, default="ibvs",
                         help="ibvs: servo on the tracked box; oracle: the same servo on the "
                              "ground-truth box (default: ibvs)")

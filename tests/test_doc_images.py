@@ -13,8 +13,8 @@ import cv2
 import numpy as np
 import pytest
 
+from envs.hud import MIN_VIDEO_WIDTH, video_scale
 from scenarios.doc_images import MAX_BYTES, PIECES, QUICK, make, write_png
-from scenarios.video import MIN_VIDEO_WIDTH, video_scale
 
 IMG_DIR = Path(__file__).resolve().parents[1] / "docs" / "img"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
+from envs.hud import TRUTH_COLOUR
 from scenarios import regression
 from scenarios.artifacts import FrameKeeper
 from scenarios.records import STAGES, FrameRecord, pair_iou
@@ -30,7 +31,6 @@ from scenarios.schema import (
     scenario_from_mapping,
     scenario_names,
 )
-from scenarios.video import TRUTH_COLOUR
 
 CASES = regression.cases()
 

@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 import yaml
 
-from adtrack.cli import build_parser
+from envs.hud import Overlay, compose, response_inset, video_scale
+from scenarios.cli import build_parser
 from scenarios.metrics import LossEpisode, loss_episodes, summarise
 from scenarios.records import CSV_COLUMNS, STAGES, FrameRecord, csv_row, pair_iou
 from scenarios.runner import RunOptions, configured_scenario, default_run_dir, staged_directory
 from scenarios.schema import ScenarioError, SuccessSection
-from scenarios.video import Overlay, RunVideo, compose, response_inset, video_scale
+from scenarios.video import RunVideo
 
 NAN4 = (math.nan,) * 4
 
@@ -220,7 +221,7 @@ def test_configured_scenario_applies_overrides() -> None:
 def test_run_options_validated() -> None:
     with pytest.raises(ValueError, match="controller must be one of"):
         RunOptions(controller="pid")
-    with pytest.raises(ValueError, match="tracker must be one of"):
+    with pytest.raises(ValueError, match="unknown tracker 'kcf'"):
         RunOptions(tracker="kcf")
 
 
