@@ -21,11 +21,14 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from adtrack.config import TrackerConfig
+from adtrack.config import PlusConfig, TrackerConfig
+from adtrack.plus import ADTrackPlus
 from adtrack.presets import PRESETS
 from adtrack.tracker import ADTrack, TrackResult
 
-__all__ = ["PRESETS", "ADTrack", "TrackResult", "TrackerConfig", "create"]
+__all__ = [
+    "PRESETS", "ADTrack", "ADTrackPlus", "PlusConfig", "TrackResult", "TrackerConfig", "create",
+]
 
 
 def create(name: str = "adtrack", **overrides: Any) -> ADTrack:
@@ -36,7 +39,8 @@ def create(name: str = "adtrack", **overrides: Any) -> ADTrack:
     name : str
         One of :data:`PRESETS`: ``adtrack`` (default, official ICRA code),
         ``adtrack_ew``, ``adtrack_e``, ``bacf_e``, ``bacf`` (paper Table III),
-        ``adtrack_allday`` (journal dark/bright switch).
+        ``adtrack_allday`` (journal dark/bright switch); ``adtrack_plus`` (ours, beyond
+        the paper: :class:`adtrack.plus.ADTrackPlus`, ``docs/adtrack_plus.md``).
     **overrides
         :class:`TrackerConfig` fields to change, e.g. ``cn_table="CNnorm.mat"``.
 
@@ -50,4 +54,5 @@ def create(name: str = "adtrack", **overrides: Any) -> ADTrack:
     unknown = sorted(set(overrides) - set(TrackerConfig.field_names()))
     if unknown:
         raise ValueError(f"unknown TrackerConfig field(s) {unknown} for preset {name!r}")
-    return ADTrack(dataclasses.replace(PRESETS[name], **overrides))
+    config = dataclasses.replace(PRESETS[name], **overrides)
+    return ADTrack(config) if config.plus is None else ADTrackPlus(config)

@@ -20,6 +20,31 @@ ScaleModelSample = Literal["shift", "resample"]
 
 
 @dataclass(frozen=True)
+class PlusConfig:
+    """Our additions beyond the paper, read by :class:`adtrack.plus.ADTrackPlus` only.
+
+    ``illumination`` ("frame"): the enhancer is switched per frame from the
+    log-average luminance of the raw search window (:func:`adtrack.enhancer.log_average_luminance`)
+    instead of once per sequence: dark below ``TrackerConfig.dark_threshold``, bright again
+    above ``dark_threshold * bright_margin`` (hysteresis, so a window near the threshold
+    does not flip every frame); "sequence" keeps the base configuration's ``enhance``.
+    ``bright_margin`` (1.5): see above; ``>= 1``.
+    """
+
+    illumination: Literal["frame", "sequence"] = "frame"
+    bright_margin: float = 1.5
+
+    def __post_init__(self) -> None:
+        if self.illumination not in ("frame", "sequence"):
+            raise ValueError(
+                f"PlusConfig.illumination must be 'frame' or 'sequence', got {self.illumination!r}"
+            )
+        if not (isinstance(self.bright_margin, (int, float)) and math.isfinite(self.bright_margin)
+                and self.bright_margin >= 1):
+            raise ValueError(f"PlusConfig.bright_margin must be >= 1, got {self.bright_margin!r}")
+
+
+@dataclass(frozen=True)
 class TrackerConfig:
     """Parameters of :class:`adtrack.tracker.ADTrack` (units: pixels, cells of ``cell_size`` px).
 
@@ -59,6 +84,9 @@ class TrackerConfig:
         ``num_scales`` (33), ``scale_step`` (1.03), ``scale_sigma_factor`` (0.5),
         ``scale_lambda`` (1e-4), ``scale_learning_rate`` (code 0.023; paper 0.02),
         ``scale_model_max_area`` (512 px).
+        ``scale_model_min_area`` (0 px, not in the ADTrack code): a target of a smaller area
+        is upsampled to this area (aspect kept) for the scale model, so a target a few
+        pixels wide still spans several fHOG cells; 0 keeps the code's model size.
         ``scale_model_sample`` ("shift", code only): the scale model learns from the detection
         sample shifted to the chosen scale, new edge columns cut from the raw frame (see
         :func:`adtrack.scale.shift_scale_sample`); "resample" extracts a fresh sample at the
@@ -74,6 +102,9 @@ class TrackerConfig:
         ``redetect_confirm`` (2 frames): frames in a row it needs it to be re-acquired.
         ``redetect_max_windows`` (8): windows searched per frame (>= 2; each ~4 ms with the
         default geometry, plus one to refine the best).
+    Ours (not in the paper or its code; ``adtrack_plus``, ``docs/adtrack_plus.md``)
+        ``plus`` (None): a :class:`PlusConfig` makes :func:`adtrack.create` build an
+        :class:`adtrack.plus.ADTrackPlus`; None (every faithful preset) the plain tracker.
     Limits (not in the ADTrack code, which has none; on the recorded sequences only the
     centre clamp below is ever reached, on one run; ``docs/bad_input.md``)
         ``min_box_side`` (1 px): :meth:`~adtrack.tracker.ADTrack.init` raises ``ValueError``
@@ -146,6 +177,7 @@ class TrackerConfig:
     scale_lambda: float = 1e-4
     scale_learning_rate: float = 0.023
     scale_model_max_area: float = 512.0
+    scale_model_min_area: float = 0.0
     scale_model_sample: ScaleModelSample = "shift"
 
     redetect: bool = False
@@ -158,6 +190,8 @@ class TrackerConfig:
 
     min_box_side: float = 1.0
     min_search_contrast: float = 1.0
+
+    plus: PlusConfig | None = None
 
     def __post_init__(self) -> None:
         positive = (
@@ -174,7 +208,7 @@ class TrackerConfig:
         non_negative = (
             "mask_sigmas", "response_weight", "coupling", "admm_lambda", "admm_lambda_target",
             "scale_lambda", "admm_iterations", "admm_iterations_target", "newton_iterations",
-            "redetect_below", "redetect_accept", "min_search_contrast",
+            "redetect_below", "redetect_accept", "min_search_contrast", "scale_model_min_area",
         )
         for name in non_negative:
             value = getattr(self, name)
@@ -246,6 +280,13 @@ class TrackerConfig:
             replace(self, bright_overrides=None, **self.bright_overrides)
             frozen = MappingProxyType(dict(self.bright_overrides))
             object.__setattr__(self, "bright_overrides", frozen)
+        if self.plus is not None and not isinstance(self.plus, PlusConfig):
+            raise TypeError(f"TrackerConfig.plus must be a PlusConfig or None, got {self.plus!r}")
+        if self.scale_model_min_area > self.scale_model_max_area:
+            raise ValueError(
+                f"TrackerConfig.scale_model_min_area ({self.scale_model_min_area!r}) must be <= "
+                f"scale_model_max_area ({self.scale_model_max_area!r})"
+            )
         if not (self.use_gray or self.use_hog or self.use_cn):
             raise ValueError("TrackerConfig: one of use_gray, use_hog, use_cn must be True")
 

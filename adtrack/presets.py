@@ -21,14 +21,16 @@ enhanced only when its first frame is dark (log-average luminance < 0.148),
 the mask statistics come from a 0.75 x target box, and a bright sequence
 switches to the journal's second parameter set.  ``adtrack_rd`` is ``adtrack`` with
 this project's opt-in re-detection after a loss (:mod:`adtrack.redetect`; not in
-the paper or its code).
+the paper or its code).  ``adtrack_plus`` is ours, beyond the paper (not the journal's
+"ADTrack+", which is ``adtrack_allday``): :class:`adtrack.plus.ADTrackPlus` with the
+additions described and measured in ``docs/adtrack_plus.md``.
 """
 
 from __future__ import annotations
 
 from types import MappingProxyType
 
-from adtrack.config import TrackerConfig
+from adtrack.config import PlusConfig, TrackerConfig
 
 _BASE = TrackerConfig()
 
@@ -42,6 +44,14 @@ PRESETS: MappingProxyType[str, TrackerConfig] = MappingProxyType(
             enhance="never", target_filter=False, coupling=0.0, response_weight=0.0
         ),
         "adtrack_rd": TrackerConfig(redetect=True),
+        "adtrack_plus": TrackerConfig(
+            plus=PlusConfig(),
+            redetect=True,
+            redetect_below=0.4,
+            redetect_after=5,
+            redetect_accept=0.6,
+            scale_model_min_area=256.0,
+        ),
         "adtrack_allday": TrackerConfig(
             enhance="auto",
             coupling=180.0,

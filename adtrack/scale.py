@@ -74,6 +74,8 @@ def make_scale_space(
     area = float(np.prod(target_hw))
     max_area = config.scale_model_max_area
     factor = np.sqrt(max_area / area) if area > max_area else 1.0
+    if area < config.scale_model_min_area:
+        factor = np.sqrt(config.scale_model_min_area / area)
     model = np.maximum(np.floor(np.asarray(target_hw) * factor), _MIN_MODEL_SIDE).astype(int)
     min_factor = step ** np.ceil(np.log(np.max(5.0 / np.asarray(patch_hw))) / np.log(step))
     max_factor = step ** np.floor(

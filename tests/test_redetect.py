@@ -86,7 +86,9 @@ def test_redetection_that_never_triggers_changes_nothing():
 
 
 def test_presets_keep_redetection_off_except_adtrack_rd():
-    assert [name for name, cfg in adtrack.PRESETS.items() if cfg.redetect] == ["adtrack_rd"]
+    # adtrack_plus (ours, not a faithful preset) has its own thresholds (test_adtrack_plus).
+    redetecting = [name for name, cfg in adtrack.PRESETS.items() if cfg.redetect]
+    assert redetecting == ["adtrack_rd", "adtrack_plus"]
     assert adtrack.PRESETS["adtrack_rd"] == TrackerConfig(redetect=True)
 
 

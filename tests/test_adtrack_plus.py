@@ -1,0 +1,153 @@
+"""adtrack_plus (adtrack.plus): our night additions, on real and synthetic sequences."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from test_redetect import _iou, occluded_sequence
+
+import adtrack
+from adtrack.config import PlusConfig, TrackerConfig
+from adtrack.eval.datasets import load_otb_sequence, read_frame
+from adtrack.eval.metrics import score_sequence
+from adtrack.plus import ADTrackPlus, frame_log_average, judge_dark
+
+from conftest import shared_path
+
+
+def _real(name: str, frames: int | None = None) -> tuple[list[np.ndarray], np.ndarray]:
+    """Frames and 0-based ground truth of a shared sequence (``DATASET/SEQ``)."""
+    sequence = load_otb_sequence(shared_path("sequences", *name.split("/")))
+    count = frames or len(sequence.frames)
+    return [read_frame(p) for p in sequence.frames[:count]], sequence.ground_truth[:count]
+
+
+def _track(tracker: adtrack.ADTrack, frames: list[np.ndarray], first_box) -> np.ndarray:
+    boxes = [tracker.init(frames[0], first_box).box]
+    boxes += [tracker.update(frame).box for frame in frames[1:]]
+    return np.array(boxes)
+
+
+def test_only_adtrack_plus_builds_the_plus_tracker():
+    for name, config in adtrack.PRESETS.items():
+        tracker = adtrack.create(name)
+        assert isinstance(tracker, ADTrackPlus) == (name == "adtrack_plus"), name
+        assert (config.plus is not None) == (name == "adtrack_plus"), name
+    with pytest.raises(ValueError, match=r"TrackerConfig\.plus"):
+        ADTrackPlus(TrackerConfig())
+
+
+def test_bad_plus_settings_are_rejected():
+    with pytest.raises(ValueError, match=r"PlusConfig\.illumination"):
+        PlusConfig(illumination="daily")
+    with pytest.raises(ValueError, match=r"PlusConfig\.bright_margin"):
+        PlusConfig(bright_margin=0.5)
+    with pytest.raises(TypeError, match=r"TrackerConfig\.plus"):
+        TrackerConfig(plus="frame")
+    with pytest.raises(ValueError, match="scale_model_min_area"):
+        TrackerConfig(scale_model_min_area=1000.0)
+
+
+def test_judge_dark_has_hysteresis():
+    # threshold 0.1, bright again above 0.15
+    assert judge_dark(0.09, was_dark=False, threshold=0.1, bright_margin=1.5)
+    assert not judge_dark(0.16, was_dark=True, threshold=0.1, bright_margin=1.5)
+    assert judge_dark(0.12, was_dark=True, threshold=0.1, bright_margin=1.5)
+    assert not judge_dark(0.12, was_dark=False, threshold=0.1, bright_margin=1.5)
+
+
+@pytest.mark.parametrize("level", [0, 30, 200])
+def test_frame_log_average_of_a_uniform_frame(level):
+    # exp(mean(log(0.001 + L))) of a constant L = level / 255 is 0.001 + L.
+    frame = np.full((721, 1283, 3), level, dtype=np.uint8)
+    assert frame_log_average(frame) == pytest.approx(0.001 + level / 255, rel=1e-9)
+
+
+def test_per_frame_illumination_switches_when_the_frames_darken():
+    # Biker (a day sequence) with its last 10 of 25 frames at a tenth of the light:
+    # the judge turns the enhancer on from the first dark frame; the faithful tracker
+    # decided once at init and the "sequence" variant keeps that decision.
+    frames, truth = _real("other/Biker", 25)
+    darkened = frames[:15] + [(f.astype(np.float32) * 0.1).astype(np.uint8) for f in frames[15:]]
+    assert frame_log_average(frames[0]) > 0.148 * 1.5 > 0.148 > frame_log_average(darkened[-1])
+    plus = adtrack.create("adtrack_plus")
+    _track(plus, darkened, truth[0])
+    assert plus.dark_history == [False] * 15 + [True] * 10
+    once = adtrack.create("adtrack_plus", plus=PlusConfig(illumination="sequence"))
+    _track(once, darkened, truth[0])
+    assert once.dark_history == [True] * 25
+    faithful = adtrack.create("adtrack")
+    _track(faithful, darkened, truth[0])
+    assert faithful.is_dark  # "always" enhanced, bright first frame or not
+
+
+def test_redetection_does_not_fire_on_a_recorded_sequence_where_adtrack_keeps_the_lock():
+    # truck2: adtrack holds it (DP 1.0); the paper-threshold re-detection of adtrack_rd
+    # declares a loss at frame 55 and drifts, adtrack_plus's hysteresis does not.
+    frames, truth = _real("UAV123_10fps/truck2")
+    cn = str(shared_path("cn", "CNnorm.npy"))
+    plus = adtrack.create("adtrack_plus", cn_table=cn)
+    ours = score_sequence(_track(plus, frames, truth[0]), truth)
+    assert plus.loss_frames == []
+    assert ours.dp == 1.0
+    rd = adtrack.create("adtrack_rd", cn_table=cn)
+    theirs = score_sequence(_track(rd, frames, truth[0]), truth)
+    assert theirs.dp < 0.6
+
+
+def test_adtrack_plus_reacquires_after_an_occlusion():
+    # The square of test_redetect hides for 10 frames and reappears 84 px away, beyond
+    # the search window: the faithful tracker stays off it, adtrack_plus finds it again.
+    frames, truth = occluded_sequence()
+    plus = adtrack.create("adtrack_plus")
+    boxes = _track(plus, frames, truth[0])
+    plain = _track(adtrack.create("adtrack"), frames, truth[0])
+    assert plus.loss_frames and all(truth[i] is None for i in plus.loss_frames)
+    last = range(len(frames) - 4, len(frames))
+    assert all(_iou(plain[i], truth[i]) == 0.0 for i in last)
+    assert all(_iou(boxes[i], truth[i]) > 0.5 for i in last)
+
+
+def _shrinking_square(frames: int, first: float, last: float) -> tuple[list, np.ndarray]:
+    """A textured square at the centre of a 160x120 dim frame, side ``first`` -> ``last`` px.
+
+    The side shrinks geometrically (known scale change per frame); boxes are exact.
+    """
+    rng = np.random.default_rng(3)
+    background = cv2.GaussianBlur(rng.integers(10, 60, (120, 160, 3)).astype(np.float32), (0, 0), 2)
+    texture = cv2.GaussianBlur(rng.integers(0, 255, (64, 64, 3)).astype(np.float32), (0, 0), 1.5)
+    texture = 100 + 1.4 * (texture - texture.mean())
+    images, boxes = [], []
+    for i in range(frames):
+        side = max(round(first * (last / first) ** (i / (frames - 1))), 2)
+        image = background + rng.normal(0, 2, background.shape)
+        top, left = 60 - side // 2, 80 - side // 2
+        image[top : top + side, left : left + side] = cv2.resize(
+            texture, (side, side), interpolation=cv2.INTER_AREA
+        )
+        images.append(np.clip(image, 0, 255).astype(np.uint8))
+        boxes.append((left, top, side, side))
+    return images, np.array(boxes, dtype=float)
+
+
+def test_adtrack_plus_scale_follows_a_shrinking_small_target():
+    frames, truth = _shrinking_square(60, 16.0, 6.0)
+    boxes = _track(adtrack.create("adtrack_plus"), frames, truth[0])
+    sides = boxes[:, 2]
+    # The box shrinks with the square (16 -> 6 px): within 2 px of it at the end, never
+    # growing by more than a pixel from one tenth of the sequence to the next.
+    assert abs(sides[-1] - truth[-1, 2]) <= 2.0
+    assert np.all(np.diff(sides[::6]) <= 1.0)
+    assert sides[-1] < 0.5 * sides[0]
+
+
+def test_plus_config_reaches_the_scale_model():
+    tracker = adtrack.create("adtrack_plus")
+    frames, truth = _shrinking_square(2, 10.0, 10.0)
+    tracker.init(frames[0], truth[0])
+    rows, cols = tracker._space.model_hw
+    assert rows * cols >= 256 * 0.9  # a 10 x 10 target is upsampled to ~16 x 16 for the scale model
+    faithful = adtrack.create("adtrack")
+    faithful.init(frames[0], truth[0])
+    assert faithful._space.model_hw == (10, 10)
