@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
+#: Exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
+EXIT_INTERRUPTED = 130
+
 
 def image_size(text: str) -> tuple[int, int]:
     """Parse ``"WxH"`` (e.g. ``"320x240"``) into ``(width, height)`` pixels, both >= 1."""

@@ -42,8 +42,9 @@ import numpy as np
 from tqdm import tqdm
 
 import adtrack
-from adtrack.arguments import image_size, integer_at_least
+from adtrack.arguments import EXIT_INTERRUPTED, image_size, integer_at_least
 from adtrack.enhancer import luminance
+from adtrack.interface import check_spec
 from adtrack.workers import ONE_THREAD_ENV, one_thread_children
 from scenarios.runner import CONTROLLERS
 from scenarios.sweep_store import FAILED, OK, SweepStore
@@ -96,18 +97,22 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
 
 def parse_trackers(text: str) -> tuple[str, ...]:
-    """Tracker presets from ``adtrack,bacf``.
+    """Tracker specs from ``adtrack,bacf,examples.my_tracker:make``.
+
+    Each is a spec of :mod:`adtrack.interface` (preset, adapter, ``module:factory`` or
+    plugin name); it stays a string, resolved in the worker that runs it.
 
     Raises
     ------
     ValueError
-        Naming an unknown or repeated preset (the message lists the presets).
+        Naming an unknown, malformed or repeated spec (the message lists the names).
     """
     names = tuple(name.strip() for name in text.split(","))
     for name in names:
-        if name not in adtrack.PRESETS:
-            raise ValueError(f"trackers: unknown tracker {name!r} in {text!r}; presets: "
-                             f"{', '.join(sorted(adtrack.PRESETS))}")
+        try:
+            check_spec(name)
+        except ValueError as exc:
+            raise ValueError(f"trackers: {exc} (in {text!r})") from None
     if len(set(names)) != len(names):
         raise ValueError(f"trackers: {text!r} names a tracker twice")
     return names
@@ -127,7 +132,7 @@ class SweepSpec:
     seeds : tuple of int
         Episode seeds, >= 0.
     trackers : tuple of str
-        Tracker presets (:data:`adtrack.PRESETS`).
+        Tracker specs (:func:`parse_trackers`).
     controller : {"ibvs", "oracle"}
     resolution : (int, int) or None
         Camera ``(width, height)``, pixels (None: each scenario's).
@@ -635,7 +640,7 @@ def _sweep_command(args: argparse.Namespace) -> int:
         print(f"report in {summary.report}")
     if summary.interrupted:
         print("interrupted: the same command resumes the sweep")
-        return 130
+        return EXIT_INTERRUPTED
     return 1 if summary.failed else 0
 
 
@@ -652,9 +657,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seeds", type=_argument(parse_seeds), default=None, metavar="SEEDS",
                         help="seeds: a range 0-99 (inclusive), a list 0,3,7 or both 0-4,10")
     parser.add_argument("--trackers", type=_argument(parse_trackers), default=("adtrack",),
-                        metavar="NAMES", help=f"comma-separated tracker presets (default: "
-                                              f"adtrack; presets: "
-                                              f"{', '.join(sorted(adtrack.PRESETS))})")
+                        metavar="SPECS", help=f"comma-separated tracker specs: presets "
+                                              f"({', '.join(sorted(adtrack.PRESETS))}), "
+                                              f"adapters (cv2_mil, dlib, static), "
+                                              f"module:factory or plugin names "
+                                              f"(docs/trackers.md; default: adtrack)")
     parser.add_argument("--controller", choices=CONTROLLERS, default="ibvs",
                         help="ibvs (servo on the tracked box) or oracle (on the ground truth)")
     parser.add_argument("--resolution", type=image_size, default=None, metavar="WxH",

@@ -7,7 +7,7 @@ import argparse
 import pytest
 
 from adtrack.arguments import image_size, image_size_within, integer_at_least, integer_between
-from adtrack.cli import main
+from scenarios.cli import main
 
 
 def test_image_size() -> None:

@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from adtrack.cli import main
 from adtrack.synthetic import night_sequence
+from scenarios.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +143,7 @@ def test_ctrl_c_is_one_line_and_exit_130(command, otb_sequence, monkeypatch, cap
 _SIGINT_DURING_DEMO = """
 import os, signal, sys, threading
 signal.signal(signal.SIGINT, signal.default_int_handler)
-import adtrack.cli as cli
+import scenarios.cli as cli
 cli.build_parser()  # the sub-command modules imported before the clock starts
 timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
 timer.daemon = True

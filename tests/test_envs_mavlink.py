@@ -185,7 +185,7 @@ def test_command_line_options_reach_the_bridge(tmp_path, capsys):
     """`adtrack run --mavlink URL --realtime --mavlink-option component_id=100`."""
     import json
 
-    from adtrack.cli import main
+    from scenarios.cli import main
 
     sock, port = udp_receiver()
     try:
@@ -208,7 +208,7 @@ def test_command_line_options_reach_the_bridge(tmp_path, capsys):
 
 
 def test_command_line_errors_are_named(tmp_path, capsys):
-    from adtrack.cli import main
+    from scenarios.cli import main
 
     out = str(tmp_path / "run")
     assert main(["run", "--realtime", "--out", out, "--no-video", "--quiet"]) == 2

@@ -8,7 +8,7 @@ import re
 import pytest
 from test_eval_fixtures import make_dataset
 
-from adtrack.cli import main
+from scenarios.cli import main
 
 
 def test_bench_then_score_agree(tmp_path, capsys):

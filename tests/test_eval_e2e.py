@@ -14,8 +14,8 @@ import math
 
 import pytest
 
-from adtrack.cli import main
 from adtrack.eval.runner import BenchConfig, run_bench
+from scenarios.cli import main
 
 SEQUENCES = ("car16_1", "MountainBike6")
 FRAMES = 30

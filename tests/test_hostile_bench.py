@@ -48,7 +48,7 @@ def _start_bench(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get(
         "PYTHONPATH", "")])}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "adtrack.cli", "bench", str(tmp_path / "data"), "--trackers",
+        [sys.executable, "-m", "scenarios.cli", "bench", str(tmp_path / "data"), "--trackers",
          "test_hostile_bench:SlowTracker", "--workers", "2", "--out", str(out), "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         start_new_session=True, preexec_fn=_default_sigint,

@@ -174,7 +174,7 @@ def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def cli(*argv: str) -> int:
-    from adtrack.cli import main
+    from scenarios.cli import main
 
     return main(["run", "--quiet", "--no-video", "--duration", "0.04", *argv])
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from adtrack.cli import main
 from adtrack.eval.datasets import UAV123_ATTRIBUTES, discover, load_otb_sequence
+from scenarios.cli import main
 from sim.export import (
     PilotConfig,
     SequenceSpec,

@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 import pytest
 
-from adtrack.cli import main
 from adtrack.files import atomic_write
+from scenarios.cli import main
 from scenarios.sweep import SceneProbe, SweepError, SweepSpec, parse_seeds, plan, run_sweep
 from scenarios.sweep_report import binned, estimate, summary_rows, write_report
 from scenarios.sweep_store import SweepStore, SweepStoreError
@@ -297,7 +297,7 @@ def test_reference_sweep(reference: Path) -> None:
 def sweep_command(spec: SweepSpec, out: Path, *extra: str) -> list[str]:
     seeds = ",".join(map(str, spec.seeds))
     width, height = spec.resolution
-    return [sys.executable, "-m", "adtrack.cli", "sweep", *spec.scenarios, "--seeds", seeds,
+    return [sys.executable, "-m", "scenarios.cli", "sweep", *spec.scenarios, "--seeds", seeds,
             "--trackers", ",".join(spec.trackers), "--resolution", f"{width}x{height}",
             "--duration", str(spec.duration_s), "--out", str(out), "--quiet", *extra]
 

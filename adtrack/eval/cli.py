@@ -14,15 +14,12 @@ import importlib.metadata
 import sys
 from pathlib import Path
 
-from adtrack.arguments import integer_at_least
+from adtrack.arguments import EXIT_INTERRUPTED, integer_at_least
 from adtrack.eval.darken import LOWLIGHT_PRESETS, parse_darken, preset_label
 from adtrack.eval.datasets import DatasetError, Problem, discover
 from adtrack.eval.report import evaluate, read_summary, score_tracker, write_report
 from adtrack.eval.runner import RESULTS_DIR, BenchConfig, run_bench, tracker_folder
 from adtrack.eval.trackers import available_trackers
-
-#: Exit status after Ctrl-C (as :data:`adtrack.cli.EXIT_INTERRUPTED`).
-EXIT_INTERRUPTED = 130
 
 
 def _names(text: str | None) -> tuple[str, ...] | None:
@@ -210,10 +207,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench.add_argument("dataset", type=Path, nargs="?", metavar="DATASET_DIR")
     bench.add_argument(
         "--trackers",
+        "--tracker",
+        dest="trackers",
         type=_names,
-        metavar="NAMES",
-        help="comma-separated tracker names (see --list-trackers; default: all) or "
-        "package.module:factory",
+        metavar="SPECS",
+        help="comma-separated tracker specs: names (see --list-trackers; default: all of "
+        "them), package.module:factory or installed plugins (docs/trackers.md)",
     )
     bench.add_argument("--out", type=Path, default=Path("out/bench"), help="output folder")
     bench.add_argument(

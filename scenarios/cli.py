@@ -2,7 +2,10 @@
 
 Each sub-command lives in the module that owns its work and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` (a callable
-taking the parsed namespace and returning the process exit code).
+taking the parsed namespace and returning the process exit code). The command line
+is the application, so it lives in ``scenarios`` and imports the tracker library's
+commands (``adtrack.commands``, ``adtrack.eval.cli``) downwards. The console script
+``adtrack`` runs :func:`main`; so does ``python -m scenarios.cli``.
 """
 
 from __future__ import annotations
@@ -11,8 +14,7 @@ import argparse
 import importlib
 import sys
 
-#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports a process it interrupted).
-EXIT_INTERRUPTED = 130
+from adtrack.arguments import EXIT_INTERRUPTED
 
 #: Modules that contribute sub-commands, in the order ``adtrack --help`` lists them.
 COMMAND_MODULES = (
