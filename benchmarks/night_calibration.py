@@ -8,7 +8,7 @@ Usage::
 
 For the real frames (every .jpg/.png under ``--real``) and for each rendered preset
 (``--preset``: ``--seeds`` sequences of ``--frames`` frames exported with
-:func:`sim.export.export_sequence` into ``OUT/sim/``, the first ``--warmup`` frames of
+:func:`scenarios.export.export_sequence` into ``OUT/sim/``, the first ``--warmup`` frames of
 each skipped while the auto-exposure settles, then every ``--stride``-th) or each
 folder of our frames (``--ours``), the statistics of :mod:`sim.imagestats` at 640 px
 wide. Prints a table of the real 10th/50th/90th percentiles and ours, and writes into
@@ -57,7 +57,7 @@ def render_preset(preset: str, out: Path, seeds: int, frames: int, warmup: int,
 
     Returns the frames to measure: per sequence, every ``stride``-th after ``warmup``.
     """
-    from sim.export import export_sequence, preset_spec
+    from scenarios.export import export_sequence, preset_spec
 
     picked: list[Path] = []
     for seed in range(seeds):

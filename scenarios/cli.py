@@ -22,7 +22,7 @@ COMMAND_MODULES = (
     "adtrack.eval.cli",
     "scenarios.runner",
     "scenarios.sweep",
-    "sim.export",
+    "scenarios.export",
 )
 
 

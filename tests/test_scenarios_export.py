@@ -10,7 +10,7 @@ import pytest
 
 from adtrack.eval.datasets import UAV123_ATTRIBUTES, discover, load_otb_sequence
 from scenarios.cli import main
-from sim.export import (
+from scenarios.export import (
     PilotConfig,
     SequenceSpec,
     _Stats,
@@ -175,7 +175,7 @@ def test_failed_export_leaves_nothing_and_the_next_one_runs(error, tmp_path, mon
     def broken(stats):
         raise error
 
-    monkeypatch.setattr("sim.export.compute_attributes", broken)
+    monkeypatch.setattr("scenarios.export.compute_attributes", broken)
     with pytest.raises(type(error)):
         export_sequence(spec, tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["names.txt"]  # no (hidden) sequence
