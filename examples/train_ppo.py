@@ -1,25 +1,37 @@
-"""Train PPO (Stable-Baselines3, CPU) on ``adtrack/NightPursuit-v0`` and compare it with baselines.
+"""Train PPO (Stable-Baselines3, CPU) on the night pursuit and compare it with the servo.
 
 Run (needs the ``rl`` extra: ``pip install -e ".[rl]"``)::
 
     python examples/train_ppo.py --scenario urban_night_car --steps 20000 --envs 2 --out runs/ppo
+    # the recipe of docs/envs.md: privileged mode, every shipped scenario, residual on the servo
+    python examples/train_ppo.py --scenarios all --envs 8 --steps 300000 --out runs/ppo
 
 What it does, in order:
 
-1. builds ``--envs`` sub-envs in worker processes (:func:`envs.vector.night_pursuit_vec_env`:
-   SB3's ``SubprocVecEnv``, one thread per worker), sub-env ``i`` seeded ``--seed + i``;
-   the camera at ``--resolution`` (reduced for speed); the observation is the tracker
-   box, confidence, status and vehicle state (``MultiInputPolicy``), plus the camera
-   frame with ``--image`` (SB3 then adds its CNN for that key);
-2. trains PPO for ``--steps`` env steps in total (torch on one thread, seeded), with
-   SB3's ``Monitor`` files in ``OUT/monitor`` and checkpoints in ``OUT/checkpoints``;
-3. saves the model to ``OUT/model.zip``;
-4. evaluates it with SB3's ``evaluate_policy`` on ``--eval-episodes`` episodes of seeds not
-   used in training, and the two baselines on the same episodes: the built-in visual
-   servo (:meth:`envs.night_pursuit.NightPursuitEnv.servo_action`) and the zero action
-   (hover, the gimbal still following the target);
-5. prints and writes ``OUT/summary.json``: mean and standard deviation of the episode
-   reward of each policy, training steps per second and wall times.
+1. builds ``--envs`` sub-envs in worker processes (SB3's ``SubprocVecEnv``, one thread
+   each, :class:`envs.vector.EnvFactory`), sub-env ``i`` on scenario ``i mod k`` of
+   ``--scenarios`` (or ``--scenario``) and seeded ``--seed + i``; ``--mode privileged``
+   (default) uses ``adtrack/NightPursuit-v0`` with ``observation_source="model"`` (no
+   frame rendered, the track from the fitted tracker-error model), ``--mode full`` the
+   rendered frames and the real tracker at ``--resolution``;
+2. with ``--residual S`` (default 0.5) the policy outputs corrections of the visual
+   servo, ``a = clip(servo + S * a_policy)`` (:class:`envs.controller.ServoResidual`;
+   the observation gains the servo's action); ``--residual 0``: the policy flies alone;
+3. normalises observations and rewards (SB3's ``VecNormalize``; the Discrete status
+   is left alone), trains PPO for ``--steps`` env steps (torch on one thread, seeded),
+   with ``OUT/monitor`` (episode reward, length, time per sub-env), ``OUT/progress.csv``
+   (SB3's CSV log per update), checkpoints in ``OUT/checkpoints`` every
+   ``--checkpoints`` part of the run (model and normalisation statistics);
+4. saves ``OUT/model.zip``, ``OUT/vecnormalize.pkl``, ``OUT/policy.json`` (what
+   :meth:`envs.controller.PolicyController.load` needs) and ``OUT/learning_curve.png``
+   (training episode reward per step of the env, with the servo's evaluated mean);
+5. evaluates on ``--eval-episodes`` episodes per scenario of seeds never trained on
+   (``--seed + 10000 ...``), in the training mode, the policy, the built-in visual servo
+   (:class:`envs.controller.ServoController`) and the zero action (hover, the gimbal
+   still following the target), all through :func:`envs.controller.run_episode`;
+6. prints and writes ``OUT/summary.json``: the mean and standard deviation of the episode
+   reward of each over all scenarios (keys ``ppo``, ``servo``, ``zero``) and per scenario
+   (``eval``), training steps per second and wall times.
 """
 
 from __future__ import annotations
@@ -30,55 +42,74 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy/torch size their t
 
 import argparse
 import json
+import pickle
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import CheckpointCallback
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 from adtrack.arguments import image_size
-from adtrack.workers import limit_threads
+from adtrack.workers import limit_threads, one_thread_children
+from envs.controller import PolicyController, ResidualFactory, ServoController, run_episode
 from envs.loop import LoopConfig
-from envs.vector import night_pursuit_vec_env
+from envs.vector import EnvFactory
 from scenarios.runner import RunOptions, configured_scenario
 
 #: Offset of the evaluation seeds from the training seed (episodes never trained on).
 EVAL_SEED_OFFSET = 10_000
 #: Smallest image side SB3's NatureCNN (three convolutions) takes, pixels.
 MIN_IMAGE_PX = 36
+#: Observation keys VecNormalize leaves alone (Discrete: one-hot encoded by SB3).
+DISCRETE_KEYS = ("status",)
 
 
-class ServoBaseline:
-    """The env's built-in visual servo as a policy (``evaluate_policy`` calls ``predict``)."""
-
-    def __init__(self, env: VecEnv) -> None:
-        self.env = env
-
-    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return np.stack(self.env.env_method("servo_action")), state
-
-
-class ZeroBaseline:
+class ZeroController:
     """The zero action: hold position (the gimbal still follows the target)."""
 
-    def __init__(self, env: VecEnv) -> None:
-        self.shape = (env.num_envs, *env.action_space.shape)
+    def reset(self, env: Any) -> None:
+        return None
 
-    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return np.zeros(self.shape, np.float32), state
+    def act(self, observation: dict[str, Any], env: Any) -> np.ndarray:
+        return np.zeros(env.action_space.shape, np.float32)
+
+
+class Checkpoints(BaseCallback):
+    """Save the model and the VecNormalize statistics every ``every`` env steps."""
+
+    def __init__(self, folder: Path, every: int) -> None:
+        super().__init__()
+        self.folder, self.every, self.next = folder, every, every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self.model.save(self.folder / f"ppo_{self.num_timesteps}_steps.zip")
+            self.model.get_vec_normalize_env().save(
+                str(self.folder / f"vecnormalize_{self.num_timesteps}_steps.pkl"))
+            self.next += self.every
+        return True
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="urban_night_car",
                         help="built-in scenario name or YAML path (default urban_night_car)")
+    parser.add_argument("--scenarios", nargs="+", default=None, metavar="NAME",
+                        help="train on several scenarios (sub-env i on scenario i mod k); "
+                             "'all': every shipped scenario (overrides --scenario)")
+    parser.add_argument("--mode", choices=("privileged", "full"), default="privileged",
+                        help="privileged: tracker-error model, no frames (default); "
+                             "full: rendered frames and the real tracker")
+    parser.add_argument("--residual", type=float, default=0.5, metavar="S",
+                        help="policy corrects the servo by up to S (default 0.5; 0: the "
+                             "policy flies alone)")
     parser.add_argument("--steps", type=int, default=20_000,
                         help="env steps to train, over all sub-envs (default 20000)")
     parser.add_argument("--envs", type=int, default=2,
@@ -91,94 +122,197 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                         help="episode length (default: the scenario's)")
     parser.add_argument("--image", action="store_true",
-                        help="add the camera frame to the observation (CNN features)")
+                        help="add the camera frame to the observation (CNN features; "
+                             "--mode full only)")
     parser.add_argument("--n-steps", type=int, default=512,
                         help="PPO rollout length per sub-env (default 512)")
-    parser.add_argument("--batch-size", type=int, default=64,
-                        help="PPO minibatch size (default 64)")
+    parser.add_argument("--batch-size", type=int, default=256,
+                        help="PPO minibatch size (default 256)")
     parser.add_argument("--epochs", type=int, default=10,
                         help="PPO epochs per rollout (default 10)")
+    parser.add_argument("--learning-rate", type=float, default=3e-4,
+                        help="Adam step size (default 3e-4)")
+    parser.add_argument("--log-std-init", type=float, default=-1.0,
+                        help="initial log standard deviation of the actions (default -1)")
+    parser.add_argument("--checkpoints", type=int, default=4,
+                        help="checkpoints over the run (default 4)")
     parser.add_argument("--eval-episodes", type=int, default=2,
-                        help="evaluation episodes per policy (default 2; 0: none)")
+                        help="evaluation episodes per scenario and policy (default 2; 0: none)")
     args = parser.parse_args(argv)
-    for name in ("steps", "envs", "n_steps", "batch_size", "epochs"):
+    for name in ("steps", "envs", "n_steps", "batch_size", "epochs", "checkpoints"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if args.seed < 0 or args.eval_episodes < 0:
-        parser.error("--seed and --eval-episodes must be >= 0")
+    if args.seed < 0 or args.eval_episodes < 0 or args.residual < 0:
+        parser.error("--seed, --eval-episodes and --residual must be >= 0")
+    if args.image and args.mode == "privileged":
+        parser.error("--image needs --mode full (the privileged mode renders no frame)")
     if args.image and min(args.resolution) < MIN_IMAGE_PX:
         parser.error(f"--image needs at least {MIN_IMAGE_PX} px each way (the CNN of SB3's "
                      f"MultiInputPolicy), got {args.resolution[0]}x{args.resolution[1]}")
-    try:
-        scenario = configured_scenario(RunOptions(scenario=args.scenario,
-                                                  resolution=args.resolution,
-                                                  duration_s=args.duration))
-    except (ValueError, FileNotFoundError) as error:  # ScenarioError is a ValueError
-        parser.error(str(error))
-    args.loop_config = LoopConfig.from_scenario(scenario)  # picklable, for the workers
-    args.tracker = scenario.tracker.preset
+    names = args.scenarios or [args.scenario]
+    if names == ["all"]:
+        from scenarios.schema import list_scenarios
+
+        names = [name for name, _ in list_scenarios()]
+    args.scenario_names = names
+    args.loop_configs, args.trackers = [], []
+    for name in names:
+        try:
+            scenario = configured_scenario(RunOptions(scenario=name,
+                                                      resolution=args.resolution,
+                                                      duration_s=args.duration))
+        except (ValueError, FileNotFoundError) as error:  # ScenarioError is a ValueError
+            parser.error(str(error))
+        args.loop_configs.append(LoopConfig.from_scenario(scenario))  # picklable
+        args.trackers.append(scenario.tracker.preset)
     return args
 
 
-def evaluate(make_policy: Callable[[VecEnv], Any], env_kwargs: dict[str, Any], seed: int,
-             episodes: int) -> dict[str, float]:
-    """Mean and standard deviation of the episode reward over ``episodes`` episodes.
+def env_kwargs(args: argparse.Namespace, index: int, servo: str = "ibvs") -> dict[str, Any]:
+    """Keyword arguments of scenario ``index``'s env."""
+    k = index % len(args.loop_configs)
+    return {"scenario": args.loop_configs[k], "tracker": args.trackers[k],
+            "include_image": args.image, "servo": servo,
+            "observation_source": "model" if args.mode == "privileged" else "tracker"}
 
-    The episodes are those of a fresh single env seeded ``seed``: the same for every
-    policy evaluated with the same seed.
-    """
-    env = night_pursuit_vec_env(1, seed, processes=False, **env_kwargs)
-    try:
-        mean, std = evaluate_policy(make_policy(env), env, n_eval_episodes=episodes,
-                                    deterministic=True)
-    finally:
-        env.close()
-    return {"mean_reward": float(mean), "std_reward": float(std)}
+
+def make_env(args: argparse.Namespace, index: int, servo: str = "ibvs") -> Any:
+    """The env of scenario ``index`` in this process (residual-wrapped when training so)."""
+    return ResidualFactory(EnvFactory(env_kwargs(args, index, servo)), args.residual or None)()
+
+
+def train_env(args: argparse.Namespace, monitor: Path) -> VecNormalize:
+    monitor.mkdir(parents=True, exist_ok=True)
+    factories = [_MonitorFactory(ResidualFactory(EnvFactory(env_kwargs(args, i)),
+                                                 args.residual or None),
+                                 str(monitor / f"{i}")) for i in range(args.envs)]
+    if args.envs > 1:
+        with one_thread_children():
+            vec = SubprocVecEnv(factories, start_method="spawn")
+    else:
+        vec = DummyVecEnv(factories)
+    vec.seed(args.seed)
+    keys = [k for k in vec.observation_space.spaces if k not in DISCRETE_KEYS]
+    return VecNormalize(vec, norm_obs=True, norm_reward=True, norm_obs_keys=keys)
+
+
+class _MonitorFactory:
+    """Picklable: the env of ``factory`` under SB3's Monitor writing ``path.monitor.csv``."""
+
+    def __init__(self, factory: Any, path: str) -> None:
+        self.factory, self.path = factory, path
+
+    def __call__(self) -> Any:
+        return Monitor(self.factory(), self.path)
+
+
+def evaluate(args: argparse.Namespace, controllers: dict[str, Any]) -> dict[str, Any]:
+    """Episode reward of each controller on the same held-out episodes of each scenario."""
+    seeds = [args.seed + EVAL_SEED_OFFSET + j for j in range(args.eval_episodes)]
+    results: dict[str, Any] = {"seeds": seeds, "scenarios": {}}
+    totals: dict[str, list[float]] = {name: [] for name in controllers}
+    for k, name in enumerate(args.scenario_names):
+        env = make_env(args, k).unwrapped  # controllers act on the plain env
+        row = {}
+        try:
+            for label, controller in controllers.items():
+                rewards = [run_episode(env, controller, seed).reward for seed in seeds]
+                totals[label] += rewards
+                row[label] = {"mean_reward": float(np.mean(rewards)),
+                              "std_reward": float(np.std(rewards)), "rewards": rewards}
+        finally:
+            env.close()
+        results["scenarios"][name] = row
+        print(f"{name:>24}: " + "  ".join(f"{label} {row[label]['mean_reward']:7.1f}"
+                                           for label in controllers), flush=True)
+    for label, values in totals.items():
+        results[label] = {"mean_reward": float(np.mean(values)),
+                          "std_reward": float(np.std(values))}
+    return results
+
+
+def plot_curve(monitor: Path, out: Path, servo_mean: float | None) -> None:
+    """Training episode reward (moving mean over 50 episodes) against env steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = []
+    for path in sorted(monitor.glob("*.monitor.csv")):
+        rows = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
+        if rows.size:
+            episodes.append(rows)
+    if not episodes:
+        return
+    data = np.concatenate(episodes)
+    data = data[np.argsort(data[:, 2])]  # by wall time: the order they finished in
+    steps = np.cumsum(data[:, 1])
+    window = max(1, min(50, len(data) // 5))
+    smooth = np.convolve(data[:, 0], np.ones(window) / window, mode="valid")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, data[:, 0], ".", alpha=0.2, label="episode")
+    ax.plot(steps[window - 1:], smooth, "-", label=f"mean of {window}")
+    if servo_mean is not None:
+        ax.axhline(servo_mean, color="k", ls="--", label="servo (held-out eval)")
+    ax.set(xlabel="env steps", ylabel="episode reward", title="PPO training")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     limit_threads()  # this process too: torch (PPO's updates) and OpenCV on one thread
-    env_kwargs = {"scenario": args.loop_config, "tracker": args.tracker,
-                  "include_image": args.image}
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-
     started = time.perf_counter()
-    train_env = night_pursuit_vec_env(args.envs, args.seed, processes=args.envs > 1,
-                                      monitor_dir=str(out / "monitor"), **env_kwargs)
+    env = train_env(args, out / "monitor")
     try:
-        model = PPO("MultiInputPolicy", train_env, n_steps=args.n_steps,
-                    batch_size=args.batch_size, n_epochs=args.epochs, seed=args.seed,
-                    device="cpu", verbose=0)
-        checkpoints = CheckpointCallback(save_freq=max(1, args.steps // (4 * args.envs)),
-                                         save_path=str(out / "checkpoints"), name_prefix="ppo")
+        model = PPO("MultiInputPolicy", env, n_steps=args.n_steps,
+                    batch_size=args.batch_size, n_epochs=args.epochs,
+                    learning_rate=args.learning_rate, seed=args.seed, device="cpu",
+                    policy_kwargs={"log_std_init": args.log_std_init}, verbose=0)
+        model.set_logger(configure(str(out), ["csv"]))
+        every = max(1, args.steps // args.checkpoints)
         learn_start = time.perf_counter()
-        model.learn(total_timesteps=args.steps, callback=checkpoints)
+        cpu_start = time.process_time()
+        model.learn(total_timesteps=args.steps, callback=Checkpoints(out / "checkpoints", every))
         learn_s = time.perf_counter() - learn_start
+        learner_cpu_s = time.process_time() - cpu_start
+        model.save(out / "model.zip")
+        env.save(str(out / "vecnormalize.pkl"))
     finally:
-        train_env.close()
-    model.save(out / "model.zip")
+        env.close()
+    (out / "policy.json").write_text(json.dumps(
+        {"residual_scale": args.residual or None, "mode": args.mode,
+         "scenarios": args.scenario_names}, indent=2) + "\n")
     summary: dict[str, Any] = {
-        "scenario": args.scenario, "resolution": list(args.resolution), "image": args.image,
-        "envs": args.envs, "seed": args.seed, "steps": int(model.num_timesteps),
-        "train_s": round(learn_s, 2), "train_steps_per_s": round(model.num_timesteps / learn_s, 1),
+        "scenarios": args.scenario_names, "mode": args.mode, "residual": args.residual,
+        "resolution": list(args.resolution), "image": args.image, "envs": args.envs,
+        "seed": args.seed, "steps": int(model.num_timesteps), "train_s": round(learn_s, 2),
+        "train_steps_per_s": round(model.num_timesteps / learn_s, 1),
+        "learner_process_cpu_s": round(learner_cpu_s, 2),
         "setup_s": round(learn_start - started, 2),
     }
     print(f"trained {model.num_timesteps} steps in {learn_s:.1f} s: "
           f"{model.num_timesteps / learn_s:.1f} steps/s ({args.envs} envs); "
-          f"model: {out / 'model.zip'}")
-
+          f"model: {out / 'model.zip'}", flush=True)
+    servo_mean = None
     if args.eval_episodes:
-        seed = args.seed + EVAL_SEED_OFFSET
-        summary["eval_episodes"] = args.eval_episodes
-        summary["eval_seed"] = seed
-        policies = {"ppo": lambda _env: model, "servo": ServoBaseline, "zero": ZeroBaseline}
-        for name, make_policy in policies.items():
-            result = evaluate(make_policy, env_kwargs, seed, args.eval_episodes)
-            summary[name] = result
+        with (out / "vecnormalize.pkl").open("rb") as handle:
+            normalize = pickle.load(handle)
+        normalize.training = False
+        policy = PolicyController(model, normalize, args.residual or None)
+        summary["eval"] = evaluate(args, {"ppo": policy, "servo": ServoController("ibvs"),
+                                          "zero": ZeroController()})
+        servo_mean = summary["eval"]["servo"]["mean_reward"]
+        for name in ("ppo", "servo", "zero"):
+            result = summary[name] = summary["eval"][name]  # all scenarios together
             print(f"{name:>5}: episode reward {result['mean_reward']:8.2f} "
-                  f"+- {result['std_reward']:.2f} over {args.eval_episodes} episodes")
+                  f"+- {result['std_reward']:.2f} over {args.eval_episodes} episodes x "
+                  f"{len(args.scenario_names)} scenarios")
+    plot_curve(out / "monitor", out / "learning_curve.png", servo_mean)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from test_envs_loop import straight_car_config
 
+from envs.controller import PolicyController
 from envs.night_pursuit import NightPursuitEnv
 from envs.vector import EnvFactory, night_pursuit_vec_env
 
@@ -113,13 +114,17 @@ def test_ppo_example_trains_saves_and_the_model_loads(tmp_path):
                                                                 if not line.startswith("#"))]
         assert all(1 <= n <= 25 for n in lengths) and 128 - 25 < sum(lengths) <= 128
 
-    model = sb3.PPO.load(out / "model.zip", device="cpu")
-    env = NightPursuitEnv("urban_night_car", resolution=(48, 36))
+    # the saved policy (residual on the servo, with its normalisation) drives a fresh env
+    policy = PolicyController.load(out)
+    assert policy.residual_scale == 0.5 and policy.normalize is not None
+    env = NightPursuitEnv("urban_night_car", resolution=(48, 36), observation_source="model")
     try:
         obs, _ = env.reset(seed=0)
-        action, _ = model.predict(obs, deterministic=True)
+        action = policy.act(obs, env)
         assert action in env.action_space
         env.step(action)
     finally:
         env.close()
-    assert model.observation_space == env.observation_space
+    assert set(policy.model.observation_space.spaces) == {*env.observation_space.spaces, "servo"}
+    assert (out / "learning_curve.png").stat().st_size > 0
+    assert (out / "progress.csv").exists() and (out / "vecnormalize.pkl").exists()

@@ -1,0 +1,316 @@
+"""The privileged (fast) pursuit loop: same physics, targets and servo, no camera frame.
+
+:class:`PrivilegedLoop` steps exactly the world of :class:`envs.loop.PursuitLoop` (the
+same :class:`sim.world.World`, vehicle limits, gimbal and frame timing, so the same
+dynamics for the same setpoints and seeds), but instead of rendering a night frame
+and running the tracker on it, it makes the track from the ground truth through the
+fitted tracker-error model (:mod:`envs.tracker_model`). The confidence goes through
+the real loss detector (:class:`envs.loss.LossDetector`) and the visual servo runs
+on the modelled track (``"ibvs"``) or on the projected ground-truth box
+(``"oracle"``), as in the full loop.
+
+Ground truth without a render (:class:`GeometrySession`): the projected 3-D box,
+centre, distance and in-frame fraction are computed exactly as in the full loop
+(:func:`sim.groundtruth.ground_truth`); occlusion comes from nine PyBullet rays from
+the camera to the target (its centre and eight points half-way to its corners: the
+visibility is the in-frame fraction times the fraction of rays that reach the
+target first); the visible box is the projected box shrunk around its centre by the
+fitted :attr:`~envs.tracker_model.TrackerErrorModel.silhouette_fill` and clipped to
+the image (the mean ratio of the segmentation box to the projected box in the full
+loop). Frames carry an empty ``(0, 0, 3)`` image.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from adtrack.eval.metrics import iou as box_iou
+from envs.loop import LoopConfig, LoopStep, loop_config_of, overlaps_image
+from envs.loss import LossDetector, TrackStatus
+from envs.servo import ServoInput, VisualServo
+from envs.tracker_model import ModelTracker, TrackerErrorModel, light_level_lux
+from sim.control import VelocitySetpoint
+from sim.groundtruth import NAN_BOX, GroundTruth, OrientedBox, clipped_projection, ground_truth
+from sim.quadrotor import rotation_from_quaternion
+from sim.session import CameraFrame, Session
+from sim.world import World
+
+#: Points of the occlusion test, in units of the target's half extents (box frame).
+_RAY_POINTS = np.array([[0.0, 0.0, 0.0]] + [[sx, sy, sz] for sx in (-0.5, 0.5)
+                                            for sy in (-0.5, 0.5) for sz in (-0.5, 0.5)])
+#: The image of a privileged frame (no camera frame is made).
+EMPTY_IMAGE = np.zeros((0, 0, 3), np.uint8)
+#: The light level at the target is recomputed every this many frames (0.2 s at 30 Hz;
+#: :func:`envs.tracker_model.light_level_lux` costs about as much as the physics).
+LIGHT_PERIOD_FRAMES = 6
+#: Controllers of the privileged loop (as in :data:`envs.loop.CONTROLLERS`).
+CONTROLLERS = ("ibvs", "oracle")
+
+
+class GeometrySession(Session):
+    """A :class:`sim.session.Session` whose frames hold ground truth from geometry only.
+
+    Physics and gimbal stepping are the session's own (:meth:`Session.step`); the
+    capture renders nothing (see the module docstring).
+
+    Parameters
+    ----------
+    world, config, seed
+        As for :class:`sim.session.Session`.
+    silhouette_fill : (float, float)
+        Visible over projected box width and height.
+    """
+
+    def __init__(self, world: World, config: Any, seed: int = 0,
+                 silhouette_fill: tuple[float, float] = (1.0, 1.0)) -> None:
+        super().__init__(world, config, seed)
+        self.silhouette_fill = np.asarray(silhouette_fill, dtype=np.float64)
+        intr = self.camera.intrinsics
+        self._no_mask = np.zeros((intr.height, intr.width), bool)
+        self._far = np.full((intr.height, intr.width), np.inf, np.float32)
+        self._lux = math.nan
+
+    def _capture(self, timing: dict[str, float]) -> CameraFrame:
+        world = self.world
+        t0 = time.thread_time()
+        pose = self.camera.pose_in(world)
+        intr = self.camera.intrinsics
+        target = world.targets[0]
+        box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
+                          target.half_extents)
+        truth = self._visible(ground_truth(self._no_mask, box, pose, intr, self._far), box,
+                              pose.position, world.body_ids_of_target(0))
+        others = tuple(self._distractor(t, pose) for t in world.targets[1:])
+        if self.index % LIGHT_PERIOD_FRAMES == 0:
+            exposure = self.night.sensor.exposure.exposure_s
+            self._lux = light_level_lux(world, target.position, exposure)
+        lux = self._lux
+        self.last_timing_ms = {**timing, "render": 0.0, "night": 0.0,
+                               "truth": 1e3 * (time.thread_time() - t0)}
+        return CameraFrame(image=EMPTY_IMAGE, time_s=world.time_s, index=self.index,
+                           metadata={"frame": self.index, "time_s": world.time_s,
+                                     "light_lux": lux},
+                           truth=truth, others=others)
+
+    def _distractor(self, target: Any, pose: Any) -> GroundTruth:
+        """A distractor's truth from its projected box only (no occlusion test)."""
+        intr = self.camera.intrinsics
+        box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
+                          target.half_extents)
+        points = clipped_projection(box, pose, intr)
+        distance = float(np.linalg.norm(pose.world_to_camera(box.centre)))
+        if len(points) == 0:
+            return GroundTruth(NAN_BOX, NAN_BOX, 0.0, False, 0.0, 0, distance,
+                               (math.nan, math.nan))
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        projected = (float(lo[0]), float(lo[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1]))
+        x0, y0 = max(lo[0], 0.0), max(lo[1], 0.0)
+        x1, y1 = min(hi[0], intr.width), min(hi[1], intr.height)
+        if x1 <= x0 or y1 <= y0:
+            return GroundTruth(NAN_BOX, projected, 0.0, False, 0.0, 0, distance,
+                               (math.nan, math.nan))
+        pixels = round((x1 - x0) * (y1 - y0))
+        return GroundTruth((x0, y0, x1 - x0, y1 - y0), projected, 1.0, True, 1.0, pixels,
+                           distance, (0.5 * (x0 + x1), 0.5 * (y0 + y1)))
+
+    def _visible(self, truth: GroundTruth, box: OrientedBox, camera: np.ndarray,
+                 bodies: tuple[int, ...]) -> GroundTruth:
+        """``truth`` with visibility from rays and the visible box from the fill ratio."""
+        intr = self.camera.intrinsics
+        if not truth.in_frame:
+            return truth
+        points = box.centre + (_RAY_POINTS * box.half_extents) @ box.rotation.T
+        hits = p.rayTestBatch([tuple(camera)] * len(points), points.tolist(),
+                              physicsClientId=self.world.client)
+        clear = sum(1 for hit in hits if hit[0] < 0 or hit[0] in bodies) / len(points)
+        visibility = truth.in_frame_fraction * clear
+        x, y, w, h = truth.projected_box
+        fw, fh = self.silhouette_fill
+        cx, cy = x + 0.5 * w, y + 0.5 * h
+        x0, x1 = max(cx - 0.5 * fw * w, 0.0), min(cx + 0.5 * fw * w, intr.width)
+        y0, y1 = max(cy - 0.5 * fh * h, 0.0), min(cy + 0.5 * fh * h, intr.height)
+        pixels = round(visibility * max(x1 - x0, 0.0) * max(y1 - y0, 0.0))
+        if visibility <= 0.0 or x1 <= x0 or y1 <= y0 or pixels == 0:
+            return GroundTruth(NAN_BOX, truth.projected_box, visibility, truth.in_frame,
+                               truth.in_frame_fraction, 0, truth.distance_m, truth.centre_px)
+        return GroundTruth((x0, y0, x1 - x0, y1 - y0), truth.projected_box, visibility,
+                           truth.in_frame, truth.in_frame_fraction, pixels, truth.distance_m,
+                           truth.centre_px)
+
+
+def _finite_box(box: tuple[float, ...]) -> np.ndarray | None:
+    arr = np.asarray(box, dtype=np.float64)
+    return arr if np.all(np.isfinite(arr)) and arr[2] > 0 and arr[3] > 0 else None
+
+
+class PrivilegedLoop:
+    """The pursuit loop with the tracker replaced by its error model (module docstring).
+
+    The interface the env uses of :class:`envs.loop.PursuitLoop`: ``config``,
+    ``width``, ``height``, ``servo``, ``tracker_name``, ``reset``, ``step``, ``close``;
+    steps are :class:`envs.loop.LoopStep` with an empty image.
+
+    Parameters
+    ----------
+    scenario : LoopConfig or an object with ``loop_config()``
+    model : TrackerErrorModel or None
+        The error model (None: the fitted parameters, :meth:`TrackerErrorModel.load`).
+    controller : {"ibvs", "oracle"}
+    resolution : (int, int) or None
+        Camera ``(width, height)``, pixels (the model's errors scale with the target's
+        size in pixels; it was fitted at 160x120).
+    imitated : str
+        Name of the tracker the model stands for (a label for ``tracker_name``).
+    """
+
+    def __init__(self, scenario: Any, model: TrackerErrorModel | None = None,
+                 controller: str = "ibvs", resolution: tuple[int, int] | None = None,
+                 imitated: str = "adtrack") -> None:
+        config: LoopConfig = loop_config_of(scenario)
+        if resolution is not None:
+            config = config.with_resolution(*resolution)
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+        self.model = TrackerErrorModel.load() if model is None else model
+        if not isinstance(self.model, TrackerErrorModel):
+            raise TypeError(f"model must be a TrackerErrorModel, got {type(model).__name__}")
+        self.config = config
+        self.controller_name = controller
+        self.tracker_name = f"model of {imitated}"
+        self.world = World(config.vehicle_world(), seed=config.seed)
+        try:
+            self.session = GeometrySession(self.world, config.session, seed=config.seed,
+                                           silhouette_fill=self.model.silhouette_fill)
+        except BaseException:
+            self.world.close()
+            raise
+        self.intrinsics = self.session.camera.intrinsics
+        period = config.frame_period_s
+        self.loss = LossDetector(config.loss, period)
+        self.servo = VisualServo(config.servo, self.intrinsics, period)
+        self.tracker = ModelTracker(self.model, config.seed)
+        self._setpoint = VelocitySetpoint()
+        self._gimbal_rates = (0.0, 0.0)
+        self.last: LoopStep | None = None
+
+    @property
+    def width(self) -> int:
+        """Image width, pixels."""
+        return self.intrinsics.width
+
+    @property
+    def height(self) -> int:
+        """Image height, pixels."""
+        return self.intrinsics.height
+
+    def reset(self, seed: int | None = None) -> LoopStep:
+        """Start an episode (the world's episode ``seed``); the model starts on the truth.
+
+        The model's generator is seeded from ``seed`` (None: the configuration's seed).
+
+        Raises
+        ------
+        ValueError
+            When the target is not visible in frame 0.
+        """
+        frame = self.session.reset(seed)
+        box = _finite_box(frame.truth.visible_box)
+        if box is None:
+            raise ValueError(f"the target is not visible in the first frame (projected box "
+                             f"{frame.truth.projected_box})")
+        episode = self.config.seed if seed is None else int(seed)
+        self.tracker = ModelTracker(self.model, np.random.SeedSequence([episode, 1]))
+        track = self.tracker.init(box)
+        self.loss.reset()
+        self._setpoint = VelocitySetpoint()
+        self._gimbal_rates = (0.0, 0.0)
+        self.servo.reset(box if self.controller_name == "ibvs" else
+                         _finite_box(frame.truth.projected_box))
+        self.world.drone.set_velocity_setpoint(self._setpoint)
+        self.last = self._record(frame, track, TrackStatus.TRACKING, None, 0.0)
+        return self.last
+
+    def step(self, setpoint: VelocitySetpoint | None = None,
+             gimbal_rates: tuple[float, float] | None = None) -> LoopStep:
+        """Advance one camera frame (as :meth:`envs.loop.PursuitLoop.step`).
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`reset`.
+        """
+        if self.last is None:
+            raise RuntimeError("PrivilegedLoop.step() called before reset()")
+        if setpoint is not None:
+            if not isinstance(setpoint, VelocitySetpoint):
+                raise TypeError(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
+            self._setpoint = setpoint
+            self.world.drone.set_velocity_setpoint(setpoint)
+        if gimbal_rates is not None:
+            self._gimbal_rates = (float(gimbal_rates[0]), float(gimbal_rates[1]))
+            self.session.camera.gimbal.set_rates(*self._gimbal_rates)
+        frame = self.session.step()
+        truth = frame.truth
+        start = time.thread_time()
+        others = [b for b in (_finite_box(o.visible_box) for o in frame.others) if b is not None]
+        track = self.tracker.update(_finite_box(truth.visible_box), truth.visibility,
+                                    float(frame.metadata["light_lux"]), others)
+        tracker_ms = 1e3 * (time.thread_time() - start)
+        status = self.loss.update(track.confidence,
+                                  overlaps_image(track.box, self.width, self.height))
+        gimbal = self.session.camera.gimbal
+        drone = self.world.drone.state()
+        if self.controller_name == "oracle":
+            box = _finite_box(truth.projected_box)
+            seen = box is not None and overlaps_image(box, self.width, self.height)
+            servo_status, servo_box = (TrackStatus.TRACKING, box) if seen else \
+                (TrackStatus.LOST, None)
+        else:
+            servo_status = status
+            servo_box = None if status == TrackStatus.LOST else np.asarray(track.box)
+        command = self.servo.update(ServoInput(
+            box=servo_box, status=servo_status, gimbal_pitch_rad=gimbal.pitch_rad,
+            gimbal_yaw_rad=gimbal.yaw_rad, height_m=float(drone.position[2]),
+            heading_rad=float(drone.euler[2])))
+        self._setpoint = command.setpoint
+        self._gimbal_rates = (command.gimbal_pitch_rate, command.gimbal_yaw_rate)
+        self.world.drone.set_velocity_setpoint(command.setpoint)
+        gimbal.set_rates(*self._gimbal_rates)
+        self.last = self._record(frame, track, status, command.mode, tracker_ms)
+        return self.last
+
+    def close(self) -> None:
+        """Disconnect the simulator (idempotent)."""
+        self.world.close()
+
+    def __enter__(self) -> PrivilegedLoop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _record(self, frame: CameraFrame, track: Any, status: TrackStatus,
+                mode: str | None, tracker_ms: float) -> LoopStep:
+        world = self.world
+        drone = world.drone.state()
+        gimbal = self.session.camera.gimbal
+        truth = frame.truth
+        gt = _finite_box(truth.visible_box)
+        iou = math.nan if gt is None else float(box_iou(np.asarray(track.box)[None], gt[None])[0])
+        crashed = bool(p.getContactPoints(bodyA=world.drone.body_id,
+                                          physicsClientId=world.client)) or \
+            drone.position[2] <= 0.0
+        stage = {**{k: 0.0 for k in ("physics", "render", "night", "truth", "controller")},
+                 **self.session.last_timing_ms, "tracker": tracker_ms}
+        return LoopStep(
+            index=frame.index, time_s=frame.time_s, image=frame.image, truth=truth,
+            track=track, status=status, iou=iou, setpoint=self._setpoint,
+            gimbal_rates=self._gimbal_rates, servo_mode=mode,
+            gimbal_pitch_rad=gimbal.pitch_rad, gimbal_yaw_rad=gimbal.yaw_rad, drone=drone,
+            crashed=crashed, stage_ms=stage)
+

@@ -1,0 +1,562 @@
+"""A statistical model of the tracker in the loop, and its fit to measured runs.
+
+The privileged (fast) mode of the env (:mod:`envs.privileged`) replaces "render the
+night frame, run ADTrack on it" by "take the ground truth, corrupt it the way ADTrack
+corrupts it". This module holds that corruption (:class:`TrackerErrorModel`, its
+per-episode state :class:`ModelTracker`) and its fit to frames of the real loop
+(:func:`fit_error_model`, run by ``benchmarks/fit_tracker_error.py``).
+
+Model (one update per camera frame; ``s = sqrt(w h)`` the side of the target's visible
+box in pixels, ``L`` the light level at the target in lux, :func:`light_level_lux`,
+``V`` its visibility in [0, 1]):
+
+* two states, *held* (the track overlaps the target, IoU >= 0.1, the env's loss rule)
+  and *lost*;
+* held -> lost with probability ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V))``
+  per frame (``L0`` = :data:`LUX_FLOOR`); the target leaving the image or becoming
+  invisible is a loss too; lost -> held with probability ``recover_prob`` per frame
+  while the target is visible;
+* held: the box centre is the visible box's centre plus ``s * e``, ``e`` a 2-D AR(1)
+  process with lag-1 correlation ``centre_rho`` and stationary standard deviation
+  ``sigma_c = exp(c0 + c1 ln s + c2 ln(L + L0))`` per axis; the box side is the
+  visible side times ``exp(z)``, ``z`` an AR(1) process (mean ``size_mean``, standard
+  deviation ``size_sigma``, correlation ``size_rho``); the aspect ratio is the visible
+  box's;
+* lost: at the onset, with probability ``distractor_prob`` when a distractor is
+  visible, the box jumps onto the nearest distractor and follows its visible box
+  (drift onto a distractor); otherwise it moves :data:`LOSS_JUMP` box sizes off the
+  target and then random walks in the image by ``drift_px`` pixels per frame and axis
+  (a tracker stuck on background);
+* dropouts: on a held frame, with probability ``dropout_prob``, the box is the
+  previous one and the confidence 0 (ADTrack's no-signal hold);
+* confidence: log-normal, ``ln c ~ N(m, sd)`` with the held or the lost parameters.
+  The env turns it into a loss status with the real :class:`envs.loss.LossDetector`.
+
+``noise_scale`` multiplies every standard deviation and probability (0: the track is
+the ground truth's visible box and the confidence ``exp(m_held)``, exactly).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adtrack.tracker import TrackResult
+from sim import validation as check
+from sim.lights import PointLight, SpotLight
+
+#: Lux added before taking logarithms of the light level (a moonless sky is ~0.002 lux).
+LUX_FLOOR = 0.01
+#: The fitted parameters shipped with the package (``benchmarks/fit_tracker_error.py``).
+DEFAULT_PARAMETERS = Path(__file__).with_name("data") / "tracker_error.json"
+#: E[ln chi^2_2] = ln 2 - Euler's gamma: the bias of ln(r^2) for a 2-D Gaussian error.
+_LOG_CHI2_2 = math.log(2.0) - 0.5772156649015329
+#: A loss moves the box this many box sizes off the target, in a random direction (a
+#: loss is by definition IoU < 0.1: the track has left the target; at 1.5 sizes on both
+#: axes' larger component the boxes no longer overlap).
+LOSS_JUMP = 1.5
+#: IoU below which a frame counts as lost (the env's rule, :class:`NightPursuitEnv`).
+LOST_IOU = 0.1
+
+
+def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> float:
+    """Illuminance at ``point`` (world frame, metres) from every light, unoccluded, lux.
+
+    The ambient sky, the sun (facing it) and each local light facing the point
+    (``I f / d^2``, ``f`` the spotlight's smoothstep cone factor, 1 for a point light);
+    shadows are ignored. A cheap light covariate computed without rendering, the
+    same in the fit and in the privileged env.
+    """
+    point = np.asarray(point, dtype=np.float64)
+    total = float(world.ambient.illuminance_lux)
+    if world.sun is not None:
+        total += float(world.sun.illuminance_lux)
+    for light in world.lights(exposure_s=exposure_s):
+        offset = point - np.asarray(light.position)
+        d2 = max(float(offset @ offset), 1e-4)
+        factor = 1.0
+        if isinstance(light, SpotLight):
+            cos = float(offset @ np.asarray(light.direction)) / math.sqrt(d2)
+            lo, hi = math.cos(light.outer_angle_rad), math.cos(light.inner_angle_rad)
+            t = 1.0 if hi <= lo else min(max((cos - lo) / (hi - lo), 0.0), 1.0)
+            factor = t * t * (3.0 - 2.0 * t)
+        elif not isinstance(light, PointLight):
+            raise TypeError(f"unknown light {light!r}")
+        total += light.intensity_cd * factor / d2
+    return total
+
+
+@dataclass(frozen=True)
+class TrackerErrorModel:
+    """Parameters of the tracker-error model (see the module docstring for the equations).
+
+    Parameters
+    ----------
+    centre_log_sigma : (c0, c1, c2)
+        ``ln sigma_c = c0 + c1 ln s + c2 ln(L + L0)``; ``sigma_c`` in target sides.
+    centre_rho : float
+        Lag-1 correlation of the centre error, [0, 1).
+    size_mean, size_sigma : float
+        Mean and standard deviation of ``ln(track side / visible side)``.
+    size_rho : float
+        Its lag-1 correlation, [0, 1).
+    loss_logit : (h0, h1, h2, h3)
+        Held -> lost hazard per frame, ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V))``.
+    recover_prob : float
+        Lost -> held probability per frame while the target is visible, [0, 1].
+    drift_px : float
+        Random walk of a lost box, pixels per frame and axis.
+    distractor_prob : float
+        Probability that a loss locks onto a visible distractor, [0, 1].
+    dropout_prob : float
+        Probability of a no-signal frame (box held, confidence 0) while held, [0, 1].
+    confidence_held, confidence_lost : (mean, sd)
+        Of the natural log of the confidence, held and lost.
+    silhouette_fill : (fw, fh)
+        Visible box size over projected 3-D box size (the privileged mode has no
+        segmentation mask: its visible box is the projected box shrunk by these).
+    noise_scale : float
+        Multiplies every standard deviation and probability, >= 0 (0: no error).
+    frames : int
+        Frames the parameters were fitted on (0: set by hand).
+    """
+
+    centre_log_sigma: tuple[float, float, float] = (-2.5, 0.0, 0.0)
+    centre_rho: float = 0.8
+    size_mean: float = 0.0
+    size_sigma: float = 0.1
+    size_rho: float = 0.9
+    loss_logit: tuple[float, float, float, float] = (-6.0, 0.0, 0.0, 0.0)
+    recover_prob: float = 0.05
+    drift_px: float = 1.0
+    distractor_prob: float = 0.0
+    dropout_prob: float = 0.0
+    confidence_held: tuple[float, float] = (0.0, 0.3)
+    confidence_lost: tuple[float, float] = (-0.7, 0.5)
+    silhouette_fill: tuple[float, float] = (1.0, 1.0)
+    noise_scale: float = 1.0
+    frames: int = 0
+
+    def __post_init__(self) -> None:
+        owner = "TrackerErrorModel"
+        for name, size in (("centre_log_sigma", 3), ("loss_logit", 4), ("confidence_held", 2),
+                           ("confidence_lost", 2), ("silhouette_fill", 2)):
+            object.__setattr__(self, name, tuple(check.vector(owner, name, getattr(self, name),
+                                                              size)))
+        for name in ("centre_rho", "size_rho"):
+            check.number(owner, name, getattr(self, name), low=0.0, high=0.999)
+        for name in ("recover_prob", "distractor_prob", "dropout_prob"):
+            check.number(owner, name, getattr(self, name), low=0.0, high=1.0)
+        for name in ("size_sigma", "drift_px", "noise_scale"):
+            check.number(owner, name, getattr(self, name), low=0.0)
+        check.number(owner, "size_mean", self.size_mean)
+        for name in ("confidence_held", "confidence_lost"):
+            if getattr(self, name)[1] < 0:
+                raise ValueError(f"{owner}.{name}: the sd must be >= 0, got {getattr(self, name)}")
+        if min(self.silhouette_fill) <= 0 or max(self.silhouette_fill) > 1:
+            raise ValueError(f"{owner}.silhouette_fill must be in (0, 1], "
+                             f"got {self.silhouette_fill}")
+        check.integer(owner, "frames", self.frames, low=0)
+
+    def centre_sigma(self, side_px: np.ndarray | float, lux: np.ndarray | float) -> np.ndarray:
+        """Per-axis centre-error standard deviation, target sides (before ``noise_scale``)."""
+        c0, c1, c2 = self.centre_log_sigma
+        return np.exp(c0 + c1 * np.log(side_px) + c2 * np.log(np.asarray(lux) + LUX_FLOOR))
+
+    def loss_hazard(self, side_px: np.ndarray | float, lux: np.ndarray | float,
+                    visibility: np.ndarray | float) -> np.ndarray:
+        """Held -> lost probability per frame (before ``noise_scale``)."""
+        return _sigmoid(_hazard_features(side_px, lux, visibility) @ np.array(self.loss_logit))
+
+    def to_json(self) -> str:
+        """The parameters as a JSON object (the format of :data:`DEFAULT_PARAMETERS`)."""
+        return json.dumps(asdict(self), indent=2) + "\n"
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "<string>") -> TrackerErrorModel:
+        """Parse :meth:`to_json` output; unknown or missing keys are a ValueError naming them."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{source}: not JSON ({error})") from None
+        names = {f.name for f in fields(cls)}
+        if not isinstance(data, dict) or set(data) - names:
+            raise ValueError(f"{source}: unknown keys {sorted(set(data) - names)}"
+                             if isinstance(data, dict) else f"{source}: not a JSON object")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{source}: {error}") from None
+
+    @classmethod
+    def load(cls, path: str | Path = DEFAULT_PARAMETERS) -> TrackerErrorModel:
+        """Read the parameters from a JSON file (default: the fitted ones)."""
+        path = Path(path)
+        return cls.from_json(path.read_text(), str(path))
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-np.clip(x, -50.0, 50.0)))
+
+
+def _hazard_features(side_px: Any, lux: Any, visibility: Any) -> np.ndarray:
+    side, light, vis = np.broadcast_arrays(np.asarray(side_px, float), np.asarray(lux, float),
+                                           np.asarray(visibility, float))
+    return np.stack([np.ones_like(side), np.log(side), np.log(light + LUX_FLOOR), 1.0 - vis],
+                    axis=-1)
+
+
+def _centre(box: np.ndarray) -> np.ndarray:
+    return box[..., :2] + 0.5 * box[..., 2:]
+
+
+def _side(box: np.ndarray) -> np.ndarray:
+    return np.sqrt(box[..., 2] * box[..., 3])
+
+
+class ModelTracker:
+    """One episode of the error model: ground truth in, a :class:`TrackResult` out.
+
+    Parameters
+    ----------
+    model : TrackerErrorModel
+    seed : int
+        Seeds its generator (deterministic episodes).
+    """
+
+    def __init__(self, model: TrackerErrorModel, seed: int) -> None:
+        if not isinstance(model, TrackerErrorModel):
+            raise TypeError(f"model must be a TrackerErrorModel, got {type(model).__name__}")
+        self.model = model
+        self.rng = np.random.default_rng(seed)
+        self.box = np.zeros(4)
+        self.lost = False
+        self.lost_frames = 0
+        self._centre_err = np.zeros(2)
+        self._size_err = 0.0
+        self._distractor: int | None = None
+
+    def init(self, box: np.ndarray) -> TrackResult:
+        """Start on ``box`` (the truth's visible box, ``(x, y, w, h)`` pixels)."""
+        self.box = np.asarray(box, dtype=np.float64).copy()
+        self.lost = False
+        self.lost_frames = 0
+        self._centre_err = np.zeros(2)
+        self._size_err = 0.0
+        self._distractor = None
+        return TrackResult(self.box.copy(), 1.0, math.nan, math.nan, 1.0)
+
+    def update(self, visible_box: np.ndarray | None, visibility: float, lux: float,
+               distractors: list[np.ndarray]) -> TrackResult:
+        """Next track result.
+
+        Parameters
+        ----------
+        visible_box : (4,) float or None
+            The target's visible box in this frame, pixels (None when not visible).
+        visibility : float
+            Unoccluded fraction of the target, [0, 1].
+        lux : float
+            Light level at the target (:func:`light_level_lux`).
+        distractors : list of (4,) float
+            Visible boxes of the distractors in this frame.
+        """
+        m, k, rng = self.model, self.model.noise_scale, self.rng
+        if self.lost:
+            self.lost_frames += 1
+            if visible_box is not None and rng.random() < k * m.recover_prob:
+                self.lost = False
+                self._centre_err[:] = 0.0
+        elif visible_box is None:
+            self._lose(distractors)
+        else:
+            side = float(_side(visible_box))
+            if rng.random() < k * float(m.loss_hazard(side, lux, visibility)):
+                self._lose(distractors)
+        if self.lost:
+            return self._lost_result(distractors)
+        assert visible_box is not None
+        side = float(_side(visible_box))
+        if rng.random() < k * m.dropout_prob:
+            return TrackResult(self.box.copy(), 0.0, math.nan, math.nan, 0.0)
+        sigma = k * float(m.centre_sigma(side, lux))
+        rho = m.centre_rho
+        self._centre_err = rho * self._centre_err + \
+            math.sqrt(1.0 - rho * rho) * sigma * rng.standard_normal(2)
+        rho_s = m.size_rho
+        self._size_err = m.size_mean * (k > 0) + rho_s * (self._size_err - m.size_mean * (k > 0)) \
+            + math.sqrt(1.0 - rho_s * rho_s) * k * m.size_sigma * rng.standard_normal()
+        centre = _centre(visible_box) + side * self._centre_err
+        size = visible_box[2:] * math.exp(self._size_err)
+        self.box = np.concatenate([centre - 0.5 * size, size])
+        return TrackResult(self.box.copy(), math.nan, math.nan, math.nan,
+                           self._confidence(m.confidence_held))
+
+    def _lose(self, distractors: list[np.ndarray]) -> None:
+        self.lost = True
+        self.lost_frames = 0
+        self._distractor = None
+        if distractors and self.rng.random() < self.model.noise_scale * \
+                self.model.distractor_prob:
+            centre = _centre(self.box)
+            gaps = [float(np.hypot(*(_centre(b) - centre))) for b in distractors]
+            self._distractor = int(np.argmin(gaps))
+        else:
+            angle = self.rng.uniform(0.0, 2.0 * math.pi)
+            self.box[:2] += LOSS_JUMP * self.box[2:] * np.array([math.cos(angle),
+                                                                 math.sin(angle)])
+
+    def _lost_result(self, distractors: list[np.ndarray]) -> TrackResult:
+        m = self.model
+        if self._distractor is not None and self._distractor < len(distractors):
+            self.box = np.asarray(distractors[self._distractor], dtype=np.float64).copy()
+        else:
+            self._distractor = None
+            self.box = self.box.copy()
+            self.box[:2] += m.noise_scale * m.drift_px * self.rng.standard_normal(2)
+        return TrackResult(self.box.copy(), math.nan, math.nan, math.nan,
+                           self._confidence(m.confidence_lost))
+
+    def _confidence(self, params: tuple[float, float]) -> float:
+        mean, sd = params
+        return math.exp(mean + self.model.noise_scale * sd * self.rng.standard_normal())
+
+
+# ----------------------------------------------------------------------------- fit
+
+
+@dataclass(frozen=True)
+class ErrorSample:
+    """Per-frame measurements of the real loop (``benchmarks/fit_tracker_error.py collect``).
+
+    All arrays have one row per frame, in time order within each episode.
+
+    Attributes
+    ----------
+    episode : (n,) int
+        Episode label (consecutive frames of one run share it).
+    visible_box, projected_box, track_box : (n, 4) float
+        Pixels, NaN when undefined.
+    visibility, lux : (n,) float
+        Unoccluded fraction; light level at the target (:func:`light_level_lux`).
+    confidence, iou : (n,) float
+        Tracker confidence; IoU of the track with the visible box (NaN: not visible).
+    distractor_iou : (n,) float
+        Best IoU of the track with a visible distractor (0 when none).
+    distractor_visible : (n,) bool
+        Whether a distractor was visible.
+    """
+
+    episode: np.ndarray
+    visible_box: np.ndarray
+    projected_box: np.ndarray
+    visibility: np.ndarray
+    lux: np.ndarray
+    track_box: np.ndarray
+    confidence: np.ndarray
+    iou: np.ndarray
+    distractor_iou: np.ndarray
+    distractor_visible: np.ndarray
+
+    @classmethod
+    def concatenate(cls, samples: list[ErrorSample]) -> ErrorSample:
+        """One sample of several (episode labels kept apart)."""
+        offset, parts = 0, []
+        for s in samples:
+            parts.append(np.asarray(s.episode) + offset)
+            offset += int(np.max(s.episode)) + 1 if len(s.episode) else 0
+        values = {f.name: np.concatenate([getattr(s, f.name) for s in samples])
+                  for f in fields(cls) if f.name != "episode"}
+        return cls(episode=np.concatenate(parts), **values)
+
+
+def _ar1(values: np.ndarray, episode: np.ndarray, valid: np.ndarray) -> float:
+    """Lag-1 correlation of ``values`` over pairs of consecutive valid frames of an episode."""
+    pair = valid[1:] & valid[:-1] & (episode[1:] == episode[:-1])
+    if pair.sum() < 10:
+        return 0.0
+    a, b = values[:-1][pair], values[1:][pair]
+    return float(min(max(np.corrcoef(a, b)[0, 1], 0.0), 0.999))
+
+
+def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1.0,
+                  iterations: int = 100) -> np.ndarray:
+    """Logistic regression by damped Newton steps on standardised features.
+
+    Column 0 of ``x`` is the intercept; the others are standardised, given a Gaussian
+    prior of unit variance (``ridge``; loss onsets are rare, a few dozen, and can
+    separate the data), and the coefficients transformed back to the raw features.
+    """
+    mean = x[:, 1:].mean(axis=0)
+    scale = x[:, 1:].std(axis=0)
+    scale[scale == 0] = 1.0
+    z = np.column_stack([x[:, 0], (x[:, 1:] - mean) / scale])
+    beta = np.zeros(x.shape[1])
+    rate = min(max(float(y.mean()), 1e-6), 1 - 1e-6)
+    beta[0] = math.log(rate / (1 - rate))
+    penalty = ridge * np.eye(x.shape[1])
+    penalty[0, 0] = 0.0
+    for _ in range(iterations):
+        p = _sigmoid(z @ beta)
+        grad = z.T @ (y - p) - penalty @ beta
+        hess = (z * (p * (1 - p))[:, None]).T @ z + penalty + 1e-9 * np.eye(x.shape[1])
+        step = np.linalg.solve(hess, grad)
+        step *= min(1.0, 1.0 / max(float(np.max(np.abs(step))), 1e-12))  # at most 1 per step
+        beta += step
+        if np.max(np.abs(step)) < 1e-8:
+            break
+    raw = beta.copy()
+    raw[1:] = beta[1:] / scale
+    raw[0] = beta[0] - float(np.sum(beta[1:] * mean / scale))
+    return raw
+
+
+def _transitions(sample: ErrorSample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """held (bool), and per frame t >= 1 of an episode: whether t-1 exists (same episode)."""
+    held = np.asarray(sample.iou) >= LOST_IOU  # NaN -> False
+    same = np.zeros(len(held), bool)
+    same[1:] = sample.episode[1:] == sample.episode[:-1]
+    visible = np.all(np.isfinite(sample.visible_box), axis=1) & (sample.visible_box[:, 2] > 0)
+    return held, same, visible
+
+
+def fit_error_model(sample: ErrorSample) -> TrackerErrorModel:
+    """Fit every parameter of :class:`TrackerErrorModel` to measured frames.
+
+    Centre noise: least squares of ``ln |e|^2`` on ``[1, ln s, ln(L + L0)]`` over held
+    frames, corrected by ``E[ln chi^2_2]``; AR(1) coefficients: lag-1 correlations
+    within episodes; hazard: logistic regression of held -> lost onsets on the
+    previous frame's features; recovery, distractor and dropout probabilities and
+    the confidence log-normals: their frequencies and moments; drift: the robust
+    (MAD) spread of a lost box's frame-to-frame centre steps.
+
+    Raises
+    ------
+    ValueError
+        With too few held frames (< 50) to fit.
+    """
+    held, same, visible = _transitions(sample)
+    vis, track = sample.visible_box, sample.track_box
+    conf = np.asarray(sample.confidence, float)
+    good = held & visible & np.all(np.isfinite(track), axis=1)
+    if good.sum() < 50:
+        raise ValueError(f"need at least 50 held frames to fit, got {int(good.sum())}")
+    side = np.where(visible, _side(np.nan_to_num(vis, nan=1.0)), np.nan)
+    lux = np.asarray(sample.lux, float)
+    # silhouette: visible over projected size, on frames seen whole and inside the image
+    proj = sample.projected_box
+    whole = visible & (sample.visibility > 0.95) & np.all(np.isfinite(proj), axis=1)
+    ratios = vis[whole, 2:] / proj[whole, 2:]
+    fill = tuple(float(min(max(np.median(r), 0.05), 1.0)) for r in ratios.T) if whole.sum() \
+        else (1.0, 1.0)
+    # centre noise (frames with a real update: confidence > 0)
+    update = good & (conf > 0)
+    err = (_centre(track) - _centre(np.nan_to_num(vis))) / side[:, None]
+    r2 = np.sum(err ** 2, axis=1)
+    x = np.column_stack([np.ones(update.sum()), np.log(side[update]),
+                         np.log(lux[update] + LUX_FLOOR)])
+    beta, *_ = np.linalg.lstsq(x, np.log(r2[update] + 1e-12), rcond=None)
+    c = 0.5 * beta
+    c[0] = 0.5 * (beta[0] - _LOG_CHI2_2)
+    rho_c = 0.5 * (_ar1(err[:, 0], sample.episode, update) +
+                   _ar1(err[:, 1], sample.episode, update))
+    log_size = np.log(np.where(update, _side(np.nan_to_num(track, nan=1.0)), 1.0) /
+                      np.where(update, side, 1.0))
+    size_mean = float(np.mean(log_size[update]))
+    size_sigma = float(np.std(log_size[update]))
+    rho_s = _ar1(log_size, sample.episode, update)
+    # hazard: frames t whose frame t-1 was held with the target visible
+    prev = np.zeros(len(held), bool)
+    prev[1:] = held[:-1] & visible[:-1] & same[1:]
+    idx = np.flatnonzero(prev)
+    features = _hazard_features(side[idx - 1], lux[idx - 1], sample.visibility[idx - 1])
+    onset = (~held[idx]).astype(float)
+    logit = _logistic_fit(features, onset)
+    # recovery while lost and visible
+    lost_prev = np.zeros(len(held), bool)
+    lost_prev[1:] = ~held[:-1] & same[1:]
+    lost_prev &= visible
+    recover = float(held[lost_prev].mean()) if lost_prev.any() else 0.0
+    # drift of a lost box, pixels per frame (robust spread of the steps)
+    lost_pair = np.zeros(len(held), bool)
+    lost_pair[1:] = ~held[:-1] & ~held[1:] & same[1:]
+    steps = np.diff(_centre(track), axis=0, prepend=np.nan)[lost_pair]
+    steps = steps[np.all(np.isfinite(steps), axis=1)]
+    drift = float(1.4826 * np.median(np.abs(steps))) if len(steps) else 0.0
+    lost_with = ~held & sample.distractor_visible
+    distractor = float(np.mean(sample.distractor_iou[lost_with] >= 0.3)) if lost_with.any() \
+        else 0.0
+    dropout = float(np.mean(conf[good] <= 0.0))
+    conf_held = np.log(conf[update])
+    lost_conf = ~held & np.isfinite(conf) & (conf > 0)
+    conf_lost = np.log(conf[lost_conf]) if lost_conf.any() else conf_held
+    return TrackerErrorModel(
+        centre_log_sigma=tuple(float(v) for v in c), centre_rho=rho_c,
+        size_mean=size_mean, size_sigma=size_sigma, size_rho=rho_s,
+        loss_logit=tuple(float(v) for v in logit), recover_prob=recover, drift_px=drift,
+        distractor_prob=distractor, dropout_prob=dropout,
+        confidence_held=(float(conf_held.mean()), float(conf_held.std())),
+        confidence_lost=(float(conf_lost.mean()), float(conf_lost.std())),
+        silhouette_fill=fill, frames=len(held))
+
+
+def error_residuals(model: TrackerErrorModel, sample: ErrorSample,
+                    bins: int = 6) -> dict[str, Any]:
+    """How well ``model`` describes ``sample``: standardised errors and binned rates.
+
+    Returns
+    -------
+    dict
+        ``centre_z`` (per-axis centre error over the model's sigma, held frames;
+        ~N(0, 1) when the fit is right), ``centre_z_sd``; ``size_bins`` (side, measured
+        and model per-axis sigma per quantile bin of the side); ``lux_bins`` (light
+        level, measured and model loss onsets per held frame); ``onsets_measured``,
+        ``onsets_model`` (total, model: the sum of its hazards on the same frames).
+    """
+    held, same, visible = _transitions(sample)
+    vis, track = np.nan_to_num(sample.visible_box, nan=1.0), sample.track_box
+    good = held & visible & np.all(np.isfinite(track), axis=1) & (sample.confidence > 0)
+    side = _side(vis)
+    lux = np.asarray(sample.lux, float)
+    err = (_centre(track) - _centre(vis)) / side[:, None]
+    sigma = model.centre_sigma(side, lux)
+    z = (err / sigma[:, None])[good].ravel()
+
+    def quantile_bins(values: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
+        edges = np.unique(np.quantile(values[mask], np.linspace(0, 1, bins + 1)))
+        which = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, len(edges) - 2)
+        return [mask & (which == b) for b in range(len(edges) - 1)]
+
+    size_bins: dict[str, list[float]] = {"side_px": [], "measured_sigma": [], "model_sigma": []}
+    for mask in quantile_bins(side, good):
+        if mask.sum() < 5:
+            continue
+        size_bins["side_px"].append(float(np.median(side[mask])))
+        size_bins["measured_sigma"].append(float(np.sqrt(np.mean(err[mask] ** 2))))
+        size_bins["model_sigma"].append(float(np.sqrt(np.mean(sigma[mask] ** 2))))
+    prev = np.zeros(len(held), bool)
+    prev[1:] = held[:-1] & visible[:-1] & same[1:]
+    idx = np.flatnonzero(prev)
+    hazard = model.loss_hazard(side[idx - 1], lux[idx - 1], sample.visibility[idx - 1])
+    onset = ~held[idx]
+    lux_bins: dict[str, list[float]] = {"lux": [], "measured_loss_rate": [],
+                                        "model_loss_rate": []}
+    in_idx = np.zeros(len(held), bool)
+    in_idx[idx] = True
+    for mask in quantile_bins(lux, in_idx):
+        chosen = mask[idx]
+        if chosen.sum() < 5:
+            continue
+        lux_bins["lux"].append(float(np.median(lux[idx][chosen])))
+        lux_bins["measured_loss_rate"].append(float(onset[chosen].mean()))
+        lux_bins["model_loss_rate"].append(float(hazard[chosen].mean()))
+    return {"centre_z": z, "centre_z_sd": float(np.std(z)),
+            "centre_z_median_abs": float(np.median(np.abs(z))),
+            "size_bins": size_bins, "lux_bins": lux_bins,
+            "onsets_measured": float(onset.sum()), "onsets_model": float(hazard.sum()),
+            "held_fraction": float(held.mean())}

@@ -1,0 +1,215 @@
+"""The privileged (fast) mode, the tracker-error model and its fit, the controller interface."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+from test_envs_loop import straight_car_config
+
+from envs.controller import (
+    Controller,
+    PolicyController,
+    ServoController,
+    ServoResidual,
+    run_episode,
+)
+from envs.night_pursuit import NightPursuitEnv
+from envs.privileged import PrivilegedLoop
+from envs.tracker_model import (
+    DEFAULT_PARAMETERS,
+    ErrorSample,
+    ModelTracker,
+    TrackerErrorModel,
+    fit_error_model,
+)
+
+SMALL = (64, 48)
+
+
+def exact_model() -> TrackerErrorModel:
+    return TrackerErrorModel(noise_scale=0.0, confidence_held=(0.25, 0.4))
+
+
+def test_zero_noise_observation_is_the_ground_truth_box():
+    config = replace(straight_car_config(), duration_s=1.0)
+    env = NightPursuitEnv(config, observation_source="model", error_model=exact_model())
+    try:
+        obs, info = env.reset(seed=2)
+        w, h = env.loop.width, env.loop.height
+        for _ in range(20):
+            obs, _, _, _, info = env.step(env.servo_action())
+            x, y, bw, bh = info["truth_box"]
+            expected = np.array([x / w, y / h, bw / w, bh / h], np.float32)
+            assert np.array_equal(obs["box"], expected)
+            assert obs["confidence"][0] == np.float32(math.exp(0.25))
+            assert info["iou"] == pytest.approx(1.0)
+            assert obs["status"] == 0
+            assert env.last_step.image.shape == (0, 0, 3)  # no frame rendered
+    finally:
+        env.close()
+
+
+def test_privileged_mode_flies_the_same_dynamics_as_the_full_loop():
+    # the agent drives the gimbal, so the track cannot feed back: same actions, same world
+    config = replace(straight_car_config(), duration_s=2.0)
+    actions = np.random.default_rng(4).uniform(-0.6, 0.6, (25, 6)).astype(np.float32)
+    states = []
+    for source in ("tracker", "model"):
+        env = NightPursuitEnv(config, resolution=SMALL, agent_gimbal=True,
+                              observation_source=source)
+        try:
+            env.reset(seed=5)
+            run = []
+            for action in actions:
+                obs, *_ = env.step(action)
+                run.append((env.last_step.drone.position.copy(), obs["gimbal"].copy(),
+                            env.last_step.truth.distance_m, env.last_step.truth.centre_px,
+                            env.last_step.truth.projected_box))
+            states.append(run)
+        finally:
+            env.close()
+    for full, fast in zip(*states, strict=True):
+        assert np.array_equal(full[0], fast[0]) and np.array_equal(full[1], fast[1])
+        assert full[2] == fast[2] and full[3] == fast[3] and full[4] == fast[4]
+
+
+def test_dropout_rate_is_within_binomial_bounds():
+    model = TrackerErrorModel(dropout_prob=0.2, loss_logit=(-60.0, 0.0, 0.0, 0.0))
+    tracker = ModelTracker(model, seed=11)
+    box = np.array([40.0, 30.0, 20.0, 16.0])
+    tracker.init(box)
+    n = 4000
+    drops = sum(tracker.update(box, 1.0, 5.0, []).confidence == 0.0 for _ in range(n))
+    low, high = stats.binom.ppf([1e-4, 1 - 1e-4], n, 0.2)
+    assert low <= drops <= high
+    assert not tracker.lost  # hazard sigmoid(-60): never lost
+
+
+def test_same_seed_same_track_other_seed_other_track():
+    model = TrackerErrorModel()
+    box = np.array([40.0, 30.0, 20.0, 16.0])
+
+    def run(seed):
+        tracker = ModelTracker(model, seed)
+        tracker.init(box)
+        return [tracker.update(box, 0.8, 2.0, []).box for _ in range(50)]
+
+    assert np.array_equal(run(3), run(3))
+    assert not np.array_equal(run(3), run(4))
+
+
+def synthetic_sample(model: TrackerErrorModel, episodes: int, frames: int) -> ErrorSample:
+    """Frames of ``model`` on targets of varied size and light (the truth is known)."""
+    rng = np.random.default_rng(0)
+    columns: dict[str, list] = {k: [] for k in ("episode", "vis", "track", "conf", "lux",
+                                                "visibility")}
+    for e in range(episodes):
+        tracker = ModelTracker(model, seed=e)
+        side0, lux = rng.uniform(6.0, 60.0), float(np.exp(rng.uniform(-3, 4)))
+        box = np.array([100.0, 80.0, side0, side0])
+        tracker.init(box)
+        for t in range(frames):
+            side = side0 * (1.0 + 0.3 * math.sin(0.01 * t + e))
+            truth = np.array([100.0 + 10 * math.sin(0.02 * t), 80.0, side, side])
+            result = tracker.update(truth, 1.0, lux, [])
+            for key, value in (("episode", e), ("vis", truth), ("track", result.box),
+                               ("conf", result.confidence), ("lux", lux),
+                               ("visibility", 1.0)):
+                columns[key].append(value)
+    vis, track = np.array(columns["vis"]), np.array(columns["track"])
+    from adtrack.eval.metrics import iou
+
+    n = len(vis)
+    return ErrorSample(
+        episode=np.array(columns["episode"]), visible_box=vis, projected_box=vis / 1.0,
+        visibility=np.array(columns["visibility"]), lux=np.array(columns["lux"]),
+        track_box=track, confidence=np.array(columns["conf"]), iou=iou(track, vis),
+        distractor_iou=np.zeros(n), distractor_visible=np.zeros(n, bool))
+
+
+def test_fit_recovers_known_parameters_from_synthetic_data():
+    truth = TrackerErrorModel(centre_log_sigma=(-1.2, -0.4, -0.1), centre_rho=0.7,
+                              size_mean=-0.05, size_sigma=0.08, size_rho=0.8,
+                              loss_logit=(-3.0, -0.6, -0.2, 0.0), recover_prob=0.1,
+                              dropout_prob=0.03, confidence_held=(-0.1, 0.3),
+                              confidence_lost=(-0.9, 0.5))
+    fitted = fit_error_model(synthetic_sample(truth, episodes=60, frames=400))
+    assert fitted.centre_log_sigma == pytest.approx(truth.centre_log_sigma, abs=0.08)
+    assert fitted.centre_rho == pytest.approx(0.7, abs=0.05)
+    assert fitted.size_mean == pytest.approx(-0.05, abs=0.01)
+    assert fitted.size_sigma == pytest.approx(0.08, rel=0.1)
+    assert fitted.dropout_prob == pytest.approx(0.03, abs=0.01)
+    assert fitted.recover_prob == pytest.approx(0.1, abs=0.03)
+    assert fitted.confidence_held == pytest.approx((-0.1, 0.3), abs=0.03)
+    assert fitted.confidence_lost == pytest.approx((-0.9, 0.5), abs=0.05)
+    # hazard: the fitted curve matches the true one over the sizes and lights seen
+    for side, lux in ((8.0, 0.1), (20.0, 3.0), (50.0, 40.0)):
+        assert float(fitted.loss_hazard(side, lux, 1.0)) == pytest.approx(
+            float(truth.loss_hazard(side, lux, 1.0)), rel=0.35)
+
+
+def test_model_parameters_round_trip_and_bad_files_name_the_key(tmp_path):
+    shipped = TrackerErrorModel.load()  # the committed fit
+    assert shipped.frames > 1000
+    assert TrackerErrorModel.from_json(shipped.to_json()) == shipped
+    data = json.loads(DEFAULT_PARAMETERS.read_text())
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({**data, "drift": 1.0}))
+    with pytest.raises(ValueError, match=r"bad.json: unknown keys \['drift'\]"):
+        TrackerErrorModel.load(path)
+    path.write_text(json.dumps({**data, "recover_prob": 1.5}))
+    with pytest.raises(ValueError, match=r"bad.json.*recover_prob"):
+        TrackerErrorModel.load(path)
+
+
+def test_model_mode_rejects_images_and_bad_sources():
+    with pytest.raises(ValueError, match="makes no camera frame"):
+        NightPursuitEnv(straight_car_config(), observation_source="model", include_image=True)
+    with pytest.raises(ValueError, match="observation_source must be one of"):
+        NightPursuitEnv(straight_car_config(), observation_source="camera")
+
+
+def test_controllers_share_one_interface_and_the_residual_of_zero_is_the_servo():
+    config = replace(straight_car_config(), duration_s=1.0)
+    env = NightPursuitEnv(config, observation_source="model")
+    try:
+        servo = ServoController("ibvs")
+        assert isinstance(servo, Controller)
+        reference = run_episode(env, servo, seed=1)
+        assert reference.steps == env.loop.config.frames
+        assert 0.0 <= reference.lock_fraction <= 1.0
+
+        class ZeroPolicy:  # an SB3-like model that never corrects the servo
+            def predict(self, observation, deterministic=True):
+                assert "servo" in observation
+                return np.zeros((1, 4), np.float32), None
+
+        residual = PolicyController(ZeroPolicy(), residual_scale=0.5)
+        assert isinstance(residual, Controller)
+        assert run_episode(env, residual, seed=1) == reference
+        with pytest.raises(ValueError, match="servo='oracle'"):
+            ServoController("oracle").reset(env)
+    finally:
+        env.close()
+    wrapped = ServoResidual(NightPursuitEnv(config, observation_source="model"), scale=0.5)
+    try:
+        obs, _ = wrapped.reset(seed=1)
+        assert set(obs) == set(wrapped.observation_space.spaces)
+        total = 0.0
+        for _ in range(env.loop.config.frames):
+            obs, reward, terminated, _, _ = wrapped.step(np.zeros(4, np.float32))
+            total += reward
+            assert "servo" in obs and not terminated
+        assert total == pytest.approx(reference.reward)
+    finally:
+        wrapped.close()
+
+
+def test_privileged_loop_rejects_an_unknown_controller():
+    with pytest.raises(ValueError, match="controller must be one of"):
+        PrivilegedLoop(straight_car_config(), TrackerErrorModel(), controller="pid")
