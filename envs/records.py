@@ -94,11 +94,17 @@ def pair_iou(track_box: Sequence[float], truth_box: Sequence[float]) -> float:
 
 
 def record_of(step: Any) -> FrameRecord:
-    """The :class:`FrameRecord` of an :class:`envs.loop.LoopStep` (IoU against the visible box)."""
+    """The :class:`FrameRecord` of an :class:`envs.loop.LoopStep` (IoU against the visible box).
+
+    The IoU is the loop's own ``step.iou`` (computed once per frame, against the same
+    visible box); only a frame without a track box, where the loop leaves NaN, is scored
+    here by :func:`pair_iou` (0 when the target is visible, NaN when it is not).
+    """
     truth = step.truth
     track = step.track
     truth_box = _tuple(truth.visible_box, 4)
     track_box = _tuple(None if track is None else track.box, 4)
+    iou = pair_iou(track_box, truth_box) if track is None else float(step.iou)
     drone = step.drone
     setpoint = step.setpoint
     return FrameRecord(
@@ -109,7 +115,7 @@ def record_of(step: Any) -> FrameRecord:
         visibility=float(truth.visibility),
         confidence=math.nan if track is None else float(track.confidence),
         status=TrackStatus.parse(step.status).label,
-        iou=pair_iou(track_box, truth_box),
+        iou=iou,
         position=_tuple(drone.position, 3),  # type: ignore[arg-type]
         euler=_tuple(drone.euler, 3),  # type: ignore[arg-type]
         velocity=_tuple(drone.velocity, 3),  # type: ignore[arg-type]

@@ -59,6 +59,7 @@ from adtrack.arguments import image_size, integer_at_least
 from adtrack.files import current_umask
 from adtrack.interface import check_spec
 from envs.hud import overlay_of
+from envs.loop import CONTROLLERS
 from scenarios import DEFAULT_SCENARIO
 from scenarios.metrics import LOCK_IOU, summarise
 from scenarios.records import CSV_COLUMNS, FrameRecord, csv_row, record_of
@@ -68,8 +69,6 @@ if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
     from scenarios.schema import Scenario
 
-#: Controllers of ``--controller``.
-CONTROLLERS = ("ibvs", "oracle")
 #: Default parent of run directories.
 RUNS_DIR = Path("runs")
 #: Appended to a scenario's source when the command line changed it.
