@@ -21,6 +21,7 @@ from adtrack.arguments import image_size_within, integer_at_least, integer_betwe
 from adtrack.eval.datasets import load_otb_sequence, read_frame
 from adtrack.eval.metrics import score_sequence, valid_mask
 from adtrack.files import atomic_write
+from adtrack.interface import Tracker, check_spec, create_tracker
 
 #: Bounds of ``demo``: each side of ``--size`` (as a scenario camera's width and height),
 #: ``--frames``, and the memory of the frames it holds (``frames * W * H * 3`` bytes).
@@ -64,10 +65,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo.set_defaults(func=run_demo)
 
 
+def _tracker_spec(text: str) -> str:
+    try:
+        return check_spec(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _common_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--tracker", default="adtrack", choices=sorted(adtrack.PRESETS),
-        help="tracker preset (default adtrack)",
+        "--tracker", default="adtrack", type=_tracker_spec, metavar="SPEC",
+        help=f"tracker spec: a preset ({', '.join(adtrack.PRESETS)}), an adapter (cv2_mil, "
+        "dlib, static), module:factory or an installed plugin (docs/trackers.md; default "
+        "adtrack)",
     )
     parser.add_argument(
         "--cn-table", metavar="PATH",
@@ -108,7 +118,7 @@ def read_video(path: Path) -> list[np.ndarray]:
 
 
 def track_frames(
-    tracker: adtrack.ADTrack, frames: list[np.ndarray] | np.ndarray, init_box: np.ndarray
+    tracker: Tracker, frames: list[np.ndarray] | np.ndarray, init_box: np.ndarray
 ) -> tuple[np.ndarray, float]:
     """Track preloaded frames from ``init_box``; return boxes ``(N, 4)`` 0-based and FPS."""
     boxes = np.empty((len(frames), 4))
@@ -150,9 +160,12 @@ def _report(name: str, frames: int, fps: float, gt: np.ndarray | None, boxes: np
         print(json.dumps(summary))
 
 
-def _create(args: argparse.Namespace) -> adtrack.ADTrack:
+def _create(args: argparse.Namespace) -> Tracker:
+    if args.cn_table and args.tracker not in adtrack.PRESETS:
+        raise ValueError(f"--cn-table is a setting of the ADTrack presets, not of "
+                         f"{args.tracker!r}")
     overrides = {"cn_table": args.cn_table} if args.cn_table else {}
-    return adtrack.create(args.tracker, **overrides)
+    return create_tracker(args.tracker, **overrides)
 
 
 def run_track(args: argparse.Namespace) -> int:

@@ -181,6 +181,10 @@ class ADTrack:
     >>> result.box, result.confidence                # doctest: +SKIP
     """
 
+    #: Confidence while tracking well (:attr:`TrackResult.confidence` is normalised to ~1;
+    #: the loss detector's thresholds are fractions of it, :mod:`adtrack.interface`).
+    confidence_level = 1.0
+
     def __init__(self, config: TrackerConfig | None = None) -> None:
         self.base_config = config or TrackerConfig()
         self.config = self.base_config

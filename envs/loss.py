@@ -14,7 +14,24 @@ Status per camera frame (:class:`TrackStatus`)
 
 Durations are counted in frames: ``n = max(1, ceil(duration / frame_period))``
 consecutive frames (so 0.2 s at 25 Hz is 5 frames, 0 s is one frame).
-A confidence that is not finite counts as 0.
+A confidence that is not finite counts as 0. A frame the tracker failed on
+(:meth:`LossDetector.fail`: it raised, or returned a non-finite or off-image
+box) is ``LOST`` at once.
+
+Confidence level
+----------------
+The thresholds are in units of the tracker's confidence *level*, its typical
+confidence while tracking well: the detector compares ``confidence / level``.
+A tracker that declares its level (:func:`adtrack.interface.confidence_level`;
+ADTrack, whose confidence is already normalised to ~1, and the OpenCV adapters
+declare 1.0, so their statuses are those of the raw confidence) is used as is.
+For any other tracker (e.g. dlib's PSR) the level is calibrated after each
+start of a track: it is the median of its finite confidences over the first
+``calibration_frames`` frames, the running median of the frames so far
+standing in until then (so those frames read about 1). A calibrated level that
+is not > 0 (a tracker that never reported confidence) makes every frame count
+as confidence 0. :meth:`LossDetector.calibration` reports the level, its
+spread (median absolute deviation over the level) and where it came from.
 
 Scoring (:func:`score_loss_detection`)
 --------------------------------------
@@ -96,6 +113,11 @@ class LossConfig:
         Confidence needed to leave ``LOST``; ``>= lost_below``.
     recover_after_s : float
         How long it must stay at or above ``recover_above``, s.
+    calibration_frames : int
+        Frames after the start of a track over which the confidence level of a
+        tracker that declares none is measured (>= 1; see the module docstring).
+
+    All thresholds are fractions of the tracker's confidence level.
 
     Notes
     -----
@@ -115,9 +137,15 @@ class LossConfig:
     lost_after_s: float = 0.3
     recover_above: float = 0.55
     recover_after_s: float = 0.2
+    calibration_frames: int = 10
 
     def __post_init__(self) -> None:
         owner = "LossConfig"
+        if isinstance(self.calibration_frames, bool) or \
+                not isinstance(self.calibration_frames, (int, np.integer)) or \
+                self.calibration_frames < 1:
+            raise ValueError(f"{owner}.calibration_frames must be an integer >= 1, "
+                             f"got {self.calibration_frames!r}")
         for name in ("uncertain_below", "lost_below", "recover_above"):
             check.number(owner, name, getattr(self, name), low=0.0)
         for name in ("lost_after_s", "recover_after_s"):
@@ -154,11 +182,45 @@ class LossDetector:
         self._recover_frames = frames_for(config.recover_after_s, period)
         self.reset()
 
-    def reset(self) -> None:
-        """Start a new track (status ``TRACKING``)."""
+    def reset(self, level: float | None = 1.0) -> None:
+        """Start a new track (status ``TRACKING``).
+
+        Parameters
+        ----------
+        level : float or None
+            The tracker's declared confidence level (> 0), or None to calibrate it
+            from the coming frames (see the module docstring).
+        """
+        if level is not None and not (math.isfinite(level) and level > 0):
+            raise ValueError(f"confidence level must be a finite number > 0 or None, "
+                             f"got {level!r}")
         self.status = TrackStatus.TRACKING
         self._low = 0
         self._high = 0
+        self._level = level
+        self._declared = level is not None
+        self._samples: list[float] = []
+
+    def calibration(self) -> dict[str, float | int | bool | None]:
+        """The confidence level in use: ``level`` (None while none is known),
+        ``declared`` (by the tracker) or calibrated over ``frames`` frames with
+        ``spread`` (median absolute deviation / level; None when declared)."""
+        spread = None
+        if self._samples and self._level is not None and self._level > 0:
+            samples = np.asarray(self._samples)
+            spread = float(np.median(np.abs(samples - self._level)) / self._level)
+        return {"level": self._level, "declared": self._declared,
+                "frames": len(self._samples), "spread": spread}
+
+    def _normalised(self, c: float, finite: bool) -> float:
+        """``c`` over the level, calibrating the level on the first frames."""
+        if not self._declared and len(self._samples) < self.config.calibration_frames:
+            if finite:
+                self._samples.append(c)
+            self._level = float(np.median(self._samples)) if self._samples else None
+        if self._level is None or self._level <= 0:
+            return 0.0
+        return c / self._level
 
     def update(self, confidence: float, in_image: bool = True) -> TrackStatus:
         """Status of the next frame.
@@ -166,13 +228,16 @@ class LossDetector:
         Parameters
         ----------
         confidence : float
-            Tracker confidence of this frame (~1 tracking, falling towards 0 on loss).
+            Tracker confidence of this frame (about the level while tracking, falling
+            towards 0 on loss).
         in_image : bool
             False when the tracked box lies entirely outside the image; counts as
             confidence 0.
         """
         cfg = self.config
-        c = float(confidence) if in_image and math.isfinite(confidence) else 0.0
+        finite = math.isfinite(confidence)
+        c = self._normalised(float(confidence) if in_image and finite else 0.0,
+                             finite and in_image)
         self._low = self._low + 1 if c < cfg.lost_below else 0
         self._high = self._high + 1 if c >= cfg.recover_above else 0
         if self.status == TrackStatus.LOST:
@@ -183,6 +248,14 @@ class LossDetector:
         else:
             self.status = TrackStatus.UNCERTAIN if c < cfg.uncertain_below else \
                 TrackStatus.TRACKING
+        return self.status
+
+    def fail(self) -> TrackStatus:
+        """Status of a frame the tracker failed on: ``LOST`` at once, counting as
+        confidence 0 (recovery needs ``recover_after_s`` of good frames)."""
+        self._low += 1
+        self._high = 0
+        self.status = TrackStatus.LOST
         return self.status
 
 

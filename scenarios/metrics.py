@@ -132,8 +132,11 @@ def summarise(records: Sequence[FrameRecord], frame_period_s: float, success: Su
         >= 0.5 s, null if none); ``longest_loss_s`` (longest such loss, seconds, 0 if
         none); ``loss_episodes`` (every such loss, :meth:`LossEpisode.to_dict`);
         ``mean_iou`` (same IoU convention); ``dp`` (centre
-        error <= 20 px) and ``auc`` (success-plot area) over the frames with ground
-        truth (OPE convention, :mod:`adtrack.eval.metrics`); ``visible_fraction``;
+        error <= 20 px), ``norm_dp`` (normalised precision: centre error over the
+        ground-truth width and height, at most 0.2, the same at every resolution) and
+        ``auc`` (success-plot area) over the frames with ground truth (OPE convention,
+        :mod:`adtrack.eval.metrics`; a frame without a track box counts as a miss);
+        ``visible_fraction``;
         ``loss_detection`` (precision/recall of status ``lost`` against the
         ground-truth loss, :func:`envs.loss.score_loss_detection`); ``status_counts``;
         ``crashed_at_s`` (time of the first frame with the drone touching the ground or
@@ -179,6 +182,7 @@ def summarise(records: Sequence[FrameRecord], frame_period_s: float, success: Su
         "loss_episodes": [e.to_dict() for e in episodes],
         "mean_iou": mean_iou,
         "dp": _finite(scores.dp),
+        "norm_dp": _finite(scores.norm_dp),
         "auc": _finite(scores.auc),
         "visible_fraction": float(np.mean(np.isfinite(ious))),
         "loss_detection": loss,

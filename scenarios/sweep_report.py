@@ -39,7 +39,7 @@ from scenarios.sweep_store import FAILED, OK, read_records, read_settings
 #: Confidence level of the intervals.
 CONFIDENCE = 0.95
 #: Metrics with intervals (fractions in [0, 1]; keys of metrics.json).
-METRICS = ("lock_fraction", "dp", "auc")
+METRICS = ("lock_fraction", "dp", "auc", "norm_dp")
 #: Metrics plotted against the scene quantities.
 PLOTTED = ("lock_fraction", "dp")
 #: Scene quantities of the plots (keys of the ``scene`` block) and their axis labels.
@@ -48,7 +48,7 @@ QUANTITIES = {"light_level": "light level (mean frame luminance, 0..1)",
 #: Bins per scene quantity (fewer when there are fewer distinct values).
 BINS = 5
 LABELS = {"lock_fraction": "lock fraction (IoU >= 0.3)", "dp": "DP (centre error <= 20 px)",
-          "auc": "AUC"}
+          "auc": "AUC", "norm_dp": "normalised DP (centre error <= 0.2 target sizes)"}
 
 
 @dataclass(frozen=True)
@@ -61,8 +61,13 @@ class Estimate:
     n: int
 
 
-def estimate(values: Sequence[float | None]) -> Estimate:
-    """Mean and :data:`CONFIDENCE` t-interval of fractions (None and NaN values left out)."""
+def estimate(values: Sequence[float | None],
+             bounds: tuple[float, float] | None = (0.0, 1.0)) -> Estimate:
+    """Mean and :data:`CONFIDENCE` t-interval (None and NaN values left out).
+
+    The interval is clipped to ``bounds`` (default: fractions in [0, 1]; None: not
+    clipped, e.g. for episode rewards or times).
+    """
     data = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
     n = len(data)
     if n == 0:
@@ -73,7 +78,9 @@ def estimate(values: Sequence[float | None]) -> Estimate:
     sem = float(stats.sem(data))
     low, high = (mean, mean) if sem == 0 else stats.t.interval(CONFIDENCE, n - 1, loc=mean,
                                                                scale=sem)
-    return Estimate(mean, float(max(0.0, low)), float(min(1.0, high)), n)
+    if bounds is not None:
+        low, high = max(bounds[0], low), min(bounds[1], high)
+    return Estimate(mean, float(low), float(high), n)
 
 
 def _scene(record: Mapping[str, Any], quantity: str) -> float | None:
@@ -85,7 +92,8 @@ def summary_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """One row per (scenario, tracker), sorted by scenario then tracker.
 
     ``runs`` counts finished runs, ``failed`` those that raised; the statistics are
-    over the others: ``lock_fraction``, ``dp``, ``auc`` (:class:`Estimate` as a dict),
+    over the others: ``lock_fraction``, ``dp``, ``auc``, ``norm_dp`` (:class:`Estimate`
+    as a dict; ``norm_dp`` is missing from runs recorded before it existed),
     ``mean_iou`` (mean), ``lost_runs`` (runs with a ground-truth loss),
     ``first_loss_s`` (median first-loss time of those, seconds), ``light_level``
     (mean) and ``target_size_px`` (median of the runs' medians).
@@ -102,7 +110,7 @@ def summary_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"scenario": scenario, "tracker": tracker, "runs": len(group),
                                "failed": len(group) - len(ok)}
         for metric in METRICS:
-            row[metric] = asdict(estimate([m[metric] for m in ok]))
+            row[metric] = asdict(estimate([m.get(metric) for m in ok]))
         row["mean_iou"] = float(np.mean([m["mean_iou"] for m in ok])) if ok else None
         row["lost_runs"] = len(losses)
         row["first_loss_s"] = float(np.median(losses)) if losses else None
@@ -219,19 +227,21 @@ def _markdown(settings: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
         f"{total} runs ({len(failures)} failed); controller {settings.get('controller', '-')}, "
         f"resolution {'x'.join(map(str, resolution)) if resolution else 'as in each scenario'}"
         f", duration {f'{duration:g} s' if duration else 'as in each scenario'}.", "",
-        f"Lock fraction, DP and AUC: mean over the runs (seeds) with the "
-        f"{CONFIDENCE:.0%} t-interval in brackets (clipped to [0, 1]). Lost: runs with a "
+        f"Lock fraction, DP, normalised DP (nDP: centre error at most 0.2 of the target's "
+        f"width and height, the same at every resolution) and AUC: mean over the runs "
+        f"(seeds) with the {CONFIDENCE:.0%} t-interval in brackets (clipped to [0, 1]). "
+        f"Lost: runs with a "
         f"ground-truth loss (IoU < 0.1 for 0.5 s); first loss: their median time. Light: "
         f"mean frame luminance (0..1); size: median sqrt(w h) of the visible target box.", "",
-        "| scenario | tracker | runs | failed | lock fraction | DP | AUC | lost | first loss "
-        "| light | size |",
-        "|---|---|---:|---:|---|---|---|---:|---:|---:|---:|",
+        "| scenario | tracker | runs | failed | lock fraction | DP | nDP | AUC | lost "
+        "| first loss | light | size |",
+        "|---|---|---:|---:|---|---|---|---|---:|---:|---:|---:|",
     ]
     for row in rows:
         lines.append(
             f"| {row['scenario']} | {row['tracker']} | {row['runs']} | {row['failed']} | "
             f"{_interval(row['lock_fraction'])} | {_interval(row['dp'])} | "
-            f"{_interval(row['auc'])} | {row['lost_runs']} | "
+            f"{_interval(row['norm_dp'])} | {_interval(row['auc'])} | {row['lost_runs']} | "
             f"{_number(row['first_loss_s'], 2, ' s')} | {_number(row['light_level'], 4)} | "
             f"{_number(row['target_size_px'], 1, ' px')} |")
     lines += ["", "## Plots", ""]

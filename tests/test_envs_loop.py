@@ -96,7 +96,7 @@ def test_errors():
     cfg = straight_car_config()
     with pytest.raises(ValueError, match="'ibvs' servoes on the tracked box"):
         PursuitLoop(cfg, tracker=None, controller="ibvs")
-    with pytest.raises(ValueError, match="tracker must be one of"):
+    with pytest.raises(ValueError, match="unknown tracker 'kcf'"):
         PursuitLoop(cfg, tracker="kcf")
     with pytest.raises(ValueError, match="controller must be one of"):
         PursuitLoop(cfg, controller="pid")

@@ -1,67 +1,49 @@
-"""Trackers the benchmark can run, by name.
+"""Trackers the benchmark and the closed loop can run, by name: the peers and their adapters.
 
-Every tracker follows one interface: ``tracker.init(frame, box)`` then
-``result = tracker.update(frame)`` per later frame, where ``frame`` is ``(H, W, 3)`` uint8
-RGB, ``box`` and ``result.box`` are ``(x, y, w, h)`` 0-based float pixels.
+Every tracker follows the protocol of :mod:`adtrack.interface`: ``tracker.init(frame, box)``
+then ``result = tracker.update(frame)`` per later frame, where ``frame`` is ``(H, W, 3)``
+uint8 RGB, ``box`` and ``result.box`` are ``(x, y, w, h)`` 0-based float pixels and
+``result.confidence`` says how sure the tracker is.
 
-Names resolve, in order, to:
+Names (tracker specs, resolved by :func:`adtrack.interface.resolve_tracker`) are:
 
 - the ADTrack family (``adtrack``, ``adtrack_ew``, ``bacf``, ... — every key of
-  ``adtrack.PRESETS``), built with ``adtrack.create(name)`` (imported lazily);
+  ``adtrack.PRESETS``), built with ``adtrack.create(name)``;
 - the OpenCV trackers that the installed ``cv2`` build can actually construct, named
   ``cv2_<kind>`` (``cv2_csrt``, ``cv2_kcf``, ``cv2_mil``, ...); trackers needing model
   files (DaSiamRPN, Nano, Vit, GOTURN) are listed only if they construct without them;
+- ``dlib``: dlib's correlation tracker (:class:`DlibTracker`; needs ``pip install dlib``
+  or ``dlib-bin``, never a dependency of this project);
 - ``static``: a baseline that repeats the initial box (the score of not tracking);
-- ``package.module:factory``: any importable zero-argument callable returning a tracker.
+- ``package.module:factory``: any importable callable returning a tracker, and the
+  names of installed plugins (entry-point group ``adtrack.trackers``).
 """
 
 from __future__ import annotations
 
 import functools
 import importlib
-import math
+import importlib.util
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import cv2
 import numpy as np
 
-Box = tuple[float, float, float, float]
+from adtrack.interface import (
+    Box,
+    BoxResult,
+    Tracker,
+    TrackerFactory,
+    create_tracker,
+    plugin_names,
+    resolve_tracker,
+)
 
-
-class Tracker(Protocol):
-    """The interface the runner drives."""
-
-    def init(self, frame: np.ndarray, box: Box) -> Any:
-        """Start tracking ``box`` (0-based ``(x, y, w, h)``) in the first frame."""
-
-    def update(self, frame: np.ndarray) -> Any:
-        """Track into the next frame; the result has ``.box`` (0-based ``(x, y, w, h)``)."""
-
-
-TrackerFactory = Callable[[], Tracker]
-
-
-@dataclass(frozen=True)
-class BoxResult:
-    """A tracking result: the box and how sure the tracker is.
-
-    Attributes
-    ----------
-    box : tuple of float
-        ``(x, y, w, h)``, 0-based pixels.
-    score : float
-        Tracker-specific response (NaN when it has none).
-    confidence : float
-        In ``[0, 1]``; for OpenCV trackers 1 when ``update`` succeeded, else 0.
-    """
-
-    box: Box
-    score: float = math.nan
-    confidence: float = math.nan
-
-
+#: pip package with OpenCV's contrib trackers (install it in place of opencv-python-headless).
+OPENCV_CONTRIB = "opencv-contrib-python-headless"
+#: Kinds only the contrib build has.
+CONTRIB_KINDS = frozenset({"CSRT", "KCF", "MOSSE", "Boosting", "MedianFlow", "TLD"})
 #: OpenCV tracker kinds probed, in the order they are listed.
 OPENCV_KINDS: tuple[str, ...] = (
     "CSRT", "KCF", "MIL", "MOSSE", "Boosting", "MedianFlow", "TLD", "GOTURN",
@@ -91,6 +73,11 @@ class OpenCVTracker:
     returned rectangle is reported as floats. When OpenCV reports a failure the last box
     is kept (OPE needs a box in every frame) and ``confidence`` is 0.
 
+    Confidence: OpenCV's trackers say only ok / not ok, so ``confidence`` is 1.0 when
+    ``update`` succeeded (and on ``init``) and 0.0 when it failed; the declared
+    :attr:`confidence_level` is 1.0, so the loop's loss detector reads a run of
+    failures as a loss (:mod:`envs.loss`).
+
     Parameters
     ----------
     kind : str
@@ -99,15 +86,28 @@ class OpenCVTracker:
     Raises
     ------
     ValueError
-        If the installed cv2 has no such tracker.
+        If the installed cv2 has no such tracker (naming the pip package that has it)
+        or cannot construct it without model files.
     """
+
+    #: Confidence while tracking (``update`` succeeded).
+    confidence_level = 1.0
 
     def __init__(self, kind: str):
         make = _opencv_constructor(kind)
         if make is None:
-            raise ValueError(f"this OpenCV build ({cv2.__version__}) has no {kind} tracker")
+            hint = f"; install {OPENCV_CONTRIB} in place of opencv-python-headless" \
+                if kind in CONTRIB_KINDS else ""
+            raise ValueError(f"this OpenCV build ({cv2.__version__}) has no {kind} "
+                             f"tracker{hint}")
+        try:
+            tracker = make()
+        except cv2.error as exc:
+            raise ValueError(f"OpenCV's {kind} tracker cannot be constructed (it needs model "
+                             f"files this project does not download): "
+                             f"{str(exc).strip().splitlines()[-1]}") from None
         self.kind = kind
-        self._tracker = make()
+        self._tracker = tracker
         self._box: Box = (0.0, 0.0, 0.0, 0.0)
 
     @staticmethod
@@ -116,12 +116,13 @@ class OpenCVTracker:
             return cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
         return cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
 
-    def init(self, frame: np.ndarray, box: Box) -> None:
+    def init(self, frame: np.ndarray, box: Box) -> BoxResult:
         """Initialise on ``frame`` (RGB or grey uint8) with 0-based ``(x, y, w, h)``."""
         x, y, w, h = (float(v) for v in box)
         rect = (round(x), round(y), max(1, round(w)), max(1, round(h)))
         self._tracker.init(self._bgr(frame), rect)
         self._box = (x, y, w, h)
+        return BoxResult(self._box, score=1.0, confidence=1.0)
 
     def update(self, frame: np.ndarray) -> BoxResult:
         """Track into ``frame``; see the class notes on failures."""
@@ -131,15 +132,69 @@ class OpenCVTracker:
         return BoxResult(self._box, score=float(ok), confidence=1.0 if ok else 0.0)
 
 
+class DlibTracker:
+    """Adapter for dlib's correlation tracker (``dlib.correlation_tracker``, DSST-like).
+
+    dlib takes the frame as RGB or grey uint8 and boxes as floating-point rectangles
+    (``dlib.drectangle``, inclusive right/bottom edges): ``(x, y, w, h)`` maps to
+    ``drectangle(x, y, x + w - 1, y + h - 1)`` and back, so boxes round-trip exactly.
+
+    Confidence: dlib's ``update`` returns the peak-to-sidelobe ratio (PSR) of its
+    correlation response, reported as ``confidence`` and ``score`` (dlib's docs: larger
+    is surer; around 7 and below the target is probably lost). Its level while
+    tracking depends on the scene, so the adapter declares no ``confidence_level``
+    and the loop calibrates it from the first frames after ``init`` (:mod:`envs.loss`).
+    ``init`` reports ``confidence`` NaN (no PSR before the first update).
+
+    Raises
+    ------
+    ImportError
+        When dlib is not installed (naming the pip packages that provide it).
+    """
+
+    def __init__(self) -> None:
+        try:
+            dlib = importlib.import_module("dlib")
+        except ImportError:
+            raise ImportError("the 'dlib' tracker needs dlib: pip install dlib (or the "
+                              "prebuilt dlib-bin); it is not a dependency of this project") \
+                from None
+        self._dlib = dlib
+        self._tracker = dlib.correlation_tracker()
+
+    def init(self, frame: np.ndarray, box: Box) -> BoxResult:
+        """Start on ``frame`` (RGB or grey uint8) with 0-based ``(x, y, w, h)``, pixels."""
+        x, y, w, h = (float(v) for v in box)
+        self._tracker.start_track(np.ascontiguousarray(frame),
+                                  self._dlib.drectangle(x, y, x + w - 1.0, y + h - 1.0))
+        return BoxResult((x, y, w, h))
+
+    def update(self, frame: np.ndarray) -> BoxResult:
+        """Track into ``frame``; ``confidence`` is dlib's PSR."""
+        psr = float(self._tracker.update(np.ascontiguousarray(frame)))
+        rect = self._tracker.get_position()
+        box = (float(rect.left()), float(rect.top()), float(rect.right() - rect.left() + 1.0),
+               float(rect.bottom() - rect.top() + 1.0))
+        return BoxResult(box, score=psr, confidence=psr)
+
+
 class StaticTracker:
-    """Baseline that reports the initial box in every frame."""
+    """Baseline that reports the initial box in every frame.
+
+    It never claims to track: ``confidence`` is 0 after ``init`` against a declared
+    :attr:`confidence_level` of 1, so in the loop its status is ``lost``.
+    """
+
+    #: Confidence level a tracking frame would have (it reports none).
+    confidence_level = 1.0
 
     def __init__(self) -> None:
         self._box: Box = (0.0, 0.0, 0.0, 0.0)
 
-    def init(self, frame: np.ndarray, box: Box) -> None:
+    def init(self, frame: np.ndarray, box: Box) -> BoxResult:
         """Remember ``box``."""
         self._box = tuple(float(v) for v in box)  # type: ignore[assignment]
+        return BoxResult(self._box, score=0.0, confidence=1.0)
 
     def update(self, frame: np.ndarray) -> BoxResult:
         """Return the initial box."""
@@ -177,45 +232,37 @@ def _adtrack_presets() -> tuple[dict[str, TrackerFactory], str | None]:
     return {name: functools.partial(create, name) for name in presets}, None
 
 
+def builtin_trackers() -> dict[str, TrackerFactory]:
+    """The adapters' names, mapped to their factories: ``cv2_<kind>`` for every kind of
+    :data:`OPENCV_KINDS`, ``dlib`` and ``static``.
+
+    The factory of a kind this cv2 build lacks, or of ``dlib`` when dlib is missing,
+    raises a clear error naming what to install (:class:`OpenCVTracker`,
+    :class:`DlibTracker`).
+    """
+    opencv = {f"cv2_{kind.lower()}": functools.partial(OpenCVTracker, kind)
+              for kind in OPENCV_KINDS}
+    return {**opencv, "dlib": DlibTracker, "static": StaticTracker}
+
+
+def _dlib_installed() -> bool:
+    return importlib.util.find_spec("dlib") is not None
+
+
 def available_trackers() -> dict[str, TrackerFactory]:
     """Every tracker name the benchmark can run now, mapped to its factory.
 
     ADTrack presets come first (when the ``adtrack`` package provides them), then the
-    OpenCV trackers, then ``static``.
+    OpenCV trackers this build constructs, ``dlib`` when it is installed, ``static``,
+    and the installed plugins (entry-point group ``adtrack.trackers``).
     """
     presets, _ = _adtrack_presets()
-    return {**presets, **opencv_trackers(), "static": StaticTracker}
+    dlib = {"dlib": DlibTracker} if _dlib_installed() else {}
+    plugins = {name: functools.partial(create_tracker, name) for name in plugin_names()
+               if name not in presets}
+    return {**presets, **opencv_trackers(), **dlib, "static": StaticTracker, **plugins}
 
 
-def resolve_tracker(name: str) -> TrackerFactory:
-    """Return the factory of a tracker name or ``module:callable`` spec.
-
-    Raises
-    ------
-    ValueError
-        If the name is unknown (the message lists the available names, and why the
-        ADTrack presets are missing if they are) or the spec cannot be imported.
-    """
-    if ":" in name:
-        module_name, _, attr = name.partition(":")
-        try:
-            factory = getattr(importlib.import_module(module_name), attr)
-        except (ImportError, AttributeError) as exc:
-            raise ValueError(f"cannot load tracker factory {name!r}: {exc}") from None
-        if not callable(factory):
-            raise ValueError(f"tracker factory {name!r} is not callable")
-        return factory
-    trackers = available_trackers()
-    if name in trackers:
-        return trackers[name]
-    _, why = _adtrack_presets()
-    extra = f" (ADTrack presets unavailable: {why})" if why else ""
-    raise ValueError(
-        f"unknown tracker {name!r}; available: {', '.join(trackers)}{extra}; "
-        "or give package.module:factory"
-    )
-
-
-def create_tracker(name: str) -> Tracker:
-    """Construct a tracker by name (see :func:`resolve_tracker`)."""
-    return resolve_tracker(name)()
+__all__ = ["OPENCV_KINDS", "Box", "BoxResult", "DlibTracker", "OpenCVTracker",
+           "StaticTracker", "Tracker", "TrackerFactory", "available_trackers",
+           "builtin_trackers", "create_tracker", "opencv_trackers", "resolve_tracker"]
