@@ -15,7 +15,9 @@ the median per frame of
   ``night`` (lighting + blur + sensor) and ``truth``;
 * the night model split on one captured frame: ``lighting`` (illuminance, electron
   rate, light sources in view), ``blur`` (flow + motion blur at the frame's motion),
-  ``sensor`` (auto-exposure, noise, ADC, tone map).
+  ``sensor`` (auto-exposure, noise, ADC, tone map), ``isp`` (the preset's
+  :mod:`sim.isp` steps on the sensor's frame: denoise, tone curve, sharpening,
+  JPEG; after a first frame, so a temporal filter blends every time).
 
 Times are thread CPU time (``time.thread_time``) of this process's thread; the EGL
 plugin's llvmpipe renders on its own threads, so its wall time is shown too (the
@@ -34,6 +36,7 @@ import numpy as np
 
 from sim import glrender
 from sim.control import pursuit_setpoint
+from sim.isp import Isp
 from sim.nightcam import electron_rate, exposure_flow, illuminance, motion_blur, splat_emitters
 from sim.presets import world_config
 from sim.render import load_egl
@@ -114,6 +117,10 @@ def bench(preset: str, renderer: str, size: tuple[int, int], frames: int) -> dic
             night.sensor.read_out(rate)
 
         out["sensor"] = _median_ms(sensor, 10)
+        sensor_image = night.sensor.read_out(rate)[1]
+        isp = Isp(cfg.isp)
+        isp.process(sensor_image)
+        out["isp"] = _median_ms(lambda: isp.process(sensor_image), 20)
         out["lights"] = float(len(lights))
         return out
     finally:
@@ -139,7 +146,7 @@ def main() -> None:
     cv2.setNumThreads(1)
     renderers = ["gl", "tiny", "egl"] if glrender.available() else ["tiny", "egl"]
     columns = ("session", "session_wall", "physics", "render", "night", "truth", "lighting",
-               "blur", "sensor")
+               "blur", "sensor", "isp")
     print(f"preset {args.preset}, {args.frames} frames; median ms per frame "
           "(thread CPU; session_wall is wall clock)")
     print(f"{'renderer':8s} {'size':>8s} " + " ".join(f"{c:>12s}" for c in columns)

@@ -138,14 +138,12 @@ ISP_PRESETS: dict[str, IspConfig] = {
     "day": IspConfig(denoise="bilateral", denoise_sigma_px=0.8, denoise_sigma_levels=10.0,
                      sharpen_amount=0.5, jpeg_quality=90),
     "dusk": IspConfig(denoise="bilateral", denoise_sigma_px=1.0, denoise_sigma_levels=20.0,
-                      temporal_strength=0.3, sharpen_amount=0.4, jpeg_quality=85),
-    "urban_night": IspConfig(denoise="bilateral", denoise_sigma_px=1.2,
-                             denoise_sigma_levels=30.0, temporal_strength=0.5,
-                             tone_black=0.03, tone_gamma=1.3, sharpen_amount=0.3,
-                             jpeg_quality=80),
-    "moonless_rural": IspConfig(denoise="bilateral", denoise_sigma_px=1.5,
-                                denoise_sigma_levels=40.0, temporal_strength=0.6,
-                                tone_black=0.04, tone_gamma=1.3, sharpen_amount=0.2,
+                      sharpen_amount=0.4, jpeg_quality=85),
+    "urban_night": IspConfig(denoise="bilateral", denoise_sigma_px=1.0,
+                             denoise_sigma_levels=6.0, tone_black=0.015, tone_gamma=1.15,
+                             sharpen_amount=0.3, jpeg_quality=90),
+    "moonless_rural": IspConfig(denoise="bilateral", denoise_sigma_px=2.0,
+                                denoise_sigma_levels=50.0, sharpen_amount=0.3,
                                 jpeg_quality=80),
 }
 
@@ -254,10 +252,13 @@ class Isp:
             if previous is None or previous.shape != current.shape:
                 blended = current
             else:
-                diff = previous - current
-                still = np.abs(diff).max(axis=2) <= cfg.temporal_threshold_levels
+                diff = cv2.subtract(previous, current)
+                change = cv2.absdiff(previous, current).reshape(-1, 3)
+                largest = np.maximum(np.maximum(change[:, 0], change[:, 1]), change[:, 2])
+                still = largest.reshape(current.shape[:2]) <= cfg.temporal_threshold_levels
                 static = float(still.mean())
-                blended = current + np.float32(cfg.temporal_strength) * diff * still[..., None]
+                weight = still.astype(np.float32) * np.float32(cfg.temporal_strength)
+                blended = current + diff * cv2.merge([weight, weight, weight])
             self._previous = blended
             out = np.clip(blended + 0.5, 0.0, 255.0).astype(np.uint8)
         if cfg.tone_black != 0.0 or cfg.tone_gamma != 1.0:

@@ -238,7 +238,7 @@ SENSOR_PRESETS: dict[str, SensorConfig] = {
     "day": SensorConfig(exposure_s=1e-3, gain_max=4.0, exposure_max_s=1.0 / 60.0,
                         ae_target=0.18),
     "dusk": SensorConfig(exposure_s=1.0 / 60.0, gain_max=32.0, exposure_max_s=1.0 / 30.0),
-    "urban_night": SensorConfig(exposure_s=1.0 / 30.0, gain=8.0, gain_max=64.0,
+    "urban_night": SensorConfig(exposure_s=1.0 / 30.0, gain=8.0, gain_max=8.0,
                                 exposure_max_s=1.0 / 30.0, ae_target=0.15),
     "moonless_rural": SensorConfig(exposure_s=1.0 / 30.0, gain=32.0, gain_max=128.0,
                                    exposure_max_s=1.0 / 30.0, ae_target=0.12),
