@@ -23,25 +23,36 @@ ScaleModelSample = Literal["shift", "resample"]
 class PlusConfig:
     """Our additions beyond the paper, read by :class:`adtrack.plus.ADTrackPlus` only.
 
-    ``illumination`` ("frame"): the enhancer is switched per frame from the
-    log-average luminance of the raw search window (:func:`adtrack.enhancer.log_average_luminance`)
-    instead of once per sequence: dark below ``TrackerConfig.dark_threshold``, bright again
-    above ``dark_threshold * bright_margin`` (hysteresis, so a window near the threshold
-    does not flip every frame); "sequence" keeps the base configuration's ``enhance``.
-    ``bright_margin`` (1.5): see above; ``>= 1``.
+    A frame is *dark* when the log-average luminance of the raw frame (the journal's
+    judge, :func:`adtrack.plus.frame_log_average`) is below ``TrackerConfig.dark_threshold``
+    (0.148), and bright again above ``dark_threshold * bright_margin`` (hysteresis).
+
+    ``illumination`` ("frame"): judged on every frame; "sequence": once, on the first.
+    ``bright_margin`` (1.5, ``>= 1``): see above.
+    ``bright_enhance`` (True): bright frames are enhanced too (the ICRA code's "always");
+    False enhances dark frames only (the journal's rule, applied per frame).
+    ``dark_denoise_sigma`` (0 px): standard deviation of a Gaussian blur of a dark frame
+    before any feature is computed (frame pixels; 0: none).
     """
 
     illumination: Literal["frame", "sequence"] = "frame"
     bright_margin: float = 1.5
+    bright_enhance: bool = True
+    dark_denoise_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         if self.illumination not in ("frame", "sequence"):
             raise ValueError(
                 f"PlusConfig.illumination must be 'frame' or 'sequence', got {self.illumination!r}"
             )
-        if not (isinstance(self.bright_margin, (int, float)) and math.isfinite(self.bright_margin)
-                and self.bright_margin >= 1):
-            raise ValueError(f"PlusConfig.bright_margin must be >= 1, got {self.bright_margin!r}")
+        for name, low in (("bright_margin", 1.0), ("dark_denoise_sigma", 0.0)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= low):
+                raise ValueError(f"PlusConfig.{name} must be >= {low:g}, got {value!r}")
+        if not isinstance(self.bright_enhance, bool):
+            raise TypeError(
+                f"PlusConfig.bright_enhance must be a bool, got {self.bright_enhance!r}"
+            )
 
 
 @dataclass(frozen=True)

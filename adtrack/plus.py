@@ -6,13 +6,13 @@ preset (re-detection thresholds, scale model size) are ordinary
 :class:`~adtrack.config.TrackerConfig` fields.  What each addition changes and its
 measured effect are in ``docs/adtrack_plus.md``.
 
-Per-frame illumination (``PlusConfig.illumination = "frame"``): the faithful tracker
-decides once, at :meth:`~adtrack.tracker.ADTrack.init`, whether features come from
-the enhanced image (ICRA code: always; journal code: from the first frame's
-log-average luminance).  Here the journal's judge, the log-average luminance of
-the raw frame, is applied on every frame, with hysteresis (:func:`judge_dark`), so a sequence that
-darkens (dusk, a tunnel, a lamp switched off) is enhanced from the frame it gets
-dark, and one that brightens stops being enhanced.
+Illumination judged per frame (``PlusConfig.illumination = "frame"``): the faithful
+tracker decides once, at :meth:`~adtrack.tracker.ADTrack.init`, whether features come
+from the enhanced image (ICRA code: always; journal code: from the first frame's
+log-average luminance).  Here the journal's judge is applied to every frame, with
+hysteresis (:func:`judge_dark`), and its verdict drives the pretreatment of that
+frame: a dark frame is blurred (``dark_denoise_sigma``) and enhanced; a bright one is
+enhanced only with ``bright_enhance``.  :attr:`ADTrackPlus.dark_history` keeps the verdicts.
 
 Conventions: frames ``(H, W, 3)`` uint8 RGB or ``(H, W)`` uint8 gray; boxes
 ``(x, y, w, h)`` 0-based float pixels; centres ``(row, col)`` 0-based pixels.
@@ -20,6 +20,9 @@ Conventions: frames ``(H, W, 3)`` uint8 RGB or ``(H, W)`` uint8 gray; boxes
 
 from __future__ import annotations
 
+from typing import Any
+
+import cv2
 import numpy as np
 
 from adtrack.config import PlusConfig, TrackerConfig
@@ -72,34 +75,52 @@ class ADTrackPlus(ADTrack):
     def __init__(self, config: TrackerConfig) -> None:
         if config.plus is None:
             raise ValueError("ADTrackPlus needs TrackerConfig.plus (a PlusConfig); got None")
+        if config.enhance != "always" or config.bright_overrides is not None:
+            raise ValueError(
+                "ADTrackPlus decides the enhancer per frame (PlusConfig); TrackerConfig.enhance "
+                f"must be 'always' and bright_overrides None, got {config.enhance!r}, "
+                f"{config.bright_overrides!r}"
+            )
         super().__init__(config)
         self.plus: PlusConfig = config.plus
-        #: Per frame since :meth:`init`: whether it was judged dark (enhanced).
+        #: Per frame since :meth:`init`: whether it was judged dark.
         self.dark_history: list[bool] = []
         #: Frame indices (0 = the :meth:`init` frame) at which a loss was declared and the
         #: re-detection search began (``TrackerConfig.redetect``).
         self.loss_frames: list[int] = []
+        self._dark = False
 
-    def _decide_enhancement(self, frame: np.ndarray) -> bool:
-        """At :meth:`init`: the base decision, or with per-frame illumination the first judge."""
-        enhanced = super()._decide_enhancement(frame)
-        if self.plus.illumination == "frame":
-            enhanced = self._judge(frame, was_dark=True)
-        self.dark_history = [enhanced]
-        self.loss_frames = []
-        return enhanced
+    def init(self, frame: np.ndarray, box: Any) -> TrackResult:
+        """Start tracking as :meth:`ADTrack.init`, the first frame judged first."""
+        self._dark = self._judge(validate_frame(frame), was_dark=True)
+        self.dark_history, self.loss_frames = [self._dark], []
+        return super().init(frame, box)
 
     def update(self, frame: np.ndarray) -> TrackResult:
         """Track into ``frame`` as :meth:`ADTrack.update`, after judging its illumination."""
         if self.plus.illumination == "frame" and self._initialised:
             frame = validate_frame(frame, self._frame_shape)
-            self._enhanced = self._judge(frame, was_dark=self._enhanced)
+            self._dark = self._judge(frame, was_dark=self._dark)
+            self._enhanced = self._dark or self.plus.bright_enhance
         searching = self._redetector is not None and self._redetector.searching
         result = super().update(frame)
         if self._redetector is not None and self._redetector.searching and not searching:
             self.loss_frames.append(len(self.dark_history))
-        self.dark_history.append(self._enhanced)
+        self.dark_history.append(self._dark)
         return result
+
+    def _decide_enhancement(self, frame: np.ndarray) -> bool:
+        """At :meth:`init`: enhanced if the first frame is dark or ``bright_enhance``."""
+        super()._decide_enhancement(frame)
+        return self._dark or self.plus.bright_enhance
+
+    def _image(self, frame: np.ndarray) -> np.ndarray:
+        """The frame as the features see it; a dark frame blurred by ``dark_denoise_sigma`` px."""
+        image = super()._image(frame)
+        sigma = self.plus.dark_denoise_sigma
+        if self._dark and sigma > 0:
+            return cv2.GaussianBlur(image, (0, 0), sigma)
+        return image
 
     def _judge(self, frame: np.ndarray, was_dark: bool) -> bool:
         """Dark verdict of a whole frame (:func:`frame_log_average`, with hysteresis)."""

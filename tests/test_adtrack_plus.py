@@ -45,6 +45,8 @@ def test_bad_plus_settings_are_rejected():
         PlusConfig(bright_margin=0.5)
     with pytest.raises(TypeError, match=r"TrackerConfig\.plus"):
         TrackerConfig(plus="frame")
+    with pytest.raises(ValueError, match="enhance must be 'always'"):
+        adtrack.create("adtrack_plus", enhance="auto")
     with pytest.raises(ValueError, match="scale_model_min_area"):
         TrackerConfig(scale_model_min_area=1000.0)
 
@@ -66,8 +68,8 @@ def test_frame_log_average_of_a_uniform_frame(level):
 
 def test_per_frame_illumination_switches_when_the_frames_darken():
     # Biker (a day sequence) with its last 10 of 25 frames at a tenth of the light:
-    # the judge turns the enhancer on from the first dark frame; the faithful tracker
-    # decided once at init and the "sequence" variant keeps that decision.
+    # the judge calls them dark from the first dark frame on; the "sequence" variant
+    # keeps the first frame's verdict, and the faithful tracker enhances throughout.
     frames, truth = _real("other/Biker", 25)
     darkened = frames[:15] + [(f.astype(np.float32) * 0.1).astype(np.uint8) for f in frames[15:]]
     assert frame_log_average(frames[0]) > 0.148 * 1.5 > 0.148 > frame_log_average(darkened[-1])
@@ -76,7 +78,7 @@ def test_per_frame_illumination_switches_when_the_frames_darken():
     assert plus.dark_history == [False] * 15 + [True] * 10
     once = adtrack.create("adtrack_plus", plus=PlusConfig(illumination="sequence"))
     _track(once, darkened, truth[0])
-    assert once.dark_history == [True] * 25
+    assert once.dark_history == [False] * 25
     faithful = adtrack.create("adtrack")
     _track(faithful, darkened, truth[0])
     assert faithful.is_dark  # "always" enhanced, bright first frame or not
