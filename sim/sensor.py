@@ -105,7 +105,7 @@ class SensorConfig:
     gain : float
         Analog gain (manual value, or the auto-exposure start), in ``[gain_min, gain_max]``.
     gain_min, gain_max : float
-        Analog-gain limits, ``1 <= gain_min <= gain_max``.
+        Gain limits (the total analogue times digital gain), ``1 <= gain_min <= gain_max``.
     auto_exposure : bool
         Whether exposure and gain follow the metered scene.
     ae_target : float

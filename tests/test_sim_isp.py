@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from sim.camera import CameraPose, Intrinsics, look_rotation
 from sim.isp import ISP_PRESETS, Isp, IspConfig, isp_preset, noise_reduction, tone_curve_lut
+from sim.lights import PointLight
+from sim.nightcam import NightCamera, NightCameraConfig
+from sim.render import surface_geometry
 from sim.sensor import Exposure, Sensor, SensorConfig, auto_exposure, longest_exposure_s
 
 
@@ -169,3 +174,28 @@ def test_sensor_bounds_even_a_manual_exposure_by_the_frame_period() -> None:
     assert longest_exposure_s(config, None) == pytest.approx(1 / 30)
     with pytest.raises(ValueError, match="frame_period_s must be a positive"):
         longest_exposure_s(config, 0.0)
+
+
+# ----------------------------------------------------------------- in the night camera
+
+
+def test_night_camera_delivers_the_isp_frame_and_keeps_the_sensor_frame() -> None:
+    intr = Intrinsics(80, 60, math.radians(70.0))
+    depth = np.full((60, 80), 10.0, np.float32)
+    sky = np.zeros((60, 80), bool)
+    geo = surface_geometry(depth, intr, sky)
+    albedo = np.full((3, 60, 80), 0.3, np.float32)
+    pose = CameraPose(look_rotation(0.0, -math.pi / 2), np.array([0.0, 0.0, 10.0]))
+    lamps = [PointLight((0.0, 0.0, 5.0), 2000.0)]
+    night = NightCameraConfig.preset("urban_night")
+    plain = replace(night, isp=IspConfig())
+    shot = NightCamera(night, intr, seed=2).capture(albedo, geo, depth, pose, lamps)
+    raw = NightCamera(plain, intr, seed=2).capture(albedo, geo, depth, pose, lamps)
+    # Same sensor, seed and scene: the same physics, then the ISP or not.
+    np.testing.assert_array_equal(shot.sensor_image, raw.sensor_image)
+    assert raw.image is raw.sensor_image
+    expected, _ = Isp(night.isp).process(raw.sensor_image)
+    np.testing.assert_array_equal(shot.image, expected)
+    assert not np.array_equal(shot.image, shot.sensor_image)
+    assert shot.metadata["isp"]["jpeg_quality"] == night.isp.jpeg_quality
+    assert raw.metadata["isp"]["denoise"] == "none"
