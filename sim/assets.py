@@ -20,7 +20,7 @@ renderer and the EGL plugin draw (the plugin ignores vertex-array meshes).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -292,8 +292,11 @@ class Palette:
     """A texture of flat colour patches; :meth:`uv` gives the UV of a colour's patch.
 
     Colours are linear albedo triples in [0, 1]; the palette holds up to
-    ``SIDE * SIDE`` colours. Patches are ``patch_px`` texels wide so that texture
-    filtering at the patch centre returns the flat colour.
+    ``SIDE * SIDE`` patches. Patches are ``patch_px`` texels wide so that texture
+    filtering at the patch centre returns the flat colour. A patch may also emit:
+    its luminance per channel (cd/m^2, the convention of the lights: a white
+    emitter of luminance ``L`` has ``L`` in each channel) is held by
+    :meth:`emission_image`, an image with the same layout.
     """
 
     SIDE = 16
@@ -302,9 +305,19 @@ class Palette:
         self.patch_px = patch_px
         self._colours: dict[tuple[float, ...], int] = {}
 
-    def uv(self, colour: Colour) -> tuple[float, float]:
-        """UV of the patch centre for ``colour`` (added to the palette on first use)."""
-        key = tuple(float(np.clip(c, 0.0, 1.0)) for c in colour)
+    def uv(self, colour: Colour, emission_cd_m2: Colour = (0.0, 0.0, 0.0)) -> tuple[float, float]:
+        """UV of the patch centre for ``colour`` emitting ``emission_cd_m2`` (added on first use).
+
+        Raises
+        ------
+        ValueError
+            When the palette is full or the luminance is negative or not finite.
+        """
+        glow = tuple(float(c) for c in emission_cd_m2)
+        if len(glow) != 3 or not all(math.isfinite(c) and c >= 0.0 for c in glow):
+            raise ValueError(f"Palette.uv: emission_cd_m2 must be 3 finite numbers >= 0, "
+                             f"got {emission_cd_m2!r}")
+        key = tuple(float(np.clip(c, 0.0, 1.0)) for c in colour) + glow
         if key not in self._colours and len(self._colours) == self.SIDE**2:
             raise ValueError(f"palette is full ({self.SIDE**2} colours)")
         index = self._colours.setdefault(key, len(self._colours))
@@ -312,16 +325,23 @@ class Palette:
         # PyBullet puts v = 1 at the first image row.
         return ((col + 0.5) / self.SIDE, 1.0 - (row + 0.5) / self.SIDE)
 
+    def _fill(self, dtype: type, values) -> np.ndarray:
+        size = self.patch_px
+        img = np.zeros((self.SIDE * size, self.SIDE * size, 3), dtype)
+        for key, index in self._colours.items():
+            col, row = index % self.SIDE, index // self.SIDE
+            img[row * size:(row + 1) * size, col * size:(col + 1) * size] = values(key)
+        return img
+
     def image(self) -> np.ndarray:
         """The palette texture, (H, W, 3) uint8 RGB (image row 0 is v = 1)."""
-        size = self.patch_px
-        img = np.zeros((self.SIDE * size, self.SIDE * size, 3), np.uint8)
-        for colour, index in self._colours.items():
-            col, row = index % self.SIDE, index // self.SIDE
-            img[row * size:(row + 1) * size, col * size:(col + 1) * size] = _to_uint8(
-                np.asarray(colour)
-            )
-        return img
+        return self._fill(np.uint8, lambda key: _to_uint8(np.asarray(key[:3])))
+
+    def emission_image(self) -> np.ndarray | None:
+        """Luminance of the patches, (H, W, 3) float32 cd/m^2 per channel; None if none emits."""
+        if not any(any(key[3:]) for key in self._colours):
+            return None
+        return self._fill(np.float32, lambda key: np.asarray(key[3:], np.float32))
 
 
 def periodic_noise(rng: np.random.Generator, shape: tuple[int, int], scale_px: float) -> np.ndarray:
@@ -379,28 +399,66 @@ def road_texture(rng: np.random.Generator, width_px: int = 128, length_px: int =
     return _to_uint8(albedo)
 
 
-#: Where in a facade texture the plain wall is (used for roofs and plain faces).
-FACADE_WALL_UV = (0.04, 0.04)
+#: Window bays per facade texture (across, up): each bay is one window, lit or not, so
+#: a facade shows its lit pattern repeat only every 16 bays (48 m) and 8 floors.
+FACADE_BAYS = (16, 8)
+#: Where in a facade texture the plain wall is (used for roofs and plain faces): a texel
+#: left of and below the first bay's window.
+FACADE_WALL_UV = (0.005, 0.005)
 
 
-def facade_texture(rng: np.random.Generator, wall: Colour, size: int = 64,
-                   lit_fraction: float = 0.0) -> np.ndarray:
-    """One window bay of a facade, (size, size, 3) uint8 tiling horizontally and vertically.
+@dataclass(frozen=True)
+class FacadeTextures:
+    """A facade texture of :data:`FACADE_BAYS` window bays and its emission.
 
-    A dark glass window (albedo 0.05-0.08, or a warm 0.5 when "lit", with probability
-    ``lit_fraction``) on a wall of albedo ``wall`` with mild noise. The wall texel at
-    :data:`FACADE_WALL_UV` is plain wall.
+    Attributes
+    ----------
+    albedo : (H, W, 3) uint8
+        Wall with one dark glass window (albedo 0.05-0.08) per bay.
+    emission : (H, W, 3) float32
+        Luminance per channel of the lit windows, cd/m^2 (0 elsewhere); same layout.
+    lit : (rows, cols) bool
+        Which bays are lit, image row 0 at the top (the top floor of the repeat).
     """
+
+    albedo: np.ndarray
+    emission: np.ndarray
+    lit: np.ndarray
+
+
+def facade_textures(rng: np.random.Generator, wall: Colour, lit_fraction: float = 0.0,
+                    luminance_cd_m2: float = 0.0, colours: tuple[Colour, ...] = ((1.0, 1.0, 1.0),),
+                    bay_px: int = 32, spread: float = 0.5) -> FacadeTextures:
+    """A block of window bays tiling horizontally and vertically, with lit windows.
+
+    Each window is lit independently with probability ``lit_fraction``; a lit one
+    emits ``luminance_cd_m2 * exp(spread * N(0, 1) - spread^2 / 2)`` (a lognormal
+    spread, mean ``luminance_cd_m2``: curtains, room depth, lamp power) in one of
+    ``colours`` (weights normalised to sum 3, so a luminance ``L`` is ``L`` per channel
+    on average). The wall texel at :data:`FACADE_WALL_UV` is plain wall.
+    """
+    cols, rows = FACADE_BAYS
+    height, width = rows * bay_px, cols * bay_px
     albedo = np.asarray(wall, dtype=float) * (
-        1.0 + 0.08 * periodic_noise(rng, (size, size), 2.0)[..., None]
+        1.0 + 0.08 * periodic_noise(rng, (height, width), 2.0)[..., None]
     )
-    lo, hi = int(0.25 * size), int(0.75 * size)
-    top, bottom = int(0.3 * size), int(0.85 * size)
-    lit = rng.random() < lit_fraction
-    glass = np.array([0.5, 0.42, 0.25]) if lit else np.array([0.05, 0.06, 0.08])
-    albedo[top:bottom, lo:hi] = glass
-    albedo[top - 1:top + 1, lo - 1:hi + 1] = 0.6 * np.asarray(wall)
-    return _to_uint8(albedo)
+    lo, hi = int(0.25 * bay_px), int(0.75 * bay_px)
+    top, bottom = int(0.3 * bay_px), int(0.85 * bay_px)
+    lit = rng.random((rows, cols)) < lit_fraction
+    level = luminance_cd_m2 * np.exp(spread * rng.standard_normal((rows, cols))
+                                     - 0.5 * spread**2)
+    tint = np.asarray(colours, dtype=float)
+    tint = 3.0 * tint / tint.sum(axis=1, keepdims=True)
+    choice = rng.integers(len(tint), size=(rows, cols))
+    emission = np.zeros((height, width, 3), np.float32)
+    for r in range(rows):
+        for c in range(cols):
+            y, x = r * bay_px, c * bay_px
+            albedo[y + top:y + bottom, x + lo:x + hi] = (0.05, 0.06, 0.08)
+            albedo[y + top - 1:y + top + 1, x + lo - 1:x + hi + 1] = 0.6 * np.asarray(wall)
+            if lit[r, c]:
+                emission[y + top:y + bottom, x + lo:x + hi] = level[r, c] * tint[choice[r, c]]
+    return FacadeTextures(_to_uint8(albedo), emission, lit)
 
 
 def write_obj(path: Path, mesh: Mesh) -> None:
@@ -436,11 +494,15 @@ class AssetRegistry:
     body_textures : dict of int to int
         Texture id shown on each body's base (PyBullet's visual shape data does not
         report textures set by ``changeVisualShape``).
+    emission : dict of int to (H, W, 3) float32
+        Luminance map (cd/m^2 per channel) of an emissive texture id, in the texture's
+        UV layout (lit windows, signs, LED strips); textures without one do not emit.
     """
 
     meshes: dict[str, Mesh]
     textures: dict[int, np.ndarray]
     body_textures: dict[int, int]
+    emission: dict[int, np.ndarray] = field(default_factory=dict)
 
 
 class AssetBuilder:
@@ -484,19 +546,28 @@ class AssetBuilder:
             raise RuntimeError(f"PyBullet could not load the mesh {path}")
         return shape
 
-    def texture(self, name: str, image_rgb: np.ndarray) -> int:
-        """Load an RGB uint8 image (H, W, 3) as a texture; return its id."""
+    def texture(self, name: str, image_rgb: np.ndarray,
+                emission: np.ndarray | None = None) -> int:
+        """Load an RGB uint8 image (H, W, 3) as a texture; return its id.
+
+        ``emission`` (H', W', 3) float32, cd/m^2 per channel, in the same UV layout,
+        makes the texture emissive (kept in :attr:`AssetRegistry.emission` for the
+        OpenGL renderer; PyBullet's own renderers do not show emission).
+        """
         path = self._path(name, ".png")
         if not cv2.imwrite(str(path), np.ascontiguousarray(image_rgb[..., ::-1])):
             raise OSError(f"could not write texture {path}")
         texture_id = p.loadTexture(str(path), physicsClientId=self.client)
         self.registry.textures[texture_id] = np.ascontiguousarray(image_rgb, dtype=np.uint8)
+        if emission is not None:
+            self.registry.emission[texture_id] = np.ascontiguousarray(emission, dtype=np.float32)
         return texture_id
 
     def palette_texture(self) -> int:
         """The palette as a texture (loaded on first call; add no colours after it)."""
         if self._palette_id is None:
-            self._palette_id = self.texture("palette", self.palette.image())
+            self._palette_id = self.texture("palette", self.palette.image(),
+                                            self.palette.emission_image())
         return self._palette_id
 
     def apply_texture(self, body_id: int, texture_id: int) -> None:

@@ -12,7 +12,11 @@ for every pixel (row 0 at the top, pixel centres sampled as :attr:`Intrinsics.ra
 * the depth along the optical axis, metres (``far`` on sky pixels), computed in
   the vertex shader from the optical-frame position (not through the depth buffer);
 * the body id, as PyBullet's segmentation gives it for a base link
-  (``body + ((link + 1) << 24)`` with link -1); -1 on sky.
+  (``body + ((link + 1) << 24)`` with link -1); -1 on sky;
+* the emitted luminance (cd/m^2 per channel, float) from the emission map of the
+  body's texture (:attr:`sim.assets.AssetRegistry.emission`: lit windows, signs,
+  LED strips), trilinear-filtered like the albedo, so a window smaller than a
+  pixel contributes its area-weighted share; 0 where the texture has none.
 
 The night model (:mod:`sim.nightcam`) lights these buffers; its physics does not
 depend on which renderer made them.
@@ -88,6 +92,10 @@ void main() {
 _FRAGMENT = """
 #version 330
 uniform sampler2D albedo_map;
+#if EMISSIVE
+uniform sampler2D emission_map;
+uniform float emission_scale;  // cd/m^2 of a texel value 1
+#endif
 uniform vec4 colour;
 uniform int body;
 uniform mat3 world_to_cam;
@@ -96,15 +104,28 @@ in vec3 world_pos;
 in vec3 world_normal;
 in vec2 uv;
 in float depth_m;
-layout(location = 0) out vec4 out_albedo;
+layout(location = 0) out uvec4 out_packed;  // body + 1, albedo RGBA8, emission halves
 layout(location = 1) out vec4 out_normal_depth;
-layout(location = 2) out int out_body;
+// Half-float bits of v >= 0, truncated (relative error < 2^-10); 0 below 2^-14, 65504 above.
+uint half_bits(float v) {
+    uint f = floatBitsToUint(v);
+    int e = int((f >> 23) & 0xFFu) - 112;
+    if (e <= 0) return 0u;
+    if (e >= 31) return 0x7BFFu;
+    return (uint(e) << 10) | ((f >> 13) & 0x3FFu);
+}
 void main() {
     vec3 n = normalize(world_normal);
     if (dot(n, cam_pos - world_pos) < 0.0) n = -n;   // the side the camera sees
-    out_albedo = texture(albedo_map, uv) * colour;
+    uvec4 a = uvec4(clamp(texture(albedo_map, uv) * colour, 0.0, 1.0) * 255.0 + 0.5);
     out_normal_depth = vec4(world_to_cam * n, depth_m);
-    out_body = body + 1;
+#if EMISSIVE
+    vec3 e = texture(emission_map, uv).rgb * emission_scale;
+    uvec2 glow = uvec2(half_bits(e.r) | (half_bits(e.g) << 16), half_bits(e.b));
+#else
+    uvec2 glow = uvec2(0u);
+#endif
+    out_packed = uvec4(uint(body + 1), a.r | (a.g << 8) | (a.b << 16) | (a.a << 24), glow);
 }
 """
 
@@ -152,14 +173,20 @@ def device() -> str:
     return "none" if ctx is None else str(ctx.info["GL_RENDERER"])
 
 
-@lru_cache(maxsize=2)
-def _program_for(pid: int):
-    return context().program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
+@lru_cache(maxsize=4)
+def _program_for(pid: int, emissive: bool):
+    source = _FRAGMENT.replace("#version 330", f"#version 330\n#define EMISSIVE {int(emissive)}", 1)
+    return context().program(vertex_shader=_VERTEX, fragment_shader=source)
 
 
-def _program():
-    """The G-buffer shader program of this process's context."""
-    return _program_for(os.getpid())
+def _program(emissive: bool):
+    """The G-buffer shader program of this process's context, with or without emission.
+
+    Draws without an emission map use the program that packs an emission of 0
+    without sampling (on llvmpipe the extra texture lookup costs about 1 ms a frame
+    at 320x240 where facades fill the view).
+    """
+    return _program_for(os.getpid(), emissive)
 
 
 def _primitive_mesh(geometry: int, dimensions: tuple[float, ...]) -> Mesh | None:
@@ -249,34 +276,53 @@ def _in_frustum(corners: np.ndarray, model: np.ndarray, pose: CameraPose,
 
 
 @numba.njit(cache=True, nogil=True)
-def _unpack(albedo_rgba: np.ndarray, normal_depth: np.ndarray, body: np.ndarray,
+def _unpack(packed: np.ndarray, normal_depth: np.ndarray, half_scale: np.ndarray,
             gx: np.ndarray, gy: np.ndarray, far_m: np.float32, albedo: np.ndarray,
             normal: np.ndarray, position: np.ndarray, depth: np.ndarray,
-            segmentation: np.ndarray, sky: np.ndarray) -> None:  # pragma: no cover - compiled
+            segmentation: np.ndarray, sky: np.ndarray,
+            emission: np.ndarray) -> None:  # pragma: no cover - compiled
     """Unpack the read-back targets into planes, in one pass.
 
-    ``albedo_rgba`` (H, W, 4) uint8, ``normal_depth`` (H, W, 4) float32 and ``body``
-    (H, W) int32 (body id + 1, 0 on sky) become albedo (3, H, W) in [0, 1], optical-
-    frame normals (3, H, W), positions ``(gx z, gy z, z)`` (3, H, W), depth (H, W,
-    ``far`` on sky), segmentation (H, W, -1 on sky) and the sky mask. Sky pixels get
-    albedo and normal 0 (their targets are not cleared between frames).
+    ``packed`` (H, W, 4) uint32 holds per pixel the body id + 1 (0 on sky), the
+    albedo as four 8-bit unorm bytes (red lowest) and the emission as half floats
+    (red | green << 16, blue); ``normal_depth`` (H, W, 4) float32 the normal and the
+    depth. ``half_scale`` (32,) float32 is ``2^(e - 25)`` per half-float exponent
+    ``e``. They become albedo (3, H, W) in [0, 1], optical-frame normals (3, H, W),
+    positions ``(gx z, gy z, z)`` (3, H, W), depth (H, W, ``far`` on sky),
+    segmentation (H, W, -1 on sky), the sky mask and emission (3, H, W), cd/m^2.
+    Sky pixels get albedo, normal and emission 0 (only the packed target is cleared
+    between frames).
     """
-    h, w = body.shape
+    h, w = sky.shape
     scale = np.float32(1.0 / 255.0)
     zero = np.float32(0.0)
     for r in range(h):
         for c in range(w):
-            is_sky = body[r, c] == 0
+            body = np.int32(packed[r, c, 0])
+            is_sky = body == 0
             sky[r, c] = is_sky
-            segmentation[r, c] = body[r, c] - 1
+            segmentation[r, c] = body - 1
             z = far_m if is_sky else normal_depth[r, c, 3]
             depth[r, c] = z
             position[0, r, c] = gx[r, c] * z
             position[1, r, c] = gy[r, c] * z
             position[2, r, c] = z
+            rgba = packed[r, c, 1]
+            halves = (packed[r, c, 2] & np.uint32(0xFFFF), packed[r, c, 2] >> np.uint32(16),
+                      packed[r, c, 3] & np.uint32(0xFFFF))
             for k in range(3):
-                albedo[k, r, c] = zero if is_sky else albedo_rgba[r, c, k] * scale
+                byte = (rgba >> np.uint32(8 * k)) & np.uint32(0xFF)
+                albedo[k, r, c] = zero if is_sky else np.float32(byte) * scale
                 normal[k, r, c] = zero if is_sky else normal_depth[r, c, k]
+                half = halves[k]
+                mantissa = np.float32(np.uint32(1024) + (half & np.uint32(0x3FF)))
+                exponent = half >> np.uint32(10)
+                emission[k, r, c] = zero if is_sky or exponent == 0 else \
+                    mantissa * half_scale[exponent]
+
+
+#: ``2^(e - 25)`` for the half-float exponents ``e`` = 0..31 (see :func:`_unpack`).
+_HALF_SCALE = np.ldexp(np.float32(1.0), np.arange(32) - 25).astype(np.float32)
 
 
 @dataclass
@@ -284,6 +330,7 @@ class _Draw:
     body: int
     vao: object
     texture: object
+    emission: tuple[object, float] | None  # 8-bit emission texture and its scale, cd/m^2
     colour: tuple[float, float, float, float]
     local: np.ndarray  # (4, 4) visual frame in the body frame
     buffers: tuple  # the vertex and index buffers the vertex array draws from
@@ -320,21 +367,23 @@ class GLRenderer:
 
     def _allocate(self) -> None:
         ctx = self._ctx
-        self._program = _program()
+        self._programs = (_program(False), _program(True))
         size = (self.width, self.height)
-        self._targets = [ctx.texture(size, 4, dtype="f1"), ctx.texture(size, 4, dtype="f4"),
-                         ctx.texture(size, 1, dtype="i4")]
+        # Two targets: body id, albedo and emission packed in one RGBA32UI, normal and
+        # depth in one RGBA32F (on llvmpipe a fourth colour target for the emission
+        # cost about 2.5 ms a frame at 320x240).
+        self._targets = [ctx.texture(size, 4, dtype="u4"), ctx.texture(size, 4, dtype="f4")]
         self._depth = ctx.depth_renderbuffer(size)
         self._fbo = ctx.framebuffer(color_attachments=self._targets,
                                     depth_attachment=self._depth)
         self._white = ctx.texture((1, 1), 4, data=bytes([255, 255, 255, 255]))
+        self._gl_emission: dict[int, tuple[object, float]] = {}
         self._commands = ctx.buffer(reserve=20, dynamic=True)  # sized in _scan
         self._gl_textures: dict[int, object] = {}
         self._draws: list[_Draw] = []
         self._bodies: tuple[int, ...] = ()
-        self._buf_albedo = np.empty((self.height, self.width, 4), np.uint8)
+        self._buf_packed = np.empty((self.height, self.width, 4), np.uint32)
         self._buf_nd = np.empty((self.height, self.width, 4), np.float32)
-        self._buf_seg = np.empty((self.height, self.width), np.int32)
 
     # -- scene
 
@@ -352,6 +401,30 @@ class GLRenderer:
             tex.repeat_x = tex.repeat_y = True
             self._gl_textures[texture_id] = tex
         return self._gl_textures[texture_id]
+
+    def _emission_texture(self, texture_id: int) -> tuple[object, float] | None:
+        """``texture_id``'s emission map as an 8-bit texture and its scale, or None.
+
+        Texels hold ``round(255 L / L_max)`` (``L_max`` the map's largest luminance,
+        cd/m^2, the returned scale): steps of ``L_max / 255`` (0.6 cd/m^2 for a
+        facade whose brightest window is 150 cd/m^2). 8-bit textures are the fast
+        path of llvmpipe's sampler (a half-float map cost about 2 ms a frame at
+        320x240 on one core).
+        """
+        emission = self.assets.emission.get(texture_id)
+        if emission is None:
+            return None
+        if texture_id not in self._gl_emission:
+            peak = float(emission.max())
+            image = emission[::-1]  # v = 1 at the first image row, as for the albedo
+            h, w = image.shape[:2]
+            rgba = np.zeros((h, w, 4), np.uint8)
+            rgba[:, :, :3] = np.round(image * (255.0 / max(peak, 1e-30)))
+            tex = self._ctx.texture((w, h), 4, data=rgba.tobytes())
+            tex.build_mipmaps()
+            tex.repeat_x = tex.repeat_y = True
+            self._gl_emission[texture_id] = (tex, peak)
+        return self._gl_emission[texture_id]
 
     def _mesh_of(self, shape: tuple) -> Mesh | None:
         geometry, dimensions, filename = shape[2], shape[3], shape[4]
@@ -388,15 +461,18 @@ class GLRenderer:
                 rgba = tuple(float(c) for c in shape[7])
                 if shape[2] == p.GEOM_SPHERE and shape[3][0] < 1e-3:
                     continue  # sim.assets.hidden_visual: collision-only bodies
-                texture = self._texture(self.assets.body_textures.get(body, -1))
+                texture_id = self.assets.body_textures.get(body, -1)
+                texture = self._texture(texture_id)
+                emission = self._emission_texture(texture_id)
                 data = np.hstack([mesh.vertices, mesh.normals, mesh.uvs]).astype(np.float32)
                 indices, ranges, corners = _chunks(mesh)
                 vbo = self._ctx.buffer(data.tobytes())
                 ibo = self._ctx.buffer(indices.tobytes())
-                vao = self._ctx.vertex_array(self._program,
+                vao = self._ctx.vertex_array(self._programs[emission is not None],
                                              [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")],
                                              index_buffer=ibo, index_element_size=4)
-                self._draws.append(_Draw(body, vao, texture, rgba, _matrix(shape[5], shape[6]),
+                self._draws.append(_Draw(body, vao, texture, emission, rgba,
+                                         _matrix(shape[5], shape[6]),
                                          (vbo, ibo), ranges, corners, corners.mean(axis=1)))
         self._bodies = bodies
         most = max((len(draw.ranges) for draw in self._draws), default=1)
@@ -445,25 +521,26 @@ class GLRenderer:
     def _draw(self, pose: CameraPose, intrinsics: Intrinsics, near_m: float,
               far_m: float) -> RenderBuffers:
         self._scan()
-        prog = self._program
         w, h = self.width, self.height
-        prog["world_to_cam"].write(np.ascontiguousarray(pose.rotation, np.float32).tobytes())
-        prog["cam_pos"].value = tuple(float(x) for x in pose.position)
-        prog["proj"].value = (2.0 * intrinsics.fx / w, 2.0 * intrinsics.cx / w - 1.0,
-                              2.0 * intrinsics.fy / h, 2.0 * intrinsics.cy / h - 1.0)
-        prog["depth_ab"].value = ((far_m + near_m) / (far_m - near_m),
-                                  -2.0 * far_m * near_m / (far_m - near_m))
-        prog["albedo_map"].value = 0
+        for prog in self._programs:
+            prog["world_to_cam"].write(np.ascontiguousarray(pose.rotation, np.float32).tobytes())
+            prog["cam_pos"].value = tuple(float(x) for x in pose.position)
+            prog["proj"].value = (2.0 * intrinsics.fx / w, 2.0 * intrinsics.cx / w - 1.0,
+                                  2.0 * intrinsics.fy / h, 2.0 * intrinsics.cy / h - 1.0)
+            prog["depth_ab"].value = ((far_m + near_m) / (far_m - near_m),
+                                      -2.0 * far_m * near_m / (far_m - near_m))
+            prog["albedo_map"].value = 0
+        self._programs[1]["emission_map"].value = 1
         ctx = self._ctx
         self._fbo.use()
         ctx.viewport = (0, 0, w, h)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)
-        # Only the body ids (0: sky) and the depth need clearing; _read fills the
-        # other targets' sky pixels.
-        self._fbo.color_mask = (_MASK_OFF, _MASK_OFF, _MASK_ON)
+        # Only the packed target (body id 0: sky) and the depth need clearing; _read
+        # fills the normal-depth target's sky pixels.
+        self._fbo.color_mask = (_MASK_ON, _MASK_OFF)
         self._fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self._fbo.color_mask = (_MASK_ON, _MASK_ON, _MASK_ON)
+        self._fbo.color_mask = (_MASK_ON, _MASK_ON)
         # Bodies nearest first, and within each its visible chunks nearest first, so
         # that the depth test rejects hidden fragments before they are shaded; one
         # indirect multi-draw call per body.
@@ -479,10 +556,14 @@ class GLRenderer:
             batches.append((float(distances[order[0]]), draw, model, seen[order]))
         batches.sort(key=lambda batch: batch[0])
         for _, draw, model, chunks in batches:
+            prog = self._programs[draw.emission is not None]
             prog["model"].write(np.ascontiguousarray(model.T, dtype=np.float32).tobytes())
             prog["colour"].value = draw.colour
             prog["body"].value = draw.body
             draw.texture.use(0)
+            if draw.emission is not None:
+                draw.emission[0].use(1)
+                prog["emission_scale"].value = draw.emission[1]
             commands = np.zeros((chunks.size, 5), np.uint32)  # count, instances, first, 0, 0
             commands[:, 0] = draw.ranges[chunks, 1]
             commands[:, 1] = 1
@@ -494,9 +575,8 @@ class GLRenderer:
     def _read(self, intrinsics: Intrinsics, far_m: float) -> RenderBuffers:
         """Read the targets back and unpack them into planes (see :func:`_unpack`)."""
         fbo = self._fbo
-        fbo.read_into(self._buf_albedo, components=4, attachment=0, dtype="f1")
+        fbo.read_into(self._buf_packed, components=4, attachment=0, dtype="u4")
         fbo.read_into(self._buf_nd, components=4, attachment=1, dtype="f4")
-        fbo.read_into(self._buf_seg, components=1, attachment=2, dtype="i4")
         h, w = self.height, self.width
         albedo = np.empty((3, h, w), np.float32)
         normal = np.empty((3, h, w), np.float32)
@@ -504,17 +584,18 @@ class GLRenderer:
         depth = np.empty((h, w), np.float32)
         segmentation = np.empty((h, w), np.int32)
         sky = np.empty((h, w), np.bool_)
+        emission = np.empty((3, h, w), np.float32)
         gx, gy = intrinsics.rays
-        _unpack(self._buf_albedo, self._buf_nd, self._buf_seg, gx, gy, np.float32(far_m),
-                albedo, normal, position, depth, segmentation, sky)
+        _unpack(self._buf_packed, self._buf_nd, _HALF_SCALE, gx, gy, np.float32(far_m), albedo,
+                normal, position, depth, segmentation, sky, emission)
         geometry = SurfaceGeometry(position=position, normal=normal, sky=sky)
         return RenderBuffers(albedo=albedo, depth_m=depth, segmentation=segmentation,
-                             geometry=geometry, renderer="gl")
+                             geometry=geometry, renderer="gl", emission=emission)
 
     def close(self) -> None:
         """Drop this renderer's GL objects (freed at the context's next collection)."""
         self._draws = []
-        self._targets, self._gl_textures = [], {}
+        self._targets, self._gl_textures, self._gl_emission = [], {}, {}
         self._depth = self._fbo = self._white = None
 
 

@@ -348,6 +348,10 @@ class RenderBuffers:
         Positions and normals reconstructed from ``depth_m``.
     renderer : str
         ``"tiny"``, ``"egl"`` or ``"gl"``.
+    emission : (3, H, W) float32 or None
+        Luminance emitted by the surfaces (lit windows, signs, LED strips), cd/m^2
+        per channel, 0 on sky; None from PyBullet's renderers, which do not draw
+        emission (only the OpenGL renderer, :mod:`sim.glrender`, does).
     """
 
     albedo: np.ndarray
@@ -355,6 +359,7 @@ class RenderBuffers:
     segmentation: np.ndarray
     geometry: SurfaceGeometry
     renderer: str
+    emission: np.ndarray | None = None
 
     @property
     def sky(self) -> np.ndarray:

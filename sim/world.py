@@ -87,14 +87,26 @@ class LampConfig:
     Parameters
     ----------
     spacing_m : float
-        Distance between lamps along a road, metres (they alternate sides).
+        Distance between lamps along a road, metres (they alternate sides: a
+        staggered arrangement). Urban road lighting puts the poles 3-4 mounting
+        heights apart, about 25-40 m for 8-10 m poles (EN 13201 designs; CIE 115);
+        the default 35 m at 9 m is 3.9 heights.
     height_m : float
-        Height of the luminaire, metres.
+        Height of the luminaire, metres (8-12 m on urban through roads, 4-6 m on
+        residential streets).
     intensity_cd : float
         Peak (downward) luminous intensity, cd (a 10 klm LED road luminaire peaks
-        at ~3-5 kcd; 3000 cd at 8 m gives 47 lux below the lamp).
+        at ~3-5 kcd). With the defaults a lamp gives ``I / h^2`` = 37 lux on the road
+        below it and, between two lamps (17.5 m along the road each side, beyond
+        the inner cone), ``I cos^3(theta) s / h^2`` = 1.1 lux each (``theta`` 63 deg
+        off the axis, cone factor ``s`` 0.30): a pool of ~37 lux over a gap of ~2 lux,
+        the minimum of the EN 13201-2 pedestrian classes P3-P4 (1-1.5 lux) and a
+        uniformity ``E_min / E_avg`` of about 0.2 (poorer than the 0.4 of the
+        motorised-traffic classes: pools with dark gaps, as seen from the air).
     inner_angle_rad, outer_angle_rad : float
-        Full-intensity and cut-off half-angles of the downward cone, radians.
+        Full-intensity and cut-off half-angles of the downward cone, radians
+        (defaults 52 and 69 deg: a full cut-off luminaire sends no light above
+        90 deg and little above 80 deg; the 69 deg cut-off keeps the pools apart).
     colour : (3,) float
         Colour weights (high-pressure sodium ~ (0.58, 0.34, 0.08); LED ~ white).
     on : bool
@@ -126,8 +138,8 @@ class LampConfig:
         when the world is built.
     """
 
-    spacing_m: float = 30.0
-    height_m: float = 8.0
+    spacing_m: float = 35.0
+    height_m: float = 9.0
     intensity_cd: float = 3000.0
     inner_angle_rad: float = 0.9
     outer_angle_rad: float = 1.2
@@ -293,6 +305,68 @@ class LampFlicker:
         return total / (end_s - start_s)
 
 
+#: Extra seed word that separates the emissive details (shop signs, LED strips, facade
+#: offsets) from the rest of the scenery.
+_EMISSIVE_KEY = 0x656D69
+#: Colour weights of shop signs (red, blue, green, white, amber) and of LED strips
+#: (cool white, blue, magenta, cyan), linear RGB.
+SIGN_COLOURS = ((0.8, 0.12, 0.08), (0.1, 0.25, 0.65), (0.1, 0.7, 0.2), (0.33, 0.33, 0.34),
+                (0.6, 0.35, 0.05))
+STRIP_COLOURS = ((0.3, 0.33, 0.37), (0.08, 0.2, 0.72), (0.55, 0.1, 0.35), (0.1, 0.45, 0.45))
+#: Colour weights of lit windows: warm (2700-3000 K lamps) and neutral (4000 K office LED).
+WINDOW_COLOURS = ((0.45, 0.34, 0.21), (0.36, 0.34, 0.30))
+
+
+@dataclass(frozen=True)
+class EmissiveConfig:
+    """Surfaces that emit light: lit windows, shop signs and LED strips.
+
+    Luminances are per channel for white (a luminance ``L`` in a colour with
+    weights ``w`` is ``3 w_c L`` in channel ``c``), in cd/m^2; the night camera adds
+    ``k L`` electrons per second (:func:`sim.nightcam.add_emission`). The OpenGL
+    renderer draws emission; PyBullet's renderers do not.
+
+    Parameters
+    ----------
+    window_lit_fraction : float
+        Probability that a window is lit, in [0, 1]; windows are drawn independently
+        with the layout seed (so the same windows are lit in every episode).
+    window_luminance_cd_m2 : float
+        Mean luminance of a lit window, >= 0 (a lognormal spread of 0.5 round it).
+        An interior at 300-500 lux (EN 12464-1 offices: 500 lux on the desk) on
+        surfaces of reflectance ~0.5 has a luminance of ``rho E / pi`` = 50-80 cd/m^2,
+        seen through glazing of transmittance ~0.7: 35-55 cd/m^2; homes are dimmer
+        (100-200 lux: 10-25 cd/m^2); the default 30 cd/m^2 is between.
+    sign_fraction : float
+        Probability that a building face looking onto a road has an illuminated shop
+        sign above its ground floor, in [0, 1] (urban layouts only).
+    sign_luminance_cd_m2 : float
+        Luminance of a sign face, >= 0 (the UK Institution of Lighting Professionals'
+        PLG05 limits illuminated signs in town centres to 600-1000 cd/m^2, depending
+        on their area; 400 cd/m^2 is a typical internally lit sign).
+    strip_fraction : float
+        Probability that a road-facing face has an LED strip along its roof line,
+        in [0, 1] (urban layouts only).
+    strip_luminance_cd_m2 : float
+        Luminance of an LED strip (LEDs behind a diffuser, of the order of 10^3
+        cd/m^2), >= 0.
+    """
+
+    window_lit_fraction: float = 0.3
+    window_luminance_cd_m2: float = 30.0
+    sign_fraction: float = 0.35
+    sign_luminance_cd_m2: float = 400.0
+    strip_fraction: float = 0.15
+    strip_luminance_cd_m2: float = 1500.0
+
+    def __post_init__(self) -> None:
+        owner = "EmissiveConfig"
+        for name in ("window_lit_fraction", "sign_fraction", "strip_fraction"):
+            check.number(owner, name, getattr(self, name), low=0.0, high=1.0)
+        for name in ("window_luminance_cd_m2", "sign_luminance_cd_m2", "strip_luminance_cd_m2"):
+            check.number(owner, name, getattr(self, name), low=0.0, high=1e6)
+
+
 LAYOUT_KINDS = ("urban", "rural")
 
 
@@ -323,6 +397,8 @@ class LayoutConfig:
         Grass beyond the outermost roads, metres.
     layout_seed : int
         Seed of the scenery (fixed across :meth:`World.reset`).
+    emissive : EmissiveConfig or None
+        Lit windows, shop signs and LED strips (None: nothing emits).
     """
 
     kind: str = "urban"
@@ -335,6 +411,7 @@ class LayoutConfig:
     lamps: LampConfig | None = field(default_factory=LampConfig)
     margin_m: float = 60.0
     layout_seed: int = 0
+    emissive: EmissiveConfig | None = field(default_factory=EmissiveConfig)
 
     def __post_init__(self) -> None:
         owner = "LayoutConfig"
@@ -354,6 +431,9 @@ class LayoutConfig:
         check.integer(owner, "layout_seed", self.layout_seed)
         if self.lamps is not None and not isinstance(self.lamps, LampConfig):
             raise TypeError(f"{owner}.lamps must be a LampConfig or None, got {self.lamps!r}")
+        if self.emissive is not None and not isinstance(self.emissive, EmissiveConfig):
+            raise TypeError(f"{owner}.emissive must be an EmissiveConfig or None, "
+                            f"got {self.emissive!r}")
 
 
 @dataclass(frozen=True)
@@ -761,6 +841,73 @@ def _road_meshes(layout: Layout) -> tuple[Mesh, Mesh]:
     return road, pavement
 
 
+def _facade_mesh(box: Box, rng: np.random.Generator) -> Mesh:
+    """A building's box with facade UVs, shifted by a random whole number of bays.
+
+    The shift (drawn from ``rng``) gives each building another part of the lit-window
+    pattern of its facade texture; whole bays keep the windows aligned with the floors.
+    """
+    bays = np.asarray(assets.FACADE_BAYS)
+    block = (FACADE_TILE_M[0] * bays[0], FACADE_TILE_M[1] * bays[1])
+    mesh = assets.box_mesh(box.half, tile_m=block, top_uv=assets.FACADE_WALL_UV)
+    shift = rng.integers(bays) / bays
+    return Mesh(mesh.vertices + np.asarray(box.centre), mesh.normals, mesh.uvs + shift,
+                mesh.indices)
+
+
+def _road_faces(layout: Layout, box: Box, reach_m: float) -> list[tuple[np.ndarray, np.ndarray,
+                                                                        float]]:
+    """Side faces of ``box`` whose centre is within ``reach_m`` of a road centreline.
+
+    Returns (face centre (2,), outward unit normal (2,), face half-width) per face.
+    """
+    c, h = np.asarray(box.centre[:2]), np.asarray(box.half[:2])
+    faces = []
+    for axis in (0, 1):
+        for sign in (1.0, -1.0):
+            normal = np.zeros(2)
+            normal[axis] = sign
+            centre = c + normal * h[axis]
+            if layout.graph.distance_to_centreline(centre)[0] <= reach_m:
+                faces.append((centre, normal, float(h[1 - axis])))
+    return faces
+
+
+def _sign_meshes(layout: Layout, palette: assets.Palette, config: EmissiveConfig,
+                 rng: np.random.Generator) -> list[Mesh]:
+    """Illuminated shop signs above the ground floor and LED strips along the roof line.
+
+    Each face of a building looking onto a road (its centre within the carriageway,
+    pavement and 4 m of the road centreline) gets a sign with probability
+    ``config.sign_fraction`` (0.9 m tall, 2.5-6 m wide, its bottom 3.0 m above the
+    pavement, 6 cm proud of the wall) and a 0.12 m strip 0.4 m below the roof with
+    probability ``config.strip_fraction``; colours from :data:`SIGN_COLOURS` and
+    :data:`STRIP_COLOURS`, emitting as :class:`EmissiveConfig` says.
+    """
+    reach = layout.graph.width_m / 2 + layout.pavement_m + 4.0
+    parts: list[Mesh] = []
+    for box in layout.buildings:
+        top = box.centre[2] + box.half[2]
+        for centre, normal, half_width in _road_faces(layout, box, reach):
+            yaw = math.atan2(normal[1], normal[0])
+            along = np.array([-normal[1], normal[0]])
+            if rng.random() < config.sign_fraction and half_width > 1.5:
+                colour = np.asarray(SIGN_COLOURS[int(rng.integers(len(SIGN_COLOURS)))])
+                width = float(rng.uniform(2.5, min(6.0, 2 * half_width - 0.5)))
+                slide = float(rng.uniform(-1.0, 1.0)) * (half_width - width / 2 - 0.25)
+                glow = tuple(3.0 * colour / colour.sum() * config.sign_luminance_cd_m2)
+                xy = centre + 0.06 * normal + slide * along
+                parts.append(assets.box_mesh((0.04, width / 2, 0.45), palette.uv(
+                    0.6 * colour, glow)).transformed((*xy, 3.45), assets.rotation_z(yaw)))
+            if rng.random() < config.strip_fraction:
+                colour = np.asarray(STRIP_COLOURS[int(rng.integers(len(STRIP_COLOURS)))])
+                glow = tuple(3.0 * colour / colour.sum() * config.strip_luminance_cd_m2)
+                xy = centre + 0.04 * normal
+                parts.append(assets.box_mesh((0.025, half_width, 0.06), palette.uv(
+                    0.6 * colour, glow)).transformed((*xy, top - 0.4), assets.rotation_z(yaw)))
+    return parts
+
+
 def _props_mesh(layout: Layout, palette: assets.Palette, pavement: Mesh | None) -> Mesh:
     """Trees, lamp posts, the bridge and pavements, coloured from the palette."""
     parts = []
@@ -919,7 +1066,11 @@ class World:
         bodies: list[int] = []
         with tempfile.TemporaryDirectory(prefix="adtrack-sim-") as tmp:
             build = assets.AssetBuilder(cid, Path(tmp))
+            glow = cfg.layout.emissive
+            detail = np.random.default_rng([cfg.layout.layout_seed, _EMISSIVE_KEY])
             props = _props_mesh(layout, build.palette, pavement)
+            if glow is not None and cfg.layout.kind == "urban":
+                props = Mesh.concat([props, *_sign_meshes(layout, build.palette, glow, detail)])
             self.drone = Quadrotor(cid, cfg.quadrotor, cfg.controller, self.dt, build)
             self.targets = [
                 Target(cid, spec, build_mover(spec.motion, layout.graph,
@@ -935,11 +1086,13 @@ class World:
                 boxes = [b for b in layout.buildings if b.style == style]
                 if not boxes:
                     continue
-                mesh = Mesh.concat([
-                    assets.box_mesh(b.half, tile_m=FACADE_TILE_M, top_uv=assets.FACADE_WALL_UV)
-                    .transformed(b.centre) for b in boxes
-                ])
-                facade = build.texture(f"facade{style}", assets.facade_texture(rng, wall))
+                mesh = Mesh.concat([_facade_mesh(b, detail) for b in boxes])
+                textures = assets.facade_textures(
+                    rng, wall, glow.window_lit_fraction if glow else 0.0,
+                    glow.window_luminance_cd_m2 if glow else 0.0, WINDOW_COLOURS)
+                emits = glow is not None and bool(textures.emission.any())
+                facade = build.texture(f"facade{style}", textures.albedo,
+                                       textures.emission if emits else None)
                 bodies.append(build.static_body(mesh, facade, f"buildings{style}"))
             palette = build.palette_texture()
             bodies.append(build.static_body(props, palette, "props"))
