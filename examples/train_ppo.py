@@ -42,6 +42,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy/torch size their t
 
 import argparse
 import json
+import math
 import pickle
 import time
 from collections.abc import Sequence
@@ -81,13 +82,16 @@ class ZeroController:
 
 
 class Checkpoints(BaseCallback):
-    """Save the model and the VecNormalize statistics every ``every`` env steps."""
+    """Save the model and the VecNormalize statistics every ``every`` env steps; stop
+    training (return False) once ``deadline`` (``time.perf_counter``) has passed."""
 
-    def __init__(self, folder: Path, every: int) -> None:
+    def __init__(self, folder: Path, every: int, deadline: float = math.inf) -> None:
         super().__init__()
-        self.folder, self.every, self.next = folder, every, every
+        self.folder, self.every, self.next, self.deadline = folder, every, every, deadline
 
     def _on_step(self) -> bool:
+        if time.perf_counter() > self.deadline:
+            return False
         if self.num_timesteps >= self.next:
             self.folder.mkdir(parents=True, exist_ok=True)
             self.model.save(self.folder / f"ppo_{self.num_timesteps}_steps.zip")
@@ -134,6 +138,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="Adam step size (default 3e-4)")
     parser.add_argument("--log-std-init", type=float, default=-1.0,
                         help="initial log standard deviation of the actions (default -1)")
+    parser.add_argument("--max-minutes", type=float, default=None,
+                        help="stop training after this many wall-clock minutes (the steps "
+                             "done so far are kept; default: no limit)")
     parser.add_argument("--checkpoints", type=int, default=4,
                         help="checkpoints over the run (default 4)")
     parser.add_argument("--eval-episodes", type=int, default=2,
@@ -277,7 +284,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         every = max(1, args.steps // args.checkpoints)
         learn_start = time.perf_counter()
         cpu_start = time.process_time()
-        model.learn(total_timesteps=args.steps, callback=Checkpoints(out / "checkpoints", every))
+        deadline = math.inf if args.max_minutes is None else learn_start + 60 * args.max_minutes
+        model.learn(total_timesteps=args.steps,
+                    callback=Checkpoints(out / "checkpoints", every, deadline))
         learn_s = time.perf_counter() - learn_start
         learner_cpu_s = time.process_time() - cpu_start
         model.save(out / "model.zip")

@@ -1,0 +1,63 @@
+"""CPU time per env step of the privileged mode against the full loop, and where it goes.
+
+Steps ``adtrack/NightPursuit-v0`` with the built-in servo's actions, in the privileged
+mode (``observation_source="model"``) and, with ``--full``, in the full loop (rendered
+frames, the real tracker), resets included, and prints steps per CPU second and the
+mean per-stage milliseconds of :attr:`envs.loop.LoopStep.stage_ms` (physics, truth,
+tracker or its model) plus the rest (servo, reward, observation, resets).
+
+Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_privileged.py --full``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from adtrack.arguments import image_size
+from envs.loop import LoopConfig
+from envs.night_pursuit import NightPursuitEnv
+from scenarios.runner import RunOptions, configured_scenario
+
+
+def bench(scenario: str, source: str, steps: int, resolution: tuple[int, int]) -> None:
+    config = configured_scenario(RunOptions(scenario=scenario, resolution=resolution))
+    env = NightPursuitEnv(LoopConfig.from_scenario(config), tracker=config.tracker.preset,
+                          observation_source=source)
+    stages: dict[str, list[float]] = {}
+    try:
+        env.reset(seed=0)
+        start = time.process_time()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(env.servo_action())
+            for name, ms in env.last_step.stage_ms.items():
+                stages.setdefault(name, []).append(ms)
+            if terminated or truncated:
+                env.reset()
+        cpu = time.process_time() - start
+    finally:
+        env.close()
+    means = {name: float(np.mean(v)) for name, v in stages.items() if np.mean(v) > 0.005}
+    rest = 1e3 * cpu / steps - sum(means.values())
+    parts = ", ".join(f"{name} {ms:.2f}" for name, ms in means.items())
+    print(f"{scenario:>24} {source:>8}: {steps / cpu:7.1f} steps per CPU s "
+          f"({1e3 * cpu / steps:.2f} ms: {parts}, rest {rest:.2f})")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", nargs="+", default=["urban_night_car"])
+    parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--resolution", type=image_size, default=(160, 120), metavar="WxH")
+    parser.add_argument("--full", action="store_true", help="also time the full loop")
+    args = parser.parse_args()
+    for scenario in args.scenarios:
+        bench(scenario, "model", args.steps, args.resolution)
+        if args.full:
+            bench(scenario, "tracker", args.steps // 4, args.resolution)
+
+
+if __name__ == "__main__":
+    main()
