@@ -257,7 +257,7 @@ class PrivilegedLoop:
         frame = self.session.step()
         truth = frame.truth
         start = time.thread_time()
-        others = [b for b in (_finite_box(o.visible_box) for o in frame.others) if b is not None]
+        others = [_finite_box(o.visible_box) for o in frame.others]
         track = self.tracker.update(_finite_box(truth.visible_box), truth.visibility,
                                     float(frame.metadata["light_lux"]), others)
         tracker_ms = 1e3 * (time.thread_time() - start)

@@ -252,7 +252,7 @@ class ModelTracker:
         return TrackResult(self.box.copy(), 1.0, math.nan, math.nan, 1.0)
 
     def update(self, visible_box: np.ndarray | None, visibility: float, lux: float,
-               distractors: list[np.ndarray]) -> TrackResult:
+               distractors: list[np.ndarray | None]) -> TrackResult:
         """Next track result.
 
         Parameters
@@ -263,8 +263,9 @@ class ModelTracker:
             Unoccluded fraction of the target, [0, 1].
         lux : float
             Light level at the target (:func:`light_level_lux`).
-        distractors : list of (4,) float
-            Visible boxes of the distractors in this frame.
+        distractors : list of (4,) float or None
+            Visible box of each distractor in this frame (None: not visible), in a
+            fixed order (the world's targets after the first).
         """
         m, k, rng = self.model, self.model.noise_scale, self.rng
         if self.lost:
@@ -297,23 +298,24 @@ class ModelTracker:
         return TrackResult(self.box.copy(), math.nan, math.nan, math.nan,
                            self._confidence(m.confidence_held))
 
-    def _lose(self, distractors: list[np.ndarray]) -> None:
+    def _lose(self, distractors: list[np.ndarray | None]) -> None:
         self.lost = True
         self.lost_frames = 0
         self._distractor = None
-        if distractors and self.rng.random() < self.model.noise_scale * \
-                self.model.distractor_prob:
+        seen = [i for i, b in enumerate(distractors) if b is not None]
+        if seen and self.rng.random() < self.model.noise_scale * self.model.distractor_prob:
             centre = _centre(self.box)
-            gaps = [float(np.hypot(*(_centre(b) - centre))) for b in distractors]
-            self._distractor = int(np.argmin(gaps))
+            self._distractor = min(seen, key=lambda i: float(np.hypot(
+                *(_centre(distractors[i]) - centre))))
         else:
             angle = self.rng.uniform(0.0, 2.0 * math.pi)
             self.box[:2] += LOSS_JUMP * self.box[2:] * np.array([math.cos(angle),
                                                                  math.sin(angle)])
 
-    def _lost_result(self, distractors: list[np.ndarray]) -> TrackResult:
+    def _lost_result(self, distractors: list[np.ndarray | None]) -> TrackResult:
         m = self.model
-        if self._distractor is not None and self._distractor < len(distractors):
+        if self._distractor is not None and self._distractor < len(distractors) and \
+                distractors[self._distractor] is not None:
             self.box = np.asarray(distractors[self._distractor], dtype=np.float64).copy()
         else:
             self._distractor = None

@@ -213,3 +213,17 @@ def test_controllers_share_one_interface_and_the_residual_of_zero_is_the_servo()
 def test_privileged_loop_rejects_an_unknown_controller():
     with pytest.raises(ValueError, match="controller must be one of"):
         PrivilegedLoop(straight_car_config(), TrackerErrorModel(), controller="pid")
+
+
+def test_a_loss_onto_a_distractor_follows_it_until_it_hides():
+    model = TrackerErrorModel(distractor_prob=1.0, recover_prob=0.0,
+                              loss_logit=(60.0, 0.0, 0.0, 0.0))  # lost on the first frame
+    tracker = ModelTracker(model, seed=0)
+    target = np.array([40.0, 30.0, 10.0, 10.0])
+    near, far = np.array([55.0, 30.0, 8.0, 8.0]), np.array([140.0, 90.0, 8.0, 8.0])
+    tracker.init(target)
+    assert np.array_equal(tracker.update(target, 1.0, 5.0, [far, None, near]).box, near)
+    moved = near + np.array([3.0, 1.0, 0.0, 0.0])
+    assert np.array_equal(tracker.update(target, 1.0, 5.0, [far, None, moved]).box, moved)
+    hidden = tracker.update(target, 1.0, 5.0, [far, None, None]).box  # then drifts from there
+    assert tracker.lost and np.array_equal(hidden[2:], moved[2:])
