@@ -170,7 +170,8 @@ class DualFilterTrainer:
             return
         # h-step: cropped inverse transform, coupled to the other filter's h.
         coupling = self.coupling if other is not None else 0.0
-        rhs = _h_rhs(f.g, f.l, other.h if coupling else f.h, mu, coupling / cells, f.work)
+        rhs = _h_rhs(f.g, f.l, other.h if other is not None and coupling else f.h, mu,
+                     coupling / cells, f.work)
         factor = cells / (mu * cells + coupling + f.regulariser)
         self._project(rhs, factor, out=f.h)
         if last:

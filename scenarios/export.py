@@ -58,7 +58,7 @@ import math
 import os
 import shutil
 import tempfile
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, is_dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -227,7 +227,7 @@ def scenario_spec(name_or_path: str, *, frames: int | None, seed: int | None,
     used_seed = scenario.seed if seed is None else seed
     return SequenceSpec(
         name=name or f"{scenario.name}_s{used_seed}", world=scenario.world_config(),
-        session=session, pilot=pilot, frames=frames or scenario.frames(), seed=used_seed,
+        session=session, pilot=pilot, frames=frames or scenario.frames, seed=used_seed,
         origin={"scenario": scenario.name, "source": str(scenario.source)},
     )
 
@@ -401,8 +401,8 @@ def compute_attributes(stats: _Stats) -> tuple[dict[str, bool], dict[str, object
 
 def _jsonable(value: object) -> object:
     """Dataclass / tuple / numpy values to JSON-ready structures (NaN -> None)."""
-    if hasattr(value, "__dataclass_fields__"):
-        return _jsonable(asdict(value))  # type: ignore[arg-type]
+    if is_dataclass(value) and not isinstance(value, type):
+        return _jsonable(asdict(value))
     if isinstance(value, dict):
         return {str(k): _jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

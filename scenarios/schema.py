@@ -770,13 +770,10 @@ class _Rewrap:
     def __enter__(self) -> None:
         return None
 
-    def __exit__(self, kind: type | None, exc: BaseException | None, tb: object) -> bool:
-        if exc is None or isinstance(exc, ScenarioError):
-            return False
-        if isinstance(exc, (ValueError, TypeError)):
+    def __exit__(self, kind: type | None, exc: BaseException | None, tb: object) -> None:
+        if isinstance(exc, (ValueError, TypeError)) and not isinstance(exc, ScenarioError):
             raise ScenarioError(self.source, self.path, f"rejected: {_clip(str(exc))}",
                                 self.allowed) from exc
-        return False
 
 
 # ----------------------------------------------------------------------------- validation
@@ -835,7 +832,7 @@ def _describe(hint: Any, meta: Mapping[str, Any]) -> str:
         return "a mapping with 'type': " + ", ".join(repr(a.TAG) for a in args)
     if hint is Mapping or origin is Mapping:
         return "a mapping"
-    if dataclasses.is_dataclass(hint):
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         extra = getattr(hint, "EXTRA", None)
         more = f" or any {extra.__name__} field" if extra is not None else ""
         return "a mapping with keys " + ", ".join(_keys(hint)) + more
@@ -892,7 +889,7 @@ class _Reader:
             self.fail(path, "got null", describe_type(hint, meta))
         allowed = describe_type(hint, meta)
         origin, args = typing.get_origin(inner), typing.get_args(inner)
-        if dataclasses.is_dataclass(inner):
+        if isinstance(inner, type) and dataclasses.is_dataclass(inner):
             return self.section(inner, data, path)
         if origin in (typing.Union, types.UnionType):
             return self.tagged(args, data, path)
@@ -904,7 +901,7 @@ class _Reader:
             return self.sequence(args, meta, data, path, allowed)
         return self.scalar(inner, meta, data, path, allowed)
 
-    def tagged(self, options: tuple[type, ...], data: object, path: str) -> Any:
+    def tagged(self, options: tuple[Any, ...], data: object, path: str) -> Any:
         tags = {cls.TAG: cls for cls in options}
         allowed = ", ".join(repr(t) for t in tags)
         if not isinstance(data, Mapping):
@@ -1370,11 +1367,12 @@ def schema_reference() -> str:
             key = f"{prefix}.{f.name}" if prefix else f.name
             inner, _ = _strip_none(hint)
             args = typing.get_args(inner)
-            if dataclasses.is_dataclass(inner):
+            if isinstance(inner, type) and dataclasses.is_dataclass(inner):
                 sections.append((key, inner))
             elif typing.get_origin(inner) in (typing.Union, types.UnionType):
                 sections.extend((key, a) for a in args)
-            elif typing.get_origin(inner) is tuple and args and dataclasses.is_dataclass(args[0]):
+            elif (typing.get_origin(inner) is tuple and args and isinstance(args[0], type)
+                  and dataclasses.is_dataclass(args[0])):
                 sections.append((f"{key}[i]", args[0]))
             lines.append(f"| `{f.name}` | {describe_type(hint, f.metadata)} | "
                          f"{_default_text(f)} | {f.metadata.get('unit') or ''} | "
@@ -1388,9 +1386,12 @@ def schema_reference() -> str:
 
 
 def _default_text(f: dataclasses.Field) -> str:
-    if f.default is _REQUIRED and f.default_factory is _REQUIRED:
+    if f.default is not _REQUIRED:
+        value = f.default
+    elif callable(f.default_factory):
+        value = f.default_factory()
+    else:
         return "required"
-    value = f.default if f.default is not _REQUIRED else f.default_factory()
     if dataclasses.is_dataclass(value):
         return "(section)"
     return f"`{_short(_dump(value))}`"

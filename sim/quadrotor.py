@@ -80,9 +80,9 @@ def yaw_ned_to_enu(yaw_ned: float) -> float:
     return (math.pi / 2 - yaw_ned + math.pi) % (2 * math.pi) - math.pi
 
 
-def rotation_rows(quaternion: object) -> tuple[tuple[float, float, float], ...]:
+def rotation_rows(quaternion: Sequence[float]) -> tuple[tuple[float, float, float], ...]:
     """Rows of the (3, 3) rotation matrix of a PyBullet quaternion ``(x, y, z, w)``, as tuples."""
-    x, y, z, w = quaternion  # type: ignore[misc]
+    x, y, z, w = quaternion
     return (
         (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
         (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
@@ -90,7 +90,7 @@ def rotation_rows(quaternion: object) -> tuple[tuple[float, float, float], ...]:
     )
 
 
-def rotation_from_quaternion(quaternion: object) -> np.ndarray:
+def rotation_from_quaternion(quaternion: Sequence[float]) -> np.ndarray:
     """(3, 3) rotation matrix of a PyBullet quaternion ``(x, y, z, w)``."""
     return np.array(rotation_rows(quaternion))
 

@@ -69,7 +69,7 @@ def discover(
     uav_roots: set[Path] = set()
     scan_folders(root, att_names, found, uav_roots)
     for uav_root in sorted(uav_roots):
-        cfg = config
+        cfg: os.PathLike | str | Mapping[str, SubSequence] | None = config
         if cfg is None:
             for candidate in ("configSeqs.m", "sequences.json"):
                 if (uav_root / candidate).is_file():

@@ -131,12 +131,12 @@ def read_sequence_config(path: os.PathLike | str) -> dict[str, SubSequence]:
     if not entries:
         raise DatasetError("no sequence entries (name, path, startFrame, endFrame)", path)
     out: dict[str, SubSequence] = {}
-    for line, name, folder, start, end in entries:
+    for line_no, name, folder, start, end in entries:
         folder_name = [p for p in re.split(r"[\\/]", folder) if p]
         try:
             out[name] = SubSequence(name, folder_name[-1] if folder_name else name, start, end)
         except ValueError as exc:
-            raise DatasetError(str(exc), path, line) from None
+            raise DatasetError(str(exc), path, line_no) from None
     return out
 
 
