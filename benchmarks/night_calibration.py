@@ -7,7 +7,8 @@ Usage::
     python benchmarks/night_calibration.py --real DIR --ours runs/export/SEQ/img --out DIR
 
 For the real frames (every .jpg/.png under ``--real``) and for each rendered preset
-(``--preset``: ``--seeds`` sequences of ``--frames`` frames exported with
+(``--preset``: ``--seeds`` sequences of ``--frames`` frames at ``--resolution``
+(default 640x480, the matched width: no resampling of our noise) exported with
 :func:`scenarios.export.export_sequence` into ``OUT/sim/``, the first ``--warmup`` frames of
 each skipped while the auto-exposure settles, then every ``--stride``-th) or each
 folder of our frames (``--ours``), the statistics of :mod:`sim.imagestats` at 640 px
