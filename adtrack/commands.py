@@ -122,8 +122,9 @@ def track_frames(
 ) -> tuple[np.ndarray, float]:
     """Track preloaded frames from ``init_box``; return boxes ``(N, 4)`` 0-based and FPS."""
     boxes = np.empty((len(frames), 4))
+    x, y, w, h = (float(v) for v in init_box)
     start = time.perf_counter()
-    boxes[0] = tracker.init(frames[0], init_box).box
+    boxes[0] = tracker.init(frames[0], (x, y, w, h)).box
     for i in range(1, len(frames)):
         boxes[i] = tracker.update(frames[i]).box
     elapsed = time.perf_counter() - start

@@ -262,7 +262,7 @@ class FeatureExtractor:
         rows, cols = image.shape[0] // cell, image.shape[1] // cell
         out = np.empty((rows, cols, self.n_channels(colour)), np.float32)
         if with_cn or self.use_gray:
-            if with_cn:
+            if self._pixel_table is not None and with_cn:  # with_cn implies a table
                 pooled = _pool_colour(image, self._pixel_table, self.use_gray, cell)
             else:
                 pooled = pool_cells(_gray_pixels(image)[:, :, np.newaxis], cell)
@@ -276,7 +276,7 @@ class FeatureExtractor:
         return out
 
 
-def _check_image(image: object, min_cells: int, cell_size: int) -> None:
+def _check_image(image: np.ndarray, min_cells: int, cell_size: int) -> None:
     """Validate a uint8 (H, W) or (H, W, 3) patch of at least ``min_cells`` cells per side."""
     validate_frame(image)
     if min(image.shape[0], image.shape[1]) < min_cells * cell_size:

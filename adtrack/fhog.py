@@ -141,7 +141,7 @@ def _fhog(images: np.ndarray, cell_size: int, n_orients: int, clip: float) -> np
     """:func:`fhog_batch` on a checked (N, H, W[, C]) array."""
     cell_size = _check_int("cell_size", cell_size)
     n_orients = _check_int("n_orients", n_orients)
-    clip = _check_clip(clip)
+    clip32 = _check_clip(clip)
     height, width = images.shape[1], images.shape[2]
     if height // cell_size < 2 or width // cell_size < 2:
         raise ValueError(
@@ -151,7 +151,7 @@ def _fhog(images: np.ndarray, cell_size: int, n_orients: int, clip: float) -> np
     batch = images if images.ndim == 4 else images[..., np.newaxis]
     out = np.empty((images.shape[0], layout.hb, layout.wb, 3 * n_orients + 4), np.float32)
     _fhog_images(
-        batch, cell_size, n_orients, clip, np.float32(1e-4 / 4 / cell_size**4),
+        batch, cell_size, n_orients, clip32, np.float32(1e-4 / 4 / cell_size**4),
         layout.base, layout.weight, layout.blocks, _orientation_table(n_orients), out,
     )
     return out
@@ -269,7 +269,7 @@ def _neighbours(n: int) -> tuple:  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True)
 def _fhog_images(
-    images: np.ndarray, cell: int, n_orients: int, clip: float, eps: float,
+    images: np.ndarray, cell: int, n_orients: int, clip: np.float32, eps: np.float32,
     base: np.ndarray, weight: np.ndarray, blocks: np.ndarray, table: np.ndarray,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
@@ -280,7 +280,7 @@ def _fhog_images(
 
 @numba.njit(cache=True, nogil=True)
 def _fhog_image(
-    image: np.ndarray, cell: int, n_orients: int, clip: float, eps: float,
+    image: np.ndarray, cell: int, n_orients: int, clip: np.float32, eps: np.float32,
     base: np.ndarray, weight: np.ndarray, blocks: np.ndarray, table: np.ndarray,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
@@ -367,7 +367,7 @@ def _cell_histograms(
 
 @numba.njit(cache=True, nogil=True)
 def _normalise(
-    hist: np.ndarray, blocks: np.ndarray, n_orients: int, clip: float, eps: float,
+    hist: np.ndarray, blocks: np.ndarray, n_orients: int, clip: np.float32, eps: np.float32,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """Block-normalised, clipped channels of ``hist`` ``(3n, hb * wb)`` into ``out``.

@@ -74,9 +74,8 @@ def target_aware_mask(
     if target_ratio is None:
         window = statistics_window(h, centre_fraction), statistics_window(w, centre_fraction)
     else:
-        window = tuple(
-            _centred_window(n, target_ratio * t) for n, t in zip((h, w), target_hw, strict=True)
-        )
+        window = (_centred_window(h, target_ratio * target_hw[0]),
+                  _centred_window(w, target_ratio * target_hw[1]))
     centre = delta[window]
     mean = centre.mean()
     std = centre.std(ddof=1) if centre.size > 1 else 0.0

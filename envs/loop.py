@@ -56,6 +56,7 @@ from sim.camera import needs_egl_plugin
 from sim.control import VelocitySetpoint
 from sim.groundtruth import GroundTruth
 from sim.quadrotor import QuadState
+from sim.render import RendererPolicy
 from sim.session import Session, SessionConfig
 from sim.world import World, WorldConfig
 
@@ -145,7 +146,7 @@ class LoopConfig:
         camera = replace(self.session.camera, width=width, height=height)
         return replace(self, session=replace(self.session, camera=camera))
 
-    def with_renderer(self, renderer: str) -> LoopConfig:
+    def with_renderer(self, renderer: RendererPolicy) -> LoopConfig:
         """The same configuration with another renderer policy (see :mod:`sim.render`)."""
         camera = replace(self.session.camera, renderer=renderer)
         return replace(self, session=replace(self.session, camera=camera))
@@ -255,7 +256,7 @@ class LoopStep:
         return self.crashed
 
 
-def _finite_box(box: tuple[float, ...]) -> np.ndarray | None:
+def _finite_box(box: tuple[float, ...] | np.ndarray) -> np.ndarray | None:
     arr = np.asarray(box, dtype=np.float64)
     return arr if np.all(np.isfinite(arr)) and arr[2] > 0 and arr[3] > 0 else None
 
@@ -536,7 +537,8 @@ class PursuitLoop:
         assert name is not None
         tracker = create_tracker(name, **dict(self.config.tracker_overrides))
         try:
-            result = tracker.init(image, tuple(float(v) for v in box))
+            x, y, w, h = (float(v) for v in box)
+            result = tracker.init(image, (x, y, w, h))
         except Exception as exc:
             raise RuntimeError(f"tracker {name!r} failed to initialise on frame {index}: "
                                f"{type(exc).__name__}: {exc}") from exc

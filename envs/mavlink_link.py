@@ -302,7 +302,7 @@ class Link:
 
     def _read_udp(self) -> list[bytes]:
         assert self._udp is not None
-        chunks = []
+        chunks: list[bytes] = []
         while True:
             try:
                 data, address = self._udp.recvfrom(READ_BYTES)

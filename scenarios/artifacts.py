@@ -89,7 +89,9 @@ class FrameKeeper:
             self._started = now
         self._count += 1
         elapsed = now - self._started
-        response = None if step.track is None else np.asarray(step.track.response, np.float32)
+        # a plugin tracker's output need not carry a response map (adtrack.interface)
+        raw = None if step.track is None else getattr(step.track, "response", None)
+        response = None if raw is None else np.asarray(raw, np.float32)
         self._ring.append(KeptFrame(np.array(step.image, copy=True), record, response,
                                     self._count / elapsed if elapsed > 0 else math.nan))
         iou = record.iou if math.isfinite(record.iou) else 0.0

@@ -206,7 +206,7 @@ class FrameKeeper:
         if record.frame != self.frame:
             return
         fps = (self._seen - 1) / (now - self._start) if self._seen > 1 else float("nan")
-        response = None if step.track is None else step.track.response
+        response = None if step.track is None else getattr(step.track, "response", None)
         self.image = compose(step.image, overlay_of(record, fps), response, self.title)
 
     def finish(self, run_dir: Path) -> dict[str, Any] | None:

@@ -163,7 +163,7 @@ def summarise(records: Sequence[FrameRecord], frame_period_s: float, success: Su
     stage.update(stage_extra_ms or {})
     lock = float(np.mean(scored >= LOCK_IOU))
     mean_iou = float(np.mean(scored))
-    checks = {
+    checks: dict[str, dict[str, float | bool | None]] = {
         "min_lock_fraction": {"required": success.min_lock_fraction, "value": lock,
                               "passed": lock >= success.min_lock_fraction},
         "min_mean_iou": {"required": success.min_mean_iou, "value": mean_iou,

@@ -352,7 +352,7 @@ def execute(task: RunTask) -> RunOutcome:
 # ----------------------------------------------------------------------------- backends
 
 
-def _serial_outcomes(tasks: Sequence[RunTask]) -> Iterator[RunOutcome]:
+def _serial_outcomes(tasks: Sequence[RunTask]) -> Generator[RunOutcome, None, None]:
     """Runs one after the other in this process."""
     for task in tasks:
         yield execute(task)
@@ -385,7 +385,7 @@ def _execute_in_pool(task: RunTask) -> RunOutcome:
         _busy = False
 
 
-def _pool_outcomes(tasks: Sequence[RunTask], workers: int) -> Iterator[RunOutcome]:
+def _pool_outcomes(tasks: Sequence[RunTask], workers: int) -> Generator[RunOutcome, None, None]:
     """Runs on a pool of ``workers`` spawned processes (a new pool if a worker process dies)."""
     queue = collections.deque(tasks)
     with one_thread_children():
@@ -426,6 +426,8 @@ def _pool_pass(queue: collections.deque[RunTask], workers: int) -> Iterator[RunO
     finally:
         if running:  # interrupted: stop the runs in progress (they are repeated on resume)
             for child in set(multiprocessing.active_children()) - before:
+                if child.pid is None:  # not started
+                    continue
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(child.pid, signal.SIGINT)
         pool.shutdown(wait=True, cancel_futures=True)
@@ -439,7 +441,9 @@ def _import_ray() -> Any:
     return ray
 
 
-def _ray_outcomes(tasks: Sequence[RunTask], address: str | None) -> Iterator[RunOutcome]:
+def _ray_outcomes(
+    tasks: Sequence[RunTask], address: str | None
+) -> Generator[RunOutcome, None, None]:
     """Runs as Ray tasks of one CPU each.
 
     ``address`` is passed to ``ray.init``: ``"auto"`` (a running cluster this machine

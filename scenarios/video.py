@@ -77,7 +77,7 @@ class _Mp4vSink:
     """OpenCV's MPEG-4 Part 2 writer."""
 
     def __init__(self, path: Path, size: tuple[int, int], fps: float) -> None:
-        self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC), fps, size)
+        self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*FOURCC), fps, size)
         if not self._writer.isOpened():
             raise OSError(f"OpenCV cannot write {FOURCC} video to {path}")
 

@@ -237,7 +237,8 @@ class ControllerGains:
 
         return replace(self, max_speed_xy_mps=tighter(self.max_speed_xy_mps, speed_mps),
                        max_accel_xy_mps2=tighter(self.max_accel_xy_mps2, accel_mps2),
-                       max_tilt_rad=tighter(self.max_tilt_rad, lean_rad))
+                       max_tilt_rad=self.max_tilt_rad if lean_rad is None
+                       else min(self.max_tilt_rad, lean_rad))
 
 
 @dataclass(frozen=True)
@@ -341,7 +342,9 @@ def _clamp(value: float, low: float, high: float) -> float:
     return min(max(value, low), high)
 
 
-def attitude_axes(thrust_direction: Sequence[float], yaw_enu: float) -> tuple[Vec3, Vec3, Vec3]:
+def attitude_axes(
+    thrust_direction: Sequence[float] | np.ndarray, yaw_enu: float
+) -> tuple[Vec3, Vec3, Vec3]:
     """Body x, y, z axes (world ENU unit vectors) of :func:`attitude_from_thrust`, as tuples."""
     tx, ty, tz = thrust_direction
     norm = math.sqrt(tx * tx + ty * ty + tz * tz)
@@ -508,7 +511,8 @@ class VelocityController:
         if speed_xy > self._max_speed_xy:
             east, north = (v * self._max_speed_xy / speed_xy for v in (east, north))
         wanted = (east, north, -sp.vz_down)
-        accel = self._acceleration(tuple(wanted[i] - velocity[i] for i in range(3)))
+        accel = self._acceleration((wanted[0] - velocity[0], wanted[1] - velocity[1],
+                                    wanted[2] - velocity[2]))
         f = (m * accel[0], m * accel[1], m * accel[2] + m * GRAVITY)
 
         yaw_rate_enu = -setpoint.yaw_rate

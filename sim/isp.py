@@ -272,6 +272,9 @@ class Isp:
                                     [cv2.IMWRITE_JPEG_QUALITY, int(cfg.jpeg_quality)])
             if not ok:
                 raise RuntimeError("cv2.imencode failed to write the JPEG")
-            out = cv2.imdecode(data, cv2.IMREAD_COLOR)[:, :, ::-1]
+            decoded = cv2.imdecode(data, cv2.IMREAD_COLOR)
+            if decoded is None:
+                raise RuntimeError("cv2.imdecode failed to read the JPEG back")
+            out = decoded[:, :, ::-1]
         return np.ascontiguousarray(out), {"isp": {**self._params,
                                                    "temporal_static_fraction": static}}

@@ -98,7 +98,8 @@ class PointLight:
 
     def moved(self, position: object) -> PointLight:
         """Return a copy placed at ``position`` (world frame, metres)."""
-        return replace(self, position=position)
+        # any 3-vector: __post_init__ validates it and stores a tuple of floats
+        return replace(self, position=position)  # type: ignore[arg-type]
 
     def range_m(self, min_lux: float) -> float:
         """Distance in metres beyond which the illuminance is below ``min_lux`` (> 0)."""
@@ -166,9 +167,9 @@ class SpotLight:
 
     def moved(self, position: object, direction: object | None = None) -> SpotLight:
         """Return a copy at ``position`` pointing along ``direction`` (unchanged when None)."""
-        return replace(
-            self, position=position, direction=self.direction if direction is None else direction
-        )
+        # any 3-vectors: __post_init__ validates them and stores tuples of floats
+        aim = self.direction if direction is None else direction
+        return replace(self, position=position, direction=aim)  # type: ignore[arg-type]
 
     def range_m(self, min_lux: float) -> float:
         """Distance in metres beyond which the on-axis illuminance is below ``min_lux`` (> 0)."""

@@ -80,7 +80,9 @@ def yaw_ned_to_enu(yaw_ned: float) -> float:
     return (math.pi / 2 - yaw_ned + math.pi) % (2 * math.pi) - math.pi
 
 
-def rotation_rows(quaternion: Sequence[float]) -> tuple[tuple[float, float, float], ...]:
+def rotation_rows(
+    quaternion: Sequence[float] | np.ndarray,
+) -> tuple[tuple[float, float, float], ...]:
     """Rows of the (3, 3) rotation matrix of a PyBullet quaternion ``(x, y, z, w)``, as tuples."""
     x, y, z, w = quaternion
     return (
@@ -90,7 +92,7 @@ def rotation_rows(quaternion: Sequence[float]) -> tuple[tuple[float, float, floa
     )
 
 
-def rotation_from_quaternion(quaternion: Sequence[float]) -> np.ndarray:
+def rotation_from_quaternion(quaternion: Sequence[float] | np.ndarray) -> np.ndarray:
     """(3, 3) rotation matrix of a PyBullet quaternion ``(x, y, z, w)``."""
     return np.array(rotation_rows(quaternion))
 

@@ -224,14 +224,15 @@ class Session:
     def _motion(self, pose: CameraPose, exposure_s: float,
                 masks: list[tuple[np.ndarray, np.ndarray]]) -> ExposureMotion:
         now = self._history[-1][0]
-        start_time, *recorded = min(self._history,
-                                    key=lambda item: abs(item[0] - (now - exposure_s)))
+        start_time, position, quaternion, pitch_rad, yaw_rad = min(
+            self._history, key=lambda item: abs(item[0] - (now - exposure_s)))
         span = now - start_time
         if span <= 0.0:
             velocity = np.zeros(3)
             angular = np.zeros(3)
         else:
-            start = self.camera.gimbal.pose_at(*recorded)
+            start = self.camera.gimbal.pose_at(np.asarray(position), np.asarray(quaternion),
+                                               pitch_rad, yaw_rad)
             velocity = (pose.position - start.position) / span
             angular = _rotation_vector(pose.rotation @ start.rotation.T) / span
         return ExposureMotion(velocity, angular, tuple(masks))

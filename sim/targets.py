@@ -459,8 +459,9 @@ class RoadDriver:
         options = [n for n in self.graph.neighbours(self._node) if n != self._prev]
         if not options:
             return self._prev
-        if self._evading(position):
-            far = [np.linalg.norm(self.graph.nodes[n] - self._chaser[:2]) for n in options]
+        chaser = self._chaser
+        if chaser is not None and self._evading(position):
+            far = [np.linalg.norm(self.graph.nodes[n] - chaser[:2]) for n in options]
             return options[int(np.argmax(far))]
         return options[int(self._rng.integers(len(options)))]
 

@@ -86,11 +86,11 @@ class TrackerResult:
     @property
     def fps(self) -> float | None:
         """Timed frames over timed seconds, or None when nothing is timed."""
-        timed = [r for r in self.sequences.values() if r.seconds is not None]
+        timed = [(r.frames, r.seconds) for r in self.sequences.values() if r.seconds is not None]
         if not timed:
             return None
-        seconds = sum(r.seconds for r in timed)
-        return sum(r.frames for r in timed) / seconds if seconds > 0 else math.inf
+        seconds = sum(s for _, s in timed)
+        return sum(n for n, _ in timed) / seconds if seconds > 0 else math.inf
 
 
 def _read_times(path: Path) -> np.ndarray:
@@ -234,8 +234,7 @@ def attribute_sets(sequences: Iterable[Sequence]) -> dict[str, list[str]]:
 
 
 def _ranked(results: list[TrackerResult]) -> list[tuple[TrackerResult, Scores]]:
-    scored = [(r, r.overall()) for r in results]
-    scored = [(r, s) for r, s in scored if s is not None]
+    scored = [(r, s) for r in results if (s := r.overall()) is not None]
     return sorted(scored, key=lambda rs: (-rs[1].auc, -rs[1].dp, rs[0].name))
 
 
@@ -468,7 +467,8 @@ def plot_curves(
         ax.set(xlim=(x[0], x[-1]), ylim=(0.0, 1.0), xlabel=xlabel, ylabel=ylabel)
         ax.set_title(f"{kind} plots of OPE on {title}", fontsize=10)
         ax.grid(True, linestyle=":", linewidth=0.6)
-        ax.legend(loc=loc, fontsize=8, framealpha=0.9)
+        # matplotlib's stubs take loc as a Literal; the specs above hold two of its values.
+        ax.legend(loc=loc, fontsize=8, framealpha=0.9)  # type: ignore[call-overload]
         fig.tight_layout()
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path)

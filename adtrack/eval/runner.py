@@ -42,6 +42,7 @@ from adtrack.eval.darken import MODEL_VERSION, LowLightParams, darken_sequence
 from adtrack.eval.datasets import DatasetError, Problem, Sequence, discover, read_frame
 from adtrack.eval.trackers import resolve_tracker
 from adtrack.files import atomic_write
+from adtrack.interface import Tracker
 from adtrack.workers import die_with_parent, one_thread_children
 
 RESULTS_DIR = "results"
@@ -217,7 +218,7 @@ def _box_of(result: object, tracker: str, frame: int) -> tuple[float, ...]:
 
 
 def track_sequence(
-    factory: Callable[[], object], sequence: Sequence, *, name: str = "tracker"
+    factory: Callable[[], Tracker], sequence: Sequence, *, name: str = "tracker"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run one tracker over one sequence (one-pass evaluation).
 
@@ -250,7 +251,8 @@ def track_sequence(
     for i, path in enumerate(sequence.frames):
         frame = read_frame(path)
         if i == 0:
-            box = tuple(float(v) for v in init_box)
+            x, y, w, h = (float(v) for v in init_box)
+            box = (x, y, w, h)
             t0 = time.thread_time()
             tracker.init(frame, box)
             seconds[0] = time.thread_time() - t0
