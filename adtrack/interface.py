@@ -200,7 +200,10 @@ def check_spec(spec: object) -> str:
 
 
 def _unknown(spec: str) -> str:
-    return (f"unknown tracker {spec!r}; available: {', '.join(spec_names())}; "
+    from adtrack.eval.trackers import available_trackers
+
+    return (f"unknown tracker {spec!r}; available: {', '.join(available_trackers())} "
+            f"(other cv2_<kind> with opencv-contrib-python-headless, dlib with dlib); "
             f"or give package.module:factory (docs/trackers.md)")
 
 

@@ -379,3 +379,22 @@ def test_normalised_precision_hand_case() -> None:
     m = summarise(records, 0.04, SuccessSection(), 1.0)
     assert m["norm_dp"] == pytest.approx(2 / 4)
     assert m["dp"] == 1.0  # every centre within 20 px
+
+
+@pytest.mark.usefixtures("in_checkout")
+def test_sweep_resolves_plugin_specs_in_its_workers(tmp_path: Path) -> None:
+    import json
+    import os
+
+    from scenarios.sweep import SweepSpec, run_sweep
+
+    spec = SweepSpec(scenarios=("urban_night_car",), seeds=(0,), trackers=("static", EXAMPLE),
+                     resolution=(96, 72), duration_s=0.4)
+    summary = run_sweep(spec, tmp_path / "sweep", workers=2, progress=False)
+    assert (summary.planned, summary.ran, summary.failed) == (2, 2, 0)
+    records = [json.loads(p.read_text()) for p in (tmp_path / "sweep" / "results").glob("*")]
+    assert {r["tracker"] for r in records} == {"static", EXAMPLE}
+    assert not any(r["worker"].endswith(f":{os.getpid()}") for r in records)
+    assert all(r["metrics"]["norm_dp"] is not None for r in records)
+    text = (tmp_path / "sweep" / "results.md").read_text()
+    assert "| DP | nDP | AUC |" in text and f"| urban_night_car | {EXAMPLE} | 1 | 0 |" in text
