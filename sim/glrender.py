@@ -370,8 +370,7 @@ class GLRenderer:
         self._programs = (_program(False), _program(True))
         size = (self.width, self.height)
         # Two targets: body id, albedo and emission packed in one RGBA32UI, normal and
-        # depth in one RGBA32F (on llvmpipe a fourth colour target for the emission
-        # cost about 2.5 ms a frame at 320x240).
+        # depth in one RGBA32F (two read-backs a frame).
         self._targets = [ctx.texture(size, 4, dtype="u4"), ctx.texture(size, 4, dtype="f4")]
         self._depth = ctx.depth_renderbuffer(size)
         self._fbo = ctx.framebuffer(color_attachments=self._targets,
@@ -407,9 +406,8 @@ class GLRenderer:
 
         Texels hold ``round(255 L / L_max)`` (``L_max`` the map's largest luminance,
         cd/m^2, the returned scale): steps of ``L_max / 255`` (0.6 cd/m^2 for a
-        facade whose brightest window is 150 cd/m^2). 8-bit textures are the fast
-        path of llvmpipe's sampler (a half-float map cost about 2 ms a frame at
-        320x240 on one core).
+        facade whose brightest window is 150 cd/m^2), a quarter of a float map's
+        memory.
         """
         emission = self.assets.emission.get(texture_id)
         if emission is None:

@@ -663,8 +663,16 @@ def splat_emitters(
     kernel = _glare_kernel(round(config.glare_sigma_for(intrinsics), 6))
     radius = kernel.shape[0] // 2
     count = 0
-    for light in lights:
-        cam = _to_camera(light, pose)
+    # Only the sources in front of the camera and inside the image go on (one array
+    # projection for all; the per-source work below is for the few that remain).
+    world = np.array([light.position for light in lights], np.float64).reshape(-1, 3)
+    ahead = pose.world_to_camera(world)
+    depth = np.where(ahead[:, 2] > 0.0, ahead[:, 2], 1.0)
+    cols = intrinsics.fx * ahead[:, 0] / depth + intrinsics.cx
+    rows = intrinsics.fy * ahead[:, 1] / depth + intrinsics.cy
+    inside = (ahead[:, 2] > 0.0) & (cols >= 0.0) & (cols < w) & (rows >= 0.0) & (rows < h)
+    for index in np.flatnonzero(inside):
+        cam = _to_camera(lights[index], pose)
         x, y, z = cam.position
         if z <= 0.0:
             continue

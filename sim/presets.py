@@ -12,6 +12,12 @@ moonless_rural rural    none             0.002 (stars)    car with headlights; o
 day            urban    off              10 000 + sun     red car, lights off; distractors
 ============== ======== ================ ================ =================================
 
+Emissive surfaces (:class:`sim.world.EmissiveConfig`): the urban layouts have 30 % of
+their windows lit, shop signs on 35 % and LED strips on 15 % of the building faces
+that look onto a road (by day their light is lost in the daylight: a window of 30
+cd/m^2 next to a facade of ~1000 cd/m^2); the rural farm buildings have 15 % of
+their windows lit and no signs.
+
 Illuminance figures: clear moonless night sky ~0.001-0.002 lux, urban skyglow
 ~0.05-0.1 lux on the ground away from lamps, end of civil twilight ~3 lux,
 overcast day ~1e3-1e4 lux, direct sun up to ~1e5 lux.
@@ -27,7 +33,7 @@ from dataclasses import replace
 from sim.lights import AmbientLight, DirectionalLight
 from sim.targets import EvasiveFlight, RoadMotion, TargetSpec
 from sim.wind import WindConfig
-from sim.world import LampConfig, LayoutConfig, WorldConfig
+from sim.world import EmissiveConfig, LampConfig, LayoutConfig, WorldConfig
 
 #: Colour weights of light sources (linear RGB, normalised by sim.lights).
 SODIUM = (0.58, 0.34, 0.08)
@@ -39,7 +45,9 @@ SUNLIGHT = (0.35, 0.34, 0.31)
 URBAN = LayoutConfig(kind="urban", blocks=(3, 3), block_m=70.0, trees=30, bridge=True,
                      lamps=LampConfig(colour=SODIUM), layout_seed=0)
 RURAL = LayoutConfig(kind="rural", building_height_m=(5.0, 9.0), trees=90, bridge=True,
-                     lamps=None, layout_seed=0)
+                     lamps=None, layout_seed=0,
+                     emissive=EmissiveConfig(window_lit_fraction=0.15, sign_fraction=0.0,
+                                             strip_fraction=0.0))
 
 TARGET_CAR = TargetSpec("car", RoadMotion(cruise_speed_mps=9.0), colour=(0.5, 0.05, 0.04),
                         name="target car")

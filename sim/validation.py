@@ -66,17 +66,27 @@ def vector(owner: str, name: str, value: object, size: int, *, low: float = -mat
     ValueError
         When ``value`` has the wrong length or a non-finite / out-of-range element.
     """
-    bound = "" if low == -math.inf else f" each {'>' if low_open else '>='} {low:g}"
-    message = f"{owner}.{name} must be {size} finite numbers{bound}, got {value!r}"
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(message) from None
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-        raise ValueError(message)
-    if np.any(arr <= low) if low_open else np.any(arr < low):
-        raise ValueError(message)
-    return tuple(float(v) for v in arr)
+    def message() -> str:  # formatted only on failure (a repr costs more than the checks)
+        bound = "" if low == -math.inf else f" each {'>' if low_open else '>='} {low:g}"
+        return f"{owner}.{name} must be {size} finite numbers{bound}, got {value!r}"
+
+    if isinstance(value, (tuple, list)) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        # The common case (tuples of Python or numpy floats), checked without numpy.
+        items = tuple(float(v) for v in value)
+    else:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(message()) from None
+        if arr.shape != (size,):
+            raise ValueError(message())
+        items = tuple(float(v) for v in arr)
+    if len(items) != size or not all(math.isfinite(v) for v in items):
+        raise ValueError(message())
+    if any(v <= low for v in items) if low_open else any(v < low for v in items):
+        raise ValueError(message())
+    return items
 
 
 def choice(owner: str, name: str, value: object, allowed: tuple[str, ...]) -> str:
