@@ -33,22 +33,45 @@ class PlusConfig:
     False enhances dark frames only (the journal's rule, applied per frame).
     ``dark_denoise_sigma`` (0 px): standard deviation of a Gaussian blur of a dark frame
     before any feature is computed (frame pixels; 0: none).
+    ``loss_evidence`` ("count"): with ``TrackerConfig.redetect``, doubtful frames add to and
+    reliable frames take from a count that declares the loss at ``redetect_after``
+    (:class:`adtrack.plus.HysteresisRedetector`); "run": the faithful rule,
+    ``redetect_after`` doubtful frames in a row.
+    ``doubtful_confidence`` (0.5): with "count", a frame is doubtful only when its
+    confidence (APCE over its running mean) is also below this.
+    ``rollback_frames`` (10 frames; 0: off): with ``TrackerConfig.redetect``, a declared
+    loss also puts the filters and the scale model back to a copy taken at least this
+    many reliable frames before it (copies are kept every ``rollback_frames`` reliable
+    frames), so the search runs with a model learnt before the occluder came into view.
     """
 
     illumination: Literal["frame", "sequence"] = "frame"
     bright_margin: float = 1.5
     bright_enhance: bool = True
     dark_denoise_sigma: float = 0.0
+    rollback_frames: int = 10
+    loss_evidence: Literal["count", "run"] = "count"
+    doubtful_confidence: float = 0.5
 
     def __post_init__(self) -> None:
         if self.illumination not in ("frame", "sequence"):
             raise ValueError(
                 f"PlusConfig.illumination must be 'frame' or 'sequence', got {self.illumination!r}"
             )
-        for name, low in (("bright_margin", 1.0), ("dark_denoise_sigma", 0.0)):
+        for name, low in (("bright_margin", 1.0), ("dark_denoise_sigma", 0.0),
+                          ("doubtful_confidence", 0.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= low):
                 raise ValueError(f"PlusConfig.{name} must be >= {low:g}, got {value!r}")
+        if self.loss_evidence not in ("count", "run"):
+            raise ValueError(
+                f"PlusConfig.loss_evidence must be 'count' or 'run', got {self.loss_evidence!r}"
+            )
+        if (not isinstance(self.rollback_frames, int) or isinstance(self.rollback_frames, bool)
+                or self.rollback_frames < 0):
+            raise ValueError(
+                f"PlusConfig.rollback_frames must be an int >= 0, got {self.rollback_frames!r}"
+            )
         if not isinstance(self.bright_enhance, bool):
             raise TypeError(
                 f"PlusConfig.bright_enhance must be a bool, got {self.bright_enhance!r}"

@@ -20,6 +20,7 @@ Conventions: frames ``(H, W, 3)`` uint8 RGB or ``(H, W)`` uint8 gray; boxes
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -28,6 +29,7 @@ import numpy as np
 from adtrack.config import PlusConfig, TrackerConfig
 from adtrack.enhancer import log_average_luminance
 from adtrack.frames import validate_frame
+from adtrack.redetect import Redetector, Verdict
 from adtrack.tracker import ADTrack, TrackResult
 
 #: Points per side (at least) on which a frame's luminance is judged.
@@ -56,6 +58,65 @@ def frame_log_average(frame: np.ndarray) -> float:
     """
     step = [max(1, side // _JUDGE_POINTS) for side in frame.shape[:2]]
     return log_average_luminance(np.ascontiguousarray(frame[:: step[0], :: step[1]]))
+
+
+class HysteresisRedetector(Redetector):
+    """:class:`~adtrack.redetect.Redetector` whose loss needs evidence over time, not a run.
+
+    A frame is doubtful when both its PSR is below ``redetect_below`` x the reference and
+    its confidence (:attr:`confidence`, the tracker's APCE ratio, set before each
+    :meth:`judge`) is below ``doubtful_confidence``.  A doubtful frame adds one to a count
+    and a reliable one takes one off (never below 0); the loss is declared when the count
+    reaches ``redetect_after``.  The faithful rule (``redetect_after`` doubtful frames in a
+    row, PSR only) is broken by any single good frame inside an occlusion, and with a short
+    run it fires on the brief dips of recorded sequences (truck2 dips for 8 frames at 10 fps).
+    """
+
+    def __init__(
+        self, config: TrackerConfig, pos: np.ndarray, scale: float, doubtful_confidence: float
+    ) -> None:
+        super().__init__(config, pos, scale)
+        self.doubtful_confidence = doubtful_confidence
+        #: Confidence of the frame about to be judged (the tracker sets it).
+        self.confidence = 1.0
+        self._learn_only = False
+
+    def judge(self, psr: float) -> Verdict:
+        """Classify a tracked frame by its PSR and :attr:`confidence` (see the class docstring)."""
+        warming_up = self.reliable_frames < self.config.redetect_memory
+        if (warming_up or psr >= self.config.redetect_below * self.reference_psr
+                or self.confidence >= self.doubtful_confidence):
+            self._doubtful = max(self._doubtful - 1, 0)
+            return Verdict.RELIABLE
+        self._doubtful += 1
+        if self._doubtful < self.config.redetect_after:
+            self._learn_only = True
+            return Verdict.RELIABLE
+        self._doubtful = 0
+        self.searching = True
+        return Verdict.LOST
+
+    def remember(self, pos: np.ndarray, scale: float, psr: float) -> None:
+        """As :meth:`Redetector.remember` after a reliable frame; nothing after a doubtful one."""
+        if self._learn_only:
+            self._learn_only = False
+            return
+        super().remember(pos, scale, psr)
+
+
+@dataclass(frozen=True)
+class _Snapshot:
+    """A kept copy of the model: filters, model spectra and scale filter (arrays, not copied).
+
+    The tracker replaces these arrays rather than writing into them, so references suffice.
+    """
+
+    g: np.ndarray
+    g_m: np.ndarray | None
+    xf: np.ndarray
+    xf_m: np.ndarray | None
+    scale_num: np.ndarray
+    scale_den: np.ndarray
 
 
 class ADTrackPlus(ADTrack):
@@ -94,7 +155,20 @@ class ADTrackPlus(ADTrack):
         """Start tracking as :meth:`ADTrack.init`, the first frame judged first."""
         self._dark = self._judge(validate_frame(frame), was_dark=True)
         self.dark_history, self.loss_frames = [self._dark], []
-        return super().init(frame, box)
+        self._snapshots: list[_Snapshot] = []
+        result = super().init(frame, box)
+        if self._redetector is not None and self.plus.loss_evidence == "count":
+            self._redetector = HysteresisRedetector(
+                self.config, self._pos, self._scale, self.plus.doubtful_confidence
+            )
+        return result
+
+    def _confidence(self, apce: float) -> float:
+        """The base confidence, also handed to a :class:`HysteresisRedetector` to judge with."""
+        confidence = super()._confidence(apce)
+        if isinstance(self._redetector, HysteresisRedetector):
+            self._redetector.confidence = confidence
+        return confidence
 
     def update(self, frame: np.ndarray) -> TrackResult:
         """Track into ``frame`` as :meth:`ADTrack.update`, after judging its illumination."""
@@ -102,12 +176,40 @@ class ADTrackPlus(ADTrack):
             frame = validate_frame(frame, self._frame_shape)
             self._dark = self._judge(frame, was_dark=self._dark)
             self._enhanced = self._dark or self.plus.bright_enhance
-        searching = self._redetector is not None and self._redetector.searching
+        red = self._redetector
+        searching = red is not None and red.searching
+        reliable = red.reliable_frames if red is not None else 0
         result = super().update(frame)
-        if self._redetector is not None and self._redetector.searching and not searching:
+        if red is not None and red.searching and not searching:
             self.loss_frames.append(len(self.dark_history))
+            self._roll_back()
+        elif red is not None and red.reliable_frames > reliable:
+            self._keep_snapshot(red.reliable_frames)
         self.dark_history.append(self._dark)
         return result
+
+    def _keep_snapshot(self, reliable_frames: int) -> None:
+        """Every ``rollback_frames`` reliable frames, keep the model (the last two copies)."""
+        every = self.plus.rollback_frames
+        if every and reliable_frames % every == 0:
+            snapshot = _Snapshot(
+                self._g, self._g_m, self._model_xf, self._model_xf_m,
+                self._scale_filter.num, self._scale_filter.den,
+            )
+            self._snapshots = [*self._snapshots[-1:], snapshot]
+
+    def _roll_back(self) -> None:
+        """After a declared loss: the filters and scale model of the older kept copy.
+
+        That copy is between ``rollback_frames`` and twice that many reliable frames old;
+        with none that old yet, the model stays as it is.
+        """
+        if len(self._snapshots) < 2:
+            return
+        old = self._snapshots[0]
+        self._g, self._g_m, self._model_xf, self._model_xf_m = old.g, old.g_m, old.xf, old.xf_m
+        self._scale_filter.num, self._scale_filter.den = old.scale_num, old.scale_den
+        self._snapshots = [old]
 
     def _decide_enhancement(self, frame: np.ndarray) -> bool:
         """At :meth:`init`: enhanced if the first frame is dark or ``bright_enhance``."""

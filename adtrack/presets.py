@@ -47,9 +47,9 @@ PRESETS: MappingProxyType[str, TrackerConfig] = MappingProxyType(
         "adtrack_plus": TrackerConfig(
             plus=PlusConfig(),
             redetect=True,
-            redetect_below=0.4,
-            redetect_after=5,
-            redetect_accept=0.6,
+            redetect_below=0.75,
+            redetect_after=12,
+            redetect_accept=0.8,
             scale_model_min_area=256.0,
         ),
         "adtrack_allday": TrackerConfig(

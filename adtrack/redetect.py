@@ -122,6 +122,11 @@ class Redetector:
         self.reference_psr = (1 - rate) * (self.reference_psr or 0.0) + rate * psr
 
     @property
+    def reliable_frames(self) -> int:
+        """Reliable frames seen so far (each one :meth:`remember` call)."""
+        return self._remembered
+
+    @property
     def accept_psr(self) -> float:
         """PSR a searched window needs: ``redetect_accept`` x the reference (frozen while lost)."""
         return self.config.redetect_accept * (self.reference_psr or 0.0)

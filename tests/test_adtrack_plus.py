@@ -99,9 +99,11 @@ def test_redetection_does_not_fire_on_a_recorded_sequence_where_adtrack_keeps_th
 
 
 def test_adtrack_plus_reacquires_after_an_occlusion():
-    # The square of test_redetect hides for 10 frames and reappears 84 px away, beyond
-    # the search window: the faithful tracker stays off it, adtrack_plus finds it again.
-    frames, truth = occluded_sequence()
+    # The square of test_redetect hides for 20 frames (the loss needs a count of 12
+    # doubtful frames) and reappears 84 px away, beyond the search window: the faithful
+    # tracker stays off it, adtrack_plus declares the loss while it is hidden and finds
+    # it again.
+    frames, truth = occluded_sequence(hidden=20)
     plus = adtrack.create("adtrack_plus")
     boxes = _track(plus, frames, truth[0])
     plain = _track(adtrack.create("adtrack"), frames, truth[0])

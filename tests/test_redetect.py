@@ -27,11 +27,11 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return inter / (a[2] * a[3] + b[2] * b[3] - inter)
 
 
-def occluded_sequence() -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+def occluded_sequence(hidden: int = HIDDEN) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
     """Frames and true boxes (None while hidden) of a textured square on a dim background.
 
     The square sits at ``START`` for ``BEFORE`` frames, is replaced by a uniform
-    patch for ``HIDDEN`` frames and reappears at ``MOVED``, 84 px away: beyond the
+    patch for ``hidden`` frames and reappears at ``MOVED``, 84 px away: beyond the
     tracker's search window (5 target sides = 80 px, so at most 40 px from its centre).
     """
     rng = np.random.default_rng(7)
@@ -40,11 +40,11 @@ def occluded_sequence() -> tuple[list[np.ndarray], list[np.ndarray | None]]:
     checker = ((yy // 4 + xx // 4) % 2).astype(np.float64)
     target = np.stack([60 + 180 * checker, 40 + 120 * (1 - checker), 30 + 60 * checker], axis=2)
     frames, truth = [], []
-    for i in range(BEFORE + HIDDEN + AFTER):
+    for i in range(BEFORE + hidden + AFTER):
         frame = background + rng.normal(0, 3, size=background.shape)
-        centre = START if i < BEFORE + HIDDEN else MOVED
+        centre = START if i < BEFORE + hidden else MOVED
         r0, c0 = centre - TARGET // 2
-        if BEFORE <= i < BEFORE + HIDDEN:
+        if BEFORE <= i < BEFORE + hidden:
             frame[r0 : r0 + TARGET, c0 : c0 + TARGET] = 35.0
             truth.append(None)
         else:
