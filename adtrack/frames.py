@@ -110,7 +110,9 @@ def resize_auto(patch: np.ndarray, out_hw: tuple[int, int]) -> np.ndarray:
     return cv2.resize(patch, (out_w, out_h), interpolation=interp)
 
 
-def crop(image: np.ndarray, centre: Sequence[float], size_hw: Sequence[int]) -> np.ndarray:
+def crop(
+    image: np.ndarray, centre: Sequence[float] | np.ndarray, size_hw: Sequence[int] | np.ndarray
+) -> np.ndarray:
     """Crop ``size_hw`` pixels around ``centre = (row, col)`` with replicated borders."""
     h, w = int(size_hw[0]), int(size_hw[1])
     top = math.floor(centre[0]) + 1 - h // 2
@@ -124,8 +126,8 @@ def crop(image: np.ndarray, centre: Sequence[float], size_hw: Sequence[int]) -> 
 
 def sample_patch(
     image: np.ndarray,
-    centre: Sequence[float],
-    size_hw: Sequence[float],
+    centre: Sequence[float] | np.ndarray,
+    size_hw: Sequence[float] | np.ndarray,
     out_hw: tuple[int, int],
 ) -> np.ndarray:
     """Crop around ``centre`` and resize to ``out_hw`` (reference ``get_pixels``).

@@ -43,7 +43,7 @@ def target_window(size: int, target: float) -> slice:
 
 def target_aware_mask(
     delta: np.ndarray,
-    target_hw: tuple[float, float],
+    target_hw: tuple[float, float] | np.ndarray,
     sigmas: float = 1.0,
     centre_fraction: tuple[float, float] = (0.45, 0.55),
     target_ratio: float | None = None,

@@ -210,6 +210,8 @@ class ScaleFilter:
 
     def best_scale(self, sample: np.ndarray) -> int:
         """Index of the scale with the largest filter response to ``sample`` (first maximum)."""
+        if self.num is None or self.den is None:
+            raise RuntimeError("ScaleFilter.best_scale() before the first update()")
         sample_f = scipy.fft.fft(sample, axis=1, workers=1)
         self._detected = (sample, sample_f)
         response = np.real(

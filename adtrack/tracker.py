@@ -307,6 +307,7 @@ class ADTrack:
         phase = phase.astype(np.complex64)
         self._model_xf = blend_spectra(self._model_xf, z, phase, cfg.learning_rate)
         if z_m is not None:
+            assert self._model_xf_m is not None  # made with the masked spectrum in init()
             self._model_xf_m = blend_spectra(self._model_xf_m, z_m, phase, cfg.learning_rate)
         self._tick("training", start)
         self._train()
@@ -377,11 +378,13 @@ class ADTrack:
         self._apce_sum += apce
         self._apce_count += 1
         if verdict is Verdict.LOST:
-            self._pos = self._redetector.reliable_pos.copy()
-            self._scale = self._redetector.reliable_scale
+            redetector = self._redetector
+            assert redetector is not None  # only the redetector's verdicts say LOST
+            self._pos = redetector.reliable_pos.copy()
+            self._scale = redetector.reliable_scale
             self._velocity = np.zeros(2)
             window_hw = matlab_round(np.asarray(self._geo.patch_hw) * self._scale)
-            self._redetector.start_search(self._frame_shape[:2], window_hw)
+            redetector.start_search(self._frame_shape[:2], window_hw)
         return TrackResult(
             box=self._box(), score=score, psr=psr, apce=apce, confidence=confidence,
             response=np.fft.fftshift(response),
@@ -397,14 +400,16 @@ class ADTrack:
         otherwise the held last reliable box with confidence 0 (no target found).
         Once the candidate is confirmed, tracking resumes from it on the next frame.
         """
-        best = max((self._detect(image, c) for c in self._redetector.windows()),
+        redetector = self._redetector
+        assert redetector is not None  # searching frames exist only with a redetector
+        best = max((self._detect(image, c) for c in redetector.windows()),
                    key=lambda found: found.psr)
         found = self._detect(image, best.peak_centre)
         candidate = Candidate(found.peak_centre, found.psr)
-        if self._redetector.observe(candidate, self._target_hw()):
+        if redetector.observe(candidate, self._target_hw()):
             self._pos = self._inside(candidate.centre)
             self._velocity = np.zeros(2)
-        accepted = candidate.psr >= self._redetector.accept_psr
+        accepted = candidate.psr >= redetector.accept_psr
         return TrackResult(
             box=self._box(self._inside(candidate.centre) if accepted else self._pos),
             score=found.score,
