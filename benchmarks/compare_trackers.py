@@ -1,4 +1,4 @@
-"""Compare tracker specs in the closed loop (a sweep) and on recorded sequences (OPE).
+r"""Compare tracker specs in the closed loop (a sweep) and on recorded sequences (OPE).
 
 For each tracker spec (presets, adapters, ``module:factory``, plugins; docs/trackers.md)
 it runs, with the project's own code and nothing re-implemented:

@@ -202,9 +202,12 @@ class LossDetector:
         self._samples: list[float] = []
 
     def calibration(self) -> dict[str, float | int | bool | None]:
-        """The confidence level in use: ``level`` (None while none is known),
-        ``declared`` (by the tracker) or calibrated over ``frames`` frames with
-        ``spread`` (median absolute deviation / level; None when declared)."""
+        """The confidence level in use, JSON-ready.
+
+        ``level`` (None while none is known), ``declared`` (by the tracker) or calibrated
+        over ``frames`` frames with ``spread`` (median absolute deviation / level; None
+        when declared).
+        """
         spread = None
         if self._samples and self._level is not None and self._level > 0:
             samples = np.asarray(self._samples)
@@ -251,8 +254,10 @@ class LossDetector:
         return self.status
 
     def fail(self) -> TrackStatus:
-        """Status of a frame the tracker failed on: ``LOST`` at once, counting as
-        confidence 0 (recovery needs ``recover_after_s`` of good frames)."""
+        """Status of a frame the tracker failed on: ``LOST`` at once.
+
+        The frame counts as confidence 0; recovery needs ``recover_after_s`` of good frames.
+        """
         self._low += 1
         self._high = 0
         self.status = TrackStatus.LOST

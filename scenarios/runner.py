@@ -252,6 +252,10 @@ class RunOptions:
         Further :class:`envs.mavlink.BridgeConfig` fields over the scenario's
         ``mavlink`` mapping (e.g. ``{"component_id": 100}``); an error without a
         MAVLink url (``mavlink`` or the scenario's ``mavlink.url``).
+    tracker_options : mapping
+        Tracker settings over the scenario's: ``TrackerConfig`` fields for a preset,
+        keyword arguments of the factory (``tracker.options``) for any other tracker
+        (docs/trackers.md).
     controller_options : mapping
         Further :class:`envs.servo.ServoConfig` fields over the scenario's
         ``controller`` mapping (e.g. ``{"vehicle_max_speed_mps": 10.0}``: the
@@ -271,6 +275,7 @@ class RunOptions:
     realtime: bool = False
     mavlink_options: Mapping[str, Any] = field(default_factory=dict)
     controller_options: Mapping[str, Any] = field(default_factory=dict)
+    tracker_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -290,6 +295,11 @@ def configured_scenario(options: RunOptions) -> Scenario:
         # of them, and a factory's options belong to the scenario's own tracker only
         data["tracker"] = {**data["tracker"], "preset": options.tracker, "options": {}} \
             if options.tracker in adtrack.PRESETS else {"preset": options.tracker}
+    if options.tracker_options:
+        tracker = data["tracker"]
+        data["tracker"] = {**tracker, **options.tracker_options} \
+            if tracker["preset"] in adtrack.PRESETS else \
+            {**tracker, "options": {**tracker.get("options", {}), **options.tracker_options}}
     if options.seed is not None:
         data["seed"] = options.seed
     if options.resolution is not None:
@@ -477,7 +487,8 @@ def _run_command(args: argparse.Namespace) -> int:
                          resolution=args.resolution, duration_s=args.duration,
                          progress=not args.quiet, mavlink=args.mavlink, realtime=args.realtime,
                          mavlink_options=dict(args.mavlink_option),
-                         controller_options=dict(args.controller_option))
+                         controller_options=dict(args.controller_option),
+                         tracker_options=dict(args.tracker_option))
     result = run(options)
     m = result.metrics
     first = "never" if m["first_loss_s"] is None else f"{m['first_loss_s']:.2f} s"
@@ -554,6 +565,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "over the scenario's controller section, e.g. the autopilot's "
                              "limits vehicle_max_speed_mps=10, vehicle_max_lean_rad=0.52; "
                              "repeatable")
+    parser.add_argument("--tracker-option", metavar="KEY=VALUE", type=_option_pair("tracker"),
+                        action="append", default=[],
+                        help="a tracker setting (YAML value): a TrackerConfig field for a "
+                             "preset (e.g. learning_rate=0.02), a factory keyword argument "
+                             "for any other tracker (e.g. search_scale=3); repeatable")
     parser.set_defaults(func=_run_command)
 
 

@@ -1,5 +1,8 @@
-"""Bring your own tracker: the protocol, tracker specs, adapters, confidence calibration,
-faulty plugins in the closed loop, and the normalised precision of metrics.json."""
+"""Bring your own tracker.
+
+The protocol, tracker specs, adapters, confidence calibration, faulty plugins in the
+closed loop, and the normalised precision of metrics.json.
+"""
 
 from __future__ import annotations
 
@@ -220,6 +223,19 @@ def test_scenario_tracker_key_takes_specs() -> None:
         scenario({"preset": "bacf", "options": {"x": 1}})
 
 
+def test_tracker_options_of_a_run() -> None:
+    from scenarios.runner import configured_scenario
+
+    plugin = configured_scenario(RunOptions(tracker=EXAMPLE, tracker_options={"search_scale": 3}))
+    assert plugin.loop_config().tracker_overrides == (("search_scale", 3),)
+    preset = configured_scenario(RunOptions(tracker="bacf",
+                                            tracker_options={"learning_rate": 0.02}))
+    assert preset.tracker_config() == dataclasses.replace(adtrack.PRESETS["bacf"],
+                                                          learning_rate=0.02)
+    with pytest.raises(ScenarioError, match=r"tracker\.no_such_field: unknown key"):
+        configured_scenario(RunOptions(tracker="bacf", tracker_options={"no_such_field": 1}))
+
+
 def test_command_line_specs() -> None:
     from scenarios.sweep import parse_trackers
 
@@ -278,8 +294,10 @@ def test_fail_is_lost_at_once() -> None:
 
 
 class FaultyTracker:
-    """Reports its init box, but on given update numbers raises, returns a NaN box, a box
-    off the image or a NaN confidence."""
+    """Reports its init box, except on the updates of :attr:`FAULTS`.
+
+    There it raises, returns a NaN box, a box off the image or a NaN confidence.
+    """
 
     confidence_level = 1.0
     FAULTS: ClassVar[dict[int, str]] = {3: "raise", 6: "nan_box", 9: "off_image",

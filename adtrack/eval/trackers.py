@@ -233,8 +233,11 @@ def _adtrack_presets() -> tuple[dict[str, TrackerFactory], str | None]:
 
 
 def builtin_trackers() -> dict[str, TrackerFactory]:
-    """The adapters' names, mapped to their factories: ``cv2_<kind>`` for every kind of
-    :data:`OPENCV_KINDS`, ``dlib`` and ``static``.
+    """The adapters' names, mapped to their factories.
+
+    ``cv2_<kind>`` for every kind of :data:`OPENCV_KINDS`, ``dlib`` and ``static``.
+
+    ``cv2_<kind>`` for every kind of :data:`OPENCV_KINDS`, ``dlib`` and ``static``.
 
     The factory of a kind this cv2 build lacks, or of ``dlib`` when dlib is missing,
     raises a clear error naming what to install (:class:`OpenCVTracker`,
