@@ -13,58 +13,76 @@ camera:
 drone:
   distance_m: 40
   height_m: 90
+# Traffic: three cars on the target's road at its speed (those in its lane keep their
+# gaps), one on each crossing road at the ends of it, three anywhere; about
+# 1.6 other targets in view per frame over the first 6 s with ADTrack + IBVS.
 targets:
   - kind: car
     name: target car
     colour: [0.3, 0.3, 0.31]
+    motion:
+      type: road
+      cruise_speed_mps: 9
+      start_edge: 16  # the north-south road x = 35 m, 30 % along it
+      start_fraction: 0.3
   - kind: car
     name: traffic car 1 (white)
     colour: [0.7, 0.7, 0.68]
     motion:
       type: road
-      cruise_speed_mps: 10
+      cruise_speed_mps: 9
+      start_edge: 16
+      start_fraction: 0.1
   - kind: car
     name: traffic car 2 (silver)
     colour: [0.45, 0.46, 0.47]
     motion:
       type: road
-      cruise_speed_mps: 8
+      cruise_speed_mps: 9
+      start_edge: 16
+      start_fraction: 0.6
   - kind: car
     name: traffic car 3 (black)
     colour: [0.04, 0.04, 0.045]
     motion:
       type: road
-      cruise_speed_mps: 11
+      cruise_speed_mps: 9
+      start_edge: 16
+      start_fraction: 0.85
   - kind: car
     name: traffic car 4 (blue)
     colour: [0.08, 0.12, 0.35]
     motion:
       type: road
-      cruise_speed_mps: 9
+      cruise_speed_mps: 10
+      start_edge: 10
+      start_fraction: 0.5
   - kind: car
     name: traffic car 5 (grey)
     colour: [0.25, 0.25, 0.26]
     motion:
       type: road
-      cruise_speed_mps: 12
+      cruise_speed_mps: 8
+      start_edge: 19
+      start_fraction: 0.5
   - kind: car
     name: traffic car 6 (red)
     colour: [0.45, 0.06, 0.05]
     motion:
       type: road
-      cruise_speed_mps: 7
+      cruise_speed_mps: 11
   - kind: car
     name: traffic car 7 (white 2)
     colour: [0.75, 0.74, 0.72]
     motion:
       type: road
-      cruise_speed_mps: 9.5
+      cruise_speed_mps: 12
   - kind: car
     name: traffic car 8 (dark red)
     colour: [0.25, 0.03, 0.03]
     motion:
       type: road
-      cruise_speed_mps: 10.5
+      cruise_speed_mps: 7
 controller:
   desired_pitch_rad: -1.153  # hold the start's elevation, -atan(90 / 40)
   max_height_m: 120
