@@ -1,4 +1,4 @@
-"""ADTrack against two C++ peers in one run: dlib's correlation tracker and OpenCV's CSRT.
+r"""ADTrack against two C++ peers in one run: dlib's correlation tracker and OpenCV's CSRT.
 
 Prints, per tracker, the frames per second of the tracking loop (``init`` +
 ``update`` calls only, frames decoded beforehand) as thread CPU time on one
@@ -15,7 +15,7 @@ project's).  Create the side venv once (the script does this itself when
 ``--peers-venv`` does not exist)::
 
     python3 -m venv /tmp/peers-venv
-    /tmp/peers-venv/bin/pip install dlib-bin==20.0.1.post1 \\
+    /tmp/peers-venv/bin/pip install dlib-bin==20.0.1.post1 \
         opencv-contrib-python-headless==5.1.0.95 numpy
 
 ``dlib-bin`` is the prebuilt wheel of dlib (``dlib.correlation_tracker``);

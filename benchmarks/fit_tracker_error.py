@@ -1,4 +1,4 @@
-"""Measure what the real tracker does in the closed loop and fit :mod:`envs.tracker_model` to it.
+r"""Measure what the real tracker does in the closed loop and fit :mod:`envs.tracker_model` to it.
 
 Two steps (both deterministic):
 
@@ -18,9 +18,9 @@ Two steps (both deterministic):
 
 Run::
 
-    OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/fit_tracker_error.py collect \\
+    OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/fit_tracker_error.py collect \
         --seeds 1000 1001 --resolution 160x120 --out /tmp/fit/frames.csv
-    .venv/bin/python benchmarks/fit_tracker_error.py fit /tmp/fit/frames.csv \\
+    .venv/bin/python benchmarks/fit_tracker_error.py fit /tmp/fit/frames.csv \
         --plot docs/img/tracker_error_fit.png
 """
 

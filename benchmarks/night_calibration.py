@@ -1,8 +1,8 @@
-"""Calibration report: our night camera's frame statistics next to real night UAV frames.
+r"""Calibration report: our night camera's frame statistics next to real night UAV frames.
 
 Usage::
 
-    python benchmarks/night_calibration.py --real ../shared/data/night_frames \\
+    python benchmarks/night_calibration.py --real ../shared/data/night_frames \
         --preset urban_night --preset moonless_rural --out /tmp/calibration
     python benchmarks/night_calibration.py --real DIR --ours runs/export/SEQ/img --out DIR
 

@@ -65,12 +65,14 @@ class ServoController:
         self.mode = mode
 
     def reset(self, env: Any) -> None:
+        """Check that ``env`` runs the servo this controller names (ValueError if not)."""
         running = env.unwrapped.loop.controller_name
         if running != self.mode:
             raise ValueError(f"ServoController({self.mode!r}) on an env whose servo is "
                              f"{running!r}: make the env with servo={self.mode!r}")
 
     def act(self, observation: dict[str, Any], env: Any) -> np.ndarray:
+        """The env's servo action, normalised (``servo_action()``)."""
         return env.unwrapped.servo_action()
 
 
@@ -100,10 +102,12 @@ class ServoResidual(gym.Wrapper):
         return {**observation, "servo": self.env.unwrapped.servo_action()}
 
     def reset(self, **kwargs: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Reset the wrapped env; the observation gains its ``servo`` action."""
         observation, info = self.env.reset(**kwargs)
         return self._with_servo(observation), info
 
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Step with ``servo + scale * action`` clipped to [-1, 1]; observation as reset."""
         servo = self.env.unwrapped.servo_action()
         combined = np.clip(servo + self.scale * np.asarray(action, np.float32), -1.0, 1.0)
         observation, reward, terminated, truncated, info = self.env.step(combined)
@@ -126,6 +130,7 @@ class ResidualFactory:
     scale: float | None
 
     def __call__(self) -> gym.Env:
+        """A new env from ``factory``, wrapped in :class:`ServoResidual` when scaled."""
         env = self.factory()
         return env if self.scale is None else ServoResidual(env, self.scale)
 
@@ -152,8 +157,11 @@ class PolicyController:
 
     @classmethod
     def load(cls, folder: str | Path) -> PolicyController:
-        """The policy of an ``examples/train_ppo.py`` output folder (``model.zip``,
-        ``vecnormalize.pkl`` when present, ``policy.json`` for the residual scale)."""
+        """The policy of an ``examples/train_ppo.py`` output folder.
+
+        The folder holds ``model.zip``, ``vecnormalize.pkl`` when present and ``policy.json`` for
+        the residual scale.
+        """
         import json
 
         from stable_baselines3 import PPO
@@ -175,9 +183,11 @@ class PolicyController:
         return cls(model, normalize, info.get("residual_scale"))
 
     def reset(self, env: Any) -> None:
+        """Nothing to reset: the policy keeps no state between episodes."""
         return None
 
     def act(self, observation: dict[str, Any], env: Any) -> np.ndarray:
+        """The policy's deterministic action for ``observation`` (normalised as trained)."""
         obs = dict(observation)
         servo = env.unwrapped.servo_action()
         if self.residual_scale is not None:

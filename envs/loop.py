@@ -502,9 +502,10 @@ class PursuitLoop:
             self.servo.reset(region)
 
     def stop_tracking(self) -> None:
-        """Stop updating the tracker: from the next step the status is ``LOST`` and there
-        is no track, so the servo holds and then searches (:mod:`envs.servo`) until
-        :meth:`retarget` or :meth:`reset`.
+        """Stop updating the tracker.
+
+        From the next step the status is ``LOST`` and there is no track, so the servo holds and then
+        searches (:mod:`envs.servo`) until :meth:`retarget` or :meth:`reset`.
 
         Raises
         ------
@@ -531,8 +532,11 @@ class PursuitLoop:
 
     def _start_tracker(self, image: np.ndarray, box: np.ndarray,
                        index: int) -> tuple[Tracker, Any]:
-        """A new tracker from the spec, initialised on ``box``; the loss detector restarted
-        with its declared confidence level (or to calibrate one)."""
+        """A new tracker from the spec, initialised on ``box``.
+
+        The loss detector restarts with the tracker's declared confidence level, or to
+        calibrate one.
+        """
         name = self.tracker_name
         assert name is not None
         tracker = create_tracker(name, **dict(self.config.tracker_overrides))

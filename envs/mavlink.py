@@ -450,15 +450,20 @@ class MavlinkBridge:
             self._watchdog.start()
 
     def finish(self, run_dir: Path | None = None) -> dict[str, Any]:
-        """Stop the vehicle (module docstring, Safe end), serve what is still queued;
-        return :meth:`summary` (metrics.json ``mavlink``)."""
+        """Stop the vehicle and serve what is still queued.
+
+        The stop is the module docstring's Safe end; returns :meth:`summary` (metrics.json
+        ``mavlink``).
+        """
         self.safe_stop("finish")
         self.serve()
         return self.summary()
 
     def close(self, reason: str = "close") -> None:
-        """Stop the vehicle unless that was done (reason ``reason``), close the socket
-        and restore the ``SIGTERM`` handler (idempotent)."""
+        """Stop the vehicle unless that was done, and release the link (idempotent).
+
+        The stop gives ``reason``; the socket is closed and the ``SIGTERM`` handler restored.
+        """
         if self._closed.is_set():
             return
         try:
@@ -492,8 +497,10 @@ class MavlinkBridge:
     # ------------------------------------------------------------------ safe end
 
     def safe_stop(self, reason: str) -> None:
-        """End the setpoint stream: the stop messages, then the configured mode (once;
-        later calls do nothing). Nothing is sent when no setpoint went out."""
+        """End the setpoint stream: the stop messages, then the configured mode.
+
+        Once; later calls do nothing. Nothing is sent when no setpoint went out.
+        """
         if self._final_reason is not None or self._closed.is_set():
             return
         self._final_reason = reason
@@ -586,8 +593,10 @@ class MavlinkBridge:
     # ------------------------------------------------------------------ timing
 
     def _pace(self, time_s: float, period_s: float) -> None:
-        """Wait until ``time_s`` is due in wall time; a late frame restarts the clock there
-        (no burst of frames to catch up)."""
+        """Wait until ``time_s`` is due in wall time.
+
+        A late frame restarts the clock there (no burst of frames to catch up).
+        """
         due = self._anchor[1] + (time_s - self._anchor[0])
         now = time.monotonic()
         if now > due + period_s:

@@ -163,8 +163,10 @@ def ground_point(box: np.ndarray, pose: CameraPose, intrinsics: Intrinsics,
 
 
 def horizontal_accuracy(point: np.ndarray, pose: CameraPose, height_error_m: float) -> float:
-    """Horizontal error (m) of :func:`ground_point` when the plane height is off by
-    ``height_error_m``: the ray's run per metre of drop times that error."""
+    """Horizontal error (m) of :func:`ground_point` for a plane height off by ``height_error_m``.
+
+    It is the ray's run per metre of drop times that error.
+    """
     offset = point - pose.position
     run = float(np.hypot(offset[0], offset[1]))
     return height_error_m * run / max(1e-9, float(-offset[2]))

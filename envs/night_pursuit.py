@@ -507,8 +507,11 @@ def _make_loop(config: LoopConfig, tracker: str | None, resolution: tuple[int, i
 
 
 def _loop_config(scenario: Any) -> LoopConfig:
-    """A :class:`LoopConfig` from a scenario name or path (:mod:`envs.scenario_loaders`),
-    a :class:`LoopConfig`, or an object with ``loop_config()`` (a Scenario)."""
+    """A :class:`LoopConfig` from what the env was given.
+
+    A scenario name or path (:mod:`envs.scenario_loaders`), a :class:`LoopConfig`, or an object with
+    ``loop_config()`` (a Scenario).
+    """
     if isinstance(scenario, (str, Path)):
         return load_loop_config(scenario)
     try:

@@ -1,8 +1,8 @@
-"""Compare controllers on the same episodes: a learned policy, the visual servo, the oracle.
+r"""Compare controllers on the same episodes: a learned policy, the visual servo, the oracle.
 
 Run (the policy folder is an ``examples/train_ppo.py`` output)::
 
-    python examples/evaluate_controllers.py --policy runs/ppo --seeds 20000-20009 \\
+    python examples/evaluate_controllers.py --policy runs/ppo --seeds 20000-20009 \
         --mode full --out runs/eval_full
 
 For every scenario (default: every shipped one), seed and controller it runs one

@@ -83,7 +83,8 @@ class ZeroController:
 
 class Checkpoints(BaseCallback):
     """Save the model and the VecNormalize statistics every ``every`` env steps; stop
-    training (return False) once ``deadline`` (``time.perf_counter``) has passed."""
+    training (return False) once ``deadline`` (``time.perf_counter``) has passed.
+    """
 
     def __init__(self, folder: Path, every: int, deadline: float = math.inf) -> None:
         super().__init__()

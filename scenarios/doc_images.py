@@ -195,6 +195,7 @@ class FrameKeeper:
         self._start: float | None = None
 
     def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord) -> None:
+        """Keep the composed HUD picture of the chosen frame."""
         from envs.hud import compose, overlay_of
 
         # frames per wall second after the first frame (world building and the
@@ -210,6 +211,7 @@ class FrameKeeper:
         self.image = compose(step.image, overlay_of(record, fps), response, self.title)
 
     def finish(self, run_dir: Path) -> dict[str, Any] | None:
+        """Nothing goes into the run's metrics."""
         return None
 
 
@@ -282,6 +284,7 @@ def make(out: Path, settings: Settings, pieces: Sequence[str] = tuple(PIECES)) -
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Make the pictures (``python -m scenarios.doc_images``); return the exit code."""
     parser = argparse.ArgumentParser(
         prog="python -m scenarios.doc_images",
         description="Make the README's and docs' pictures (docs/img/*.png) with the "

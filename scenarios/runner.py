@@ -87,9 +87,11 @@ class RunObserver(Protocol):
 
     name: str
 
-    def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord) -> None: ...
+    def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord) -> None:
+        """See one frame: the loop, its step and the record written for it."""
 
-    def finish(self, run_dir: Path) -> dict[str, Any] | None: ...
+    def finish(self, run_dir: Path) -> dict[str, Any] | None:
+        """End of the run: write into ``run_dir``; return what goes into metrics.json."""
 
 
 # ----------------------------------------------------------------------------- run directory

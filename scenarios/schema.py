@@ -671,8 +671,10 @@ class Scenario:
                                  lighting=lighting, isp=self.isp_config())
 
     def tracker_config(self) -> TrackerConfig | None:
-        """The tracker preset's :class:`adtrack.config.TrackerConfig` with the override keys
-        (None when the tracker is not a preset)."""
+        """The tracker preset's :class:`adtrack.config.TrackerConfig` with the override keys.
+
+        None when the tracker is not a preset.
+        """
         if self.tracker.preset not in adtrack.PRESETS:
             return None
         preset = adtrack.PRESETS[self.tracker.preset]
@@ -703,8 +705,10 @@ class Scenario:
     # -- helpers
 
     def _with_overrides(self, path: str, build: Any, overrides: Mapping[str, Any]) -> Any:
-        """``build(**overrides)``; rejected overrides are reported at ``path``, or at
-        ``path.<key>`` when exactly one key is rejected on its own."""
+        """``build(**overrides)``, with rejected overrides reported at ``path``.
+
+        When exactly one key is rejected on its own, at ``path.<key>``.
+        """
         try:
             return build(**overrides)
         except (ValueError, TypeError):

@@ -269,6 +269,7 @@ class SceneProbe:
         self._sizes: list[float] = []
 
     def on_frame(self, loop: PursuitLoop, step: LoopStep, record: FrameRecord) -> None:
+        """Add the frame's luminance and, when the target is visible, its box statistics."""
         luma = luminance(step.image.astype(np.float64) / 255.0)
         self._frame_luma.append(float(luma.mean()))
         x, y, w, h = record.truth_box
@@ -282,8 +283,11 @@ class SceneProbe:
             self._target_luma.append(float(luma[top:bottom, left:right].mean()))
 
     def finish(self, run_dir: Path) -> dict[str, Any]:
-        """``light_level`` (mean frame luminance), ``target_luminance`` (mean inside the
-        visible box), ``target_size_px`` (median), ``visible_frames``."""
+        """The frame statistics of a probe run.
+
+        ``light_level`` (mean frame luminance), ``target_luminance`` (mean inside the visible box),
+        ``target_size_px`` (median), ``visible_frames``.
+        """
         return {
             "light_level": float(np.mean(self._frame_luma)) if self._frame_luma else None,
             "target_luminance": float(np.mean(self._target_luma)) if self._target_luma

@@ -164,6 +164,7 @@ class SweepStore:
     # -- bookkeeping
 
     def result_path(self, scenario: str, tracker: str, seed: int) -> Path:
+        """Where the result of one (scenario, tracker, seed) run is kept."""
         return self.out / RESULTS_DIR / result_name(scenario, tracker, seed)
 
     def finished(self, scenario: str, tracker: str, seed: int) -> dict[str, Any] | None:

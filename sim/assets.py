@@ -105,8 +105,10 @@ class ObstacleSet:
         self.upper = np.array([o.upper for o in self.obstacles], dtype=float).reshape(-1, 3)
 
     def overlapping(self, lower: object, upper: object, margin: float = 0.0) -> np.ndarray:
-        """Indices of the obstacles (grown by ``margin``) that intersect the box
-        ``[lower, upper]`` (3,) each; a point is the box ``[point, point]``."""
+        """Indices of the obstacles (grown by ``margin``) that meet a box.
+
+        The box is ``[lower, upper]``, (3,) each; a point is the box ``[point, point]``.
+        """
         lo = np.asarray(lower, dtype=float)
         hi = np.asarray(upper, dtype=float)
         hit = np.all((hi > self.lower - margin) & (lo < self.upper + margin), axis=1)

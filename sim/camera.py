@@ -462,7 +462,7 @@ class GimbalCamera:
         return View(pose=pose, buffers=buffers)
 
     def _gl_renderer(self, world: object) -> glrender.GLRenderer:
-        """This camera's OpenGL renderer for ``world`` (made on first use, one per world)."""
+        """The camera's OpenGL renderer for ``world`` (made on first use, one per world)."""
         if self._gl is None or self._gl_world is None or self._gl_world() is not world:
             if self._gl is not None:
                 self._gl.close()

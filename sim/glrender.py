@@ -150,7 +150,7 @@ def _context_for(pid: int) -> tuple[object | None, str]:
 
 
 def _context_or_error() -> tuple[object | None, str]:
-    """This process's context (a forked child makes its own: a context does not survive fork)."""
+    """The context of this process (a forked child makes its own: none survives a fork)."""
     return _context_for(os.getpid())
 
 

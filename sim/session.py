@@ -215,8 +215,10 @@ class Session:
         return self._capture({"physics": 1e3 * (time.thread_time() - t0)})
 
     def _snapshot(self) -> tuple[float, tuple, tuple, float, float]:
-        """What the camera pose now is made of: time (s), drone position (m) and
-        quaternion ``(x, y, z, w)``, gimbal pitch and yaw (rad)."""
+        """What the camera pose now is made of.
+
+        Time (s), drone position (m) and quaternion ``(x, y, z, w)``, gimbal pitch and yaw (rad).
+        """
         position, quaternion = self.world.drone.pose()
         gimbal = self.camera.gimbal
         return (self.world.time_s, position, quaternion, gimbal.pitch_rad, gimbal.yaw_rad)

@@ -369,9 +369,11 @@ class Kinematics:
 
 def _kinematics(position: Vec3, velocity: Vec3, yaw: float, previous: Kinematics | None,
                 dt: float) -> Kinematics:
-    """Kinematics at ``position`` (m) with ``velocity`` (m/s) and ``yaw`` (rad); the
-    acceleration is the velocity change since ``previous`` over ``dt`` seconds (zero
-    without a previous state or for ``dt <= 0``)."""
+    """Kinematics at ``position`` (m) with ``velocity`` (m/s) and ``yaw`` (rad).
+
+    The acceleration is the velocity change since ``previous`` over ``dt`` seconds (zero without a
+    previous state or for ``dt <= 0``).
+    """
     if previous is None or dt <= 0:
         acc = np.zeros(3)
     else:
@@ -467,8 +469,11 @@ class RoadDriver:
 
     def _plan(self, here: np.ndarray, lane_end: np.ndarray,
               speed: float) -> tuple[np.ndarray, np.ndarray]:
-        """Knots (K, 2) and speeds (K,) from ``here`` (at ``speed``) to ``lane_end`` and round
-        the next junction, ending at the start of the next lane; advances the node state."""
+        """Knots (K, 2) and speeds (K,) from ``here`` to the start of the next lane.
+
+        From ``here`` (at ``speed``) to ``lane_end`` and round the next junction; advances the node
+        state.
+        """
         nxt = self._next_node(here)
         curve, turn_speed = turn_curve(self.graph, self._prev, self._node, nxt, self.style)
         length = float(np.linalg.norm(lane_end - here))

@@ -1,5 +1,6 @@
-"""The night-flight world: one PyBullet DIRECT client with ground, roads, buildings,
-trees, a bridge, street lamps, the chasing quadrotor and the targets.
+"""The night-flight world: one PyBullet DIRECT client and what it holds.
+
+Ground, roads, buildings, trees, a bridge, street lamps, the chasing quadrotor and the targets.
 
 Frames and units: world x east, y north, z up (PyBullet axes), metres, seconds;
 yaw angles of placed objects counter-clockwise from east. The drone's own

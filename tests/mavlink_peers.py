@@ -486,7 +486,8 @@ class ArducopterSitl:
 
     def poll(self, timeout_s: float = 0.5, types: Sequence[str] | None = None) -> Any | None:
         """The next message (of ``types``, if given; None after ``timeout_s``), noting on the
-        way what every message says about the copter's state."""
+        way what every message says about the copter's state.
+        """
         from pymavlink import mavutil
 
         mav = mavutil.mavlink
@@ -547,7 +548,8 @@ class ArducopterSitl:
     @property
     def ready(self) -> bool:
         """Boot finished: 3D GPS fix, EKF using it, pre-arm checks passing (or the EKF
-        announcing GPS use)."""
+        announcing GPS use).
+        """
         return self.gps_fix >= 3 and self.ekf_flags & EKF_READY == EKF_READY and \
             (self.prearm_ok or self.using_gps)
 
@@ -570,7 +572,8 @@ class ArducopterSitl:
 
     def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> None:
         """PARAM_SET one parameter (re-sent every second) until the autopilot's PARAM_VALUE
-        echoes it."""
+        echoes it.
+        """
         from pymavlink import mavutil
 
         self.params.pop(name, None)
@@ -593,7 +596,8 @@ class ArducopterSitl:
     def take_off(self, altitude_m: float = 10.0, timeout_s: float = 120.0) -> None:
         """Wait for the boot (GPS, EKF, pre-arm), GUIDED (checked in the heartbeat), arm
         (one try every :data:`ARM_RETRY_S`, GUIDED re-checked before each), take off, wait
-        for the height."""
+        for the height.
+        """
         from pymavlink import mavutil
 
         mav = mavutil.mavlink

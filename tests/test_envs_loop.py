@@ -1,5 +1,6 @@
 """The closed pursuit loop built from plain sim configurations: oracle servoing, tracker in the
-loop, configuration and errors."""
+loop, configuration and errors.
+"""
 
 from __future__ import annotations
 

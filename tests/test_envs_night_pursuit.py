@@ -1,5 +1,6 @@
 """NightPursuit-v0: gymnasium's checker without warnings, seeding, episode ends, rendering,
-async vectorisation, registration and the servo baseline action."""
+async vectorisation, registration and the servo baseline action.
+"""
 
 from __future__ import annotations
 

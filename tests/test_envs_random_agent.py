@@ -1,6 +1,7 @@
 """A random agent drives NightPursuit-v0 (tracker in the loop, gimbal under agent control) for
 1,000 steps: every observation stays in its space, rewards stay in their range, episodes end
-and restart cleanly."""
+and restart cleanly.
+"""
 
 from __future__ import annotations
 

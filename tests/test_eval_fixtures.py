@@ -12,7 +12,8 @@ def moving_square(
     n: int, *, size=(72, 96), box=(20.0, 18.0, 16.0, 16.0), step=(2.0, 1.0), seed=0
 ) -> tuple[list[np.ndarray], np.ndarray]:
     """Frames (RGB uint8) of a bright textured square drifting over a dim textured
-    background, and its 0-based ground-truth boxes (N, 4)."""
+    background, and its 0-based ground-truth boxes (N, 4).
+    """
     rng = np.random.default_rng(seed)
     background = rng.integers(20, 60, (*size, 3), dtype=np.uint8)
     patch = rng.integers(150, 255, (int(box[3]), int(box[2]), 3), dtype=np.uint8)

@@ -225,7 +225,8 @@ def test_uint8_float32_and_memory_layout_give_identical_results() -> None:
 
 def test_pixels_beyond_the_cell_grid_are_ignored() -> None:
     """22 x 19 px -> 5 x 4 cells use rows 0..19 and columns 0..15, whose gradients read
-    one more row and column; anything further has no effect."""
+    one more row and column; anything further has no effect.
+    """
     image = random_image((22, 19, 3), seed=6)
     features = fhog(image)
     changed = image.copy()
@@ -257,7 +258,8 @@ def test_features_are_bounded() -> None:
 def naive_fhog(image: np.ndarray, cell: int, n_orients: int, clip: float) -> np.ndarray:
     """Pixel-by-pixel transcription of gradientMex's fhog (exact square roots), for small
     images: per-pixel gradient and channel choice, acos-table angle, scatter of each vote
-    into its (up to) 4 cells, block normalisation with edge-replicated block factors."""
+    into its (up to) 4 cells, block normalisation with edge-replicated block factors.
+    """
     img = np.atleast_3d(image).astype(np.float32)
     h, w, _ = img.shape
     hb, wb, n_bins = h // cell, w // cell, 2 * n_orients

@@ -66,7 +66,8 @@ def normalised(box, width: int = 160, height: int = 120) -> list[float]:
 
 def east_north(lat_deg: float, lon_deg: float) -> tuple[float, float]:
     """East and north metres of a position from :data:`HOME`: pymavlink's ``gps_offset``
-    inverted by its slopes at home (exact to millimetres within a few hundred metres)."""
+    inverted by its slopes at home (exact to millimetres within a few hundred metres).
+    """
     lat_per_m = mavextra.gps_offset(HOME[0], HOME[1], 0.0, 1.0)[0] - HOME[0]
     lon_per_m = mavextra.gps_offset(HOME[0], HOME[1], 1.0, 0.0)[1] - HOME[1]
     return (lon_deg - HOME[1]) / lon_per_m, (lat_deg - HOME[0]) / lat_per_m

@@ -42,7 +42,8 @@ def status_box(message) -> np.ndarray:
 
 def recent_status(gcs, accept, what: str):
     """Wait until one of the five newest CAMERA_TRACKING_IMAGE_STATUS decoded by MAVSDK
-    satisfies ``accept``; return it."""
+    satisfies ``accept``; return it.
+    """
     return wait_for(lambda: next((m for m in gcs.messages("CAMERA_TRACKING_IMAGE_STATUS")[-5:]
                                   if accept(m)), None), what)
 

@@ -36,7 +36,8 @@ MAVSDK_GCS = (245, 190)
 
 def strict_mavproxy(master: int, out: int, tlog, passphrase: str) -> MavproxyRouter:
     """MAVProxy between the bridge (``master``) and ``out`` holding the key of ``passphrase``:
-    it drops master frames that do not verify and forwards ``out``'s frames unchanged."""
+    it drops master frames that do not verify and forwards ``out``'s frames unchanged.
+    """
     return MavproxyRouter(master, [out], tlog, [
         "set allow_unsigned 0",  # drop master frames that do not verify
         "set mavfwd_signing 0",  # forward the listener's frames as they are (no re-signing)
@@ -95,7 +96,8 @@ def test_signed_run_passes_a_strict_mavproxy_only_with_the_same_key(tmp_path,
 
 def test_strict_bridge_acts_on_signed_commands_only(tmp_path):
     """Through MAVProxy: an unsigned track command is rejected (no ACK, counted), a signed
-    stop command is ACKed with a signed COMMAND_ACK and stops the tracker."""
+    stop command is ACKed with a signed COMMAND_ACK and stops the tracker.
+    """
     master, out = free_udp_port(), free_udp_port()
     listener = strict_listener(out)
     options = RunOptions(scenario="urban_night_car", duration_s=4.0, resolution=(160, 120),

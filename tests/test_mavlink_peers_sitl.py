@@ -76,7 +76,8 @@ def limited_scenario(path) -> str:
 def sitl_flight(tmp_path_factory):
     """One SITL flight: take-off, a 10 s real-time run, 3 s after it. Returns the run's
     records and their wall times, the samples (wall time, forward, right, down m/s, yaw
-    rate rad/s), the run's metrics and the modes SITL reported after the run."""
+    rate rad/s), the run's metrics and the modes SITL reported after the run.
+    """
     binary = sitl_binary()
     defaults = copter_defaults(binary)
     if defaults is None:

@@ -32,7 +32,8 @@ STOPS = 5  # BridgeConfig.stop_count's default
 
 class Listener:
     """A pymavlink decoder on a UDP socket of 127.0.0.1 (the bridge's ``udpout`` peer);
-    it can answer MAV_CMD_DO_SET_MODE as an autopilot (system 1, component 1) would."""
+    it can answer MAV_CMD_DO_SET_MODE as an autopilot (system 1, component 1) would.
+    """
 
     def __init__(self, ack: int | None = None) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

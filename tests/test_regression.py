@@ -292,7 +292,8 @@ def first_loss_frame(rows: list[dict[str, str]], need: int) -> int:
 def test_failing_expectation_reports_and_saves_artifacts(tmp_path: Path) -> None:
     """bridge_occlusion for 8 s: the car is hidden under the deck for more than 0.5 s
     (from about 6.5 s), so whatever the tracker does the run has a loss longer than
-    0.2 s and an expectation of at most 0.2 s must fail."""
+    0.2 s and an expectation of at most 0.2 s must fail.
+    """
     data = yaml.safe_load((builtin_dir() / "bridge_occlusion.yaml").read_text())
     data["regression"] = {"resolution": [160, 120], "duration_s": 8, "seeds": [0],
                           "expect": [{"tracker": "adtrack", "max_longest_loss_s": 0.2}]}

@@ -1,4 +1,4 @@
-"""The autopilot's limits in the loop: the servo asks no more and the simulated drone flies no more."""
+"""The autopilot's limits in the loop: the servo asks no more, the simulated drone flies no more."""
 
 from __future__ import annotations
 

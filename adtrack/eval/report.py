@@ -488,10 +488,12 @@ def write_report(
     *,
     metadata: dict | None = None,
 ) -> dict[str, Path]:
-    """Write ``summary.json``, ``results.md``, ``precision.png``, ``success.png`` and, when
-    the sequences carry attributes, ``attributes/{precision,success}_<ATTR>.png``.
-    ``skipped`` (sequences that could not be loaded or tracked) is listed in the table;
-    ``metadata`` goes to the top level of ``summary.json`` (see :func:`summary`).
+    """Write the OPE report: summary, table and plots.
+
+    ``summary.json``, ``results.md``, ``precision.png``, ``success.png`` and, when the sequences
+    carry attributes, ``attributes/{precision,success}_<ATTR>.png``. ``skipped`` (sequences that
+    could not be loaded or tracked) is listed in the table; ``metadata`` goes to the top level of
+    ``summary.json`` (see :func:`summary`).
 
     Returns
     -------

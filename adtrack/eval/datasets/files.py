@@ -257,8 +257,10 @@ def find_frame_dir(seq_dir: Path) -> Path | None:
 
 
 def seen_before(dirpath: str, visited: set[str]) -> bool:
-    """True when ``dirpath`` (symlinks resolved) was walked already: a link loop or a
-    folder linked twice is walked once."""
+    """Whether ``dirpath`` (symlinks resolved) was walked already.
+
+    A link loop or a folder linked twice is walked once.
+    """
     real = os.path.realpath(dirpath)
     if real in visited:
         return True

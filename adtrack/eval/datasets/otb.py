@@ -96,8 +96,10 @@ def scan_folders(
     found: list[tuple[str, Loader]],
     uav_roots: set[Path],
 ) -> None:
-    """Collect folder-per-sequence sequences into ``found`` and UAV123-style roots into
-    ``uav_roots`` (whose subtrees are left to :func:`scan_uav_style`)."""
+    """Collect folder-per-sequence sequences into ``found``.
+
+    UAV123-style roots go into ``uav_roots``; their subtrees are left to :func:`scan_uav_style`.
+    """
     visited: set[str] = set()
     for dirpath, dirnames, filenames in os.walk(root, followlinks=True):
         if seen_before(dirpath, visited):

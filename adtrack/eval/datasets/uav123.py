@@ -68,12 +68,12 @@ _MATLAB_STRUCT = re.compile(
 
 
 def read_sequence_config(path: os.PathLike | str) -> dict[str, SubSequence]:
-    """Read sub-sequence frame ranges.
+    r"""Read sub-sequence frame ranges.
 
     Two formats are accepted:
 
     - the UAV123 toolkit's ``configSeqs.m``: lines of
-      ``struct('name','bird1_1','path','...\\bird1\\','startFrame',1,'endFrame',253,...)``;
+      ``struct('name','bird1_1','path','...\bird1\','startFrame',1,'endFrame',253,...)``;
     - JSON: a list of objects ``{"name": ..., "path": ..., "startFrame": ..., "endFrame":
       ...}`` (the same fields; ``path`` may be just the folder name).
 
