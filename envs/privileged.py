@@ -11,13 +11,14 @@ on the modelled track (``"ibvs"``) or on the projected ground-truth box
 
 Ground truth without a render (:class:`GeometrySession`): the projected 3-D box,
 centre, distance and in-frame fraction are computed exactly as in the full loop
-(:func:`sim.groundtruth.ground_truth`); occlusion comes from nine PyBullet rays from
-the camera to the target (its centre and eight points half-way to its corners: the
-visibility is the in-frame fraction times the fraction of rays that reach the
-target first); the visible box is the projected box shrunk around its centre by the
-fitted :attr:`~envs.tracker_model.TrackerErrorModel.silhouette_fill` and clipped to
-the image (the mean ratio of the segmentation box to the projected box in the full
-loop). Frames carry an empty ``(0, 0, 3)`` image.
+(:func:`sim.groundtruth.ground_truth`); the visible box is the projected box shrunk
+around its centre by the fitted
+:attr:`~envs.tracker_model.TrackerErrorModel.silhouette_fill` and clipped to the image
+(the median ratio of the segmentation box to the projected box in the full loop).
+Occlusion is not modelled: the visibility is the in-frame fraction (PyBullet rays
+were tried and dropped: the collision shapes of the static scene are coarser than
+what is drawn, so rays report a target hidden that the camera sees). Frames carry
+an empty ``(0, 0, 3)`` image.
 """
 
 from __future__ import annotations
@@ -40,9 +41,6 @@ from sim.quadrotor import rotation_from_quaternion
 from sim.session import CameraFrame, Session
 from sim.world import World
 
-#: Points of the occlusion test, in units of the target's half extents (box frame).
-_RAY_POINTS = np.array([[0.0, 0.0, 0.0]] + [[sx, sy, sz] for sx in (-0.5, 0.5)
-                                            for sy in (-0.5, 0.5) for sz in (-0.5, 0.5)])
 #: The image of a privileged frame (no camera frame is made).
 EMPTY_IMAGE = np.zeros((0, 0, 3), np.uint8)
 #: The light level at the target is recomputed every this many frames (0.2 s at 30 Hz;
@@ -83,8 +81,7 @@ class GeometrySession(Session):
         target = world.targets[0]
         box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
                           target.half_extents)
-        truth = self._visible(ground_truth(self._no_mask, box, pose, intr, self._far), box,
-                              pose.position, world.body_ids_of_target(0))
+        truth = self._visible(ground_truth(self._no_mask, box, pose, intr, self._far))
         others = tuple(self._distractor(t, pose) for t in world.targets[1:])
         if self.index % LIGHT_PERIOD_FRAMES == 0:
             exposure = self.night.sensor.exposure.exposure_s
@@ -118,17 +115,12 @@ class GeometrySession(Session):
         return GroundTruth((x0, y0, x1 - x0, y1 - y0), projected, 1.0, True, 1.0, pixels,
                            distance, (0.5 * (x0 + x1), 0.5 * (y0 + y1)))
 
-    def _visible(self, truth: GroundTruth, box: OrientedBox, camera: np.ndarray,
-                 bodies: tuple[int, ...]) -> GroundTruth:
-        """``truth`` with visibility from rays and the visible box from the fill ratio."""
+    def _visible(self, truth: GroundTruth) -> GroundTruth:
+        """``truth`` with the visible box from the fill ratio (visibility: in-frame fraction)."""
         intr = self.camera.intrinsics
         if not truth.in_frame:
             return truth
-        points = box.centre + (_RAY_POINTS * box.half_extents) @ box.rotation.T
-        hits = p.rayTestBatch([tuple(camera)] * len(points), points.tolist(),
-                              physicsClientId=self.world.client)
-        clear = sum(1 for hit in hits if hit[0] < 0 or hit[0] in bodies) / len(points)
-        visibility = truth.in_frame_fraction * clear
+        visibility = truth.in_frame_fraction
         x, y, w, h = truth.projected_box
         fw, fh = self.silhouette_fill
         cx, cy = x + 0.5 * w, y + 0.5 * h
