@@ -46,7 +46,7 @@ from adtrack.arguments import EXIT_INTERRUPTED, image_size, integer_at_least
 from adtrack.enhancer import luminance
 from adtrack.interface import check_spec
 from adtrack.workers import ONE_THREAD_ENV, one_thread_children
-from scenarios.runner import CONTROLLERS
+from envs.loop import CONTROLLERS
 from scenarios.sweep_store import FAILED, OK, SweepStore
 
 if TYPE_CHECKING:

@@ -163,4 +163,7 @@ def test_demo_stops_on_a_real_sigint():
         _, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
-    assert proc.returncode == 130 and err == "adtrack demo: interrupted\n"
+    # pybullet's C extension prints its build time on import (the CLI registers the loop's
+    # commands too); everything else on stderr is ours
+    ours = [line for line in err.splitlines() if not line.startswith("pybullet build time:")]
+    assert proc.returncode == 130 and ours == ["adtrack demo: interrupted"]
