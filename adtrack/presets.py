@@ -45,7 +45,7 @@ PRESETS: MappingProxyType[str, TrackerConfig] = MappingProxyType(
         ),
         "adtrack_rd": TrackerConfig(redetect=True),
         "adtrack_plus": TrackerConfig(
-            plus=PlusConfig(),
+            plus=PlusConfig(dark_denoise_sigma=1.0),
             redetect=True,
             redetect_below=0.75,
             redetect_after=12,
