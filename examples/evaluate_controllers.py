@@ -8,8 +8,9 @@ Run (the policy folder is an ``examples/train_ppo.py`` output)::
 For every scenario (default: every shipped one), seed and controller it runs one
 episode of :class:`envs.night_pursuit.NightPursuitEnv` through
 :func:`envs.controller.run_episode` and appends a JSON line to ``OUT/episodes.jsonl``
-(episode reward, lock fraction, first loss, steps, CPU seconds); a second run with the
-same ``--out`` skips the episodes already there (resumable). Then it writes
+(episode reward, lock fraction, first loss, steps, CPU seconds; or the error of an
+episode the world cannot start, left out of the table and counted); a second run with
+the same ``--out`` skips the episodes already there (resumable). Then it writes
 ``OUT/table.md`` and ``OUT/table.json``: per scenario and controller the mean with its
 95 % t-interval (:func:`scenarios.sweep_report.estimate`) of the lock fraction, the
 episode reward and the first-loss time (over the episodes with a loss; their count
@@ -97,7 +98,15 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
                 try:
                     for seed in todo:
                         start = time.process_time()
-                        result = run_episode(env, controller, seed)
+                        try:
+                            result = run_episode(env, controller, seed)
+                        except ValueError as error:  # an episode the world cannot start
+                            record = {"scenario": name, "controller": label, "seed": seed,
+                                      "mode": args.mode, "error": str(error)}
+                            handle.write(json.dumps(record) + "\n")
+                            records.append(record)
+                            print(f"{name} {label} seed {seed}: failed: {error}", flush=True)
+                            continue
                         record = {"scenario": name, "controller": label, "seed": seed,
                                   "mode": args.mode, "reward": result.reward,
                                   "lock_fraction": result.lock_fraction,
@@ -121,14 +130,16 @@ def table(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     keys = sorted({(r["scenario"], r["controller"]) for r in records},
                   key=lambda k: (k[0], CONTROLLERS.index(k[1])))
     for scenario, controller in keys:
-        chosen = [r for r in records if r["scenario"] == scenario and
-                  r["controller"] == controller]
+        both = [r for r in records if r["scenario"] == scenario and
+                r["controller"] == controller]
+        chosen = [r for r in both if "error" not in r]
         losses = [r["first_loss_s"] for r in chosen if r["first_loss_s"] is not None]
-        rows.append({"scenario": scenario, "controller": controller, "episodes": len(chosen),
+        rows.append({"scenario": scenario, "controller": controller,
+                     "episodes": len(chosen),
                      "lock_fraction": estimate([r["lock_fraction"] for r in chosen]).__dict__,
                      "reward": estimate([r["reward"] for r in chosen], bounds=None).__dict__,
                      "first_loss_s": estimate(losses, bounds=None).__dict__,
-                     "lost_episodes": len(losses)})
+                     "lost_episodes": len(losses), "failed": len(both) - len(chosen)})
     return rows
 
 
@@ -141,10 +152,11 @@ def _cell(est: dict[str, Any], digits: int) -> str:
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
-    lines = ["| scenario | controller | n | lock fraction | episode reward | first loss s "
-             "(lost runs) |", "|---|---|---:|---|---|---|"]
+    lines = ["| scenario | controller | n (failed) | lock fraction | episode reward | "
+             "first loss s (lost runs) |", "|---|---|---:|---|---|---|"]
     for row in rows:
-        lines.append(f"| {row['scenario']} | {row['controller']} | {row['episodes']} | "
+        lines.append(f"| {row['scenario']} | {row['controller']} | {row['episodes']} "
+                     f"({row['failed']}) | "
                      f"{_cell(row['lock_fraction'], 2)} | {_cell(row['reward'], 1)} | "
                      f"{_cell(row['first_loss_s'], 1)} ({row['lost_episodes']}) |")
     return "\n".join(lines) + "\n"
