@@ -59,36 +59,20 @@ signed, :mod:`envs.mavlink_signing`) frames are logged once per kind with
 
 Safe end
 --------
-The last setpoint must not stay in force: whenever the stream of setpoints ends the
-bridge sends a *stop*, :attr:`BridgeConfig.stop_count` zero-velocity, zero-yaw-rate
-``SET_POSITION_TARGET_LOCAL_NED`` spaced :attr:`BridgeConfig.stop_interval_s` wall
-seconds (default 5 over 0.2 s, so that one lost datagram does not matter), then, if
-:attr:`BridgeConfig.stop_mode` names one, asks for that ArduCopter flight mode
-(``MAV_CMD_DO_SET_MODE``, custom mode of :data:`COPTER_MODES`) and waits up to
-:attr:`BridgeConfig.stop_mode_timeout_s` for its ``COMMAND_ACK``. The stream ends
+Whenever the stream of setpoints ends (``finish``, ``close``, an exception, Ctrl-C,
+``SIGTERM``, interpreter exit, a stalled loop) the bridge stops the vehicle:
+:mod:`envs.mavlink_safe_stop`.
 
-* at :meth:`MavlinkBridge.finish` (reason ``finish``), the normal end of a run;
-* at :meth:`MavlinkBridge.close` / leaving the ``with`` block without ``finish``:
-  on an exception (``exception``), Ctrl-C (``SIGINT``, a ``KeyboardInterrupt``),
-  ``SIGTERM`` (the bridge turns it into ``SystemExit(143)`` while it is open, when
-  created in the main thread, so that the run unwinds through it) or no exception
-  (``close``); at interpreter exit for a bridge never closed (``exit``);
-* when the loop stalls: no frame for :attr:`BridgeConfig.stall_timeout_s` wall
-  seconds (a watchdog thread; reason ``stall``; the mode is not changed, the
-  vehicle hovers in GUIDED and the setpoints resume with the next frame).
-
-Nothing is sent when no setpoint ever went out. Each stop is logged and counted in
-the ``safe_stop`` block of :meth:`MavlinkBridge.summary` (stop messages are not in
-``sent``, which keeps counting the per-frame stream). If the process dies without
-any of this (``SIGKILL``, power), the autopilot's own timeout applies (docs/mavlink.md).
-
-MAVLink 2 only: the bridge encodes with pymavlink's MAVLink 2 dialect module
-(``pymavlink.dialects.v20.ardupilotmega``), so it cannot send MAVLink 1 frames; importing
-this module also sets ``MAVLINK20=1`` before pymavlink is imported, so that every other
-pymavlink user of the process (``mavutil`` connections) speaks MAVLink 2, and switches
-``pymavlink.mavutil`` to MAVLink 2 if it was imported earlier as MAVLink 1 (its
-connections opened before then start in MAVLink 1 and switch on the first MAVLink 2
-frame they receive).
+Files
+-----
+:mod:`envs.mavlink_config` (:class:`BridgeConfig`), :mod:`envs.mavlink_messages`
+(the outgoing messages), :mod:`envs.mavlink_safe_stop` (the safe end),
+:mod:`envs.mavlink_camera` (image and geographic geometry, track regions),
+:mod:`envs.mavlink_link` (sockets), :mod:`envs.mavlink_signing` (signing) and
+:mod:`envs.mavlink_dialect` (MAVLink 2 only: importing it, as importing this module does,
+sets ``MAVLINK20=1`` for every pymavlink user of the process); this module holds
+:class:`MavlinkBridge`, which composes them, and keeps their public names importable
+from here.
 """
 
 from __future__ import annotations
@@ -96,64 +80,44 @@ from __future__ import annotations
 import atexit
 import logging
 import math
-import os
 import signal
-import sys
 import threading
 import time
 from collections import Counter, defaultdict
-from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-os.environ["MAVLINK20"] = "1"
-_mavutil = sys.modules.get("pymavlink.mavutil")
-if _mavutil is not None and _mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
-    # Imported earlier without MAVLINK20: its later connections speak MAVLink 2 too.
-    _mavutil.set_dialect(_mavutil.current_dialect)
+import numpy as np
 
-import numpy as np  # noqa: E402
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
-
-from envs._fields import from_mapping  # noqa: E402
-from envs.loss import TrackStatus  # noqa: E402
-from envs.mavlink_camera import (  # noqa: E402
-    GeoOrigin,
-    RegionError,
-    describe_camera,
-    ground_point,
-    horizontal_accuracy,
-    normalised_box,
-    point_region,
-    rectangle_region,
+from envs.mavlink_camera import RegionError, point_region, rectangle_region
+from envs.mavlink_config import CAMERA_COMPONENTS, COPTER_MODES, BridgeConfig
+from envs.mavlink_dialect import enum_name, mavlink, message_id, message_name
+from envs.mavlink_link import Link, parse_url
+from envs.mavlink_messages import (
+    CAMERA_FLAGS,
+    TRACKING_FLAGS,
+    boot_time_ms,
+    camera_information,
+    geo_height,
+    geo_status,
+    heartbeat,
+    image_status,
+    velocity_setpoint,
 )
-from envs.mavlink_link import Link, check_binding, parse_url  # noqa: E402
-from envs.mavlink_signing import enable_signing, key_from_file, key_from_passphrase  # noqa: E402
-from sim import validation as check  # noqa: E402
-from sim.control import MAVLINK_TYPE_MASK  # noqa: E402
-from sim.targets import GROUND_KINDS  # noqa: E402
+from envs.mavlink_safe_stop import MODE_RETRY_S, SafeStop
+from envs.mavlink_signing import enable_signing
 
 if TYPE_CHECKING:
     from envs.loop import LoopStep, PursuitLoop
 
 log = logging.getLogger(__name__)
 
+__all__ = ["CAMERA_COMPONENTS", "CAMERA_FLAGS", "COPTER_MODES", "HEARTBEAT_PERIOD_S",
+           "INVALID_SIGNATURE", "LEGACY_REQUESTS", "MODE_RETRY_S", "TRACKING_FLAGS",
+           "BridgeConfig", "MavlinkBridge"]
+
 #: Simulated seconds between heartbeats.
 HEARTBEAT_PERIOD_S = 1.0
-#: Component ids that announce themselves as ``MAV_TYPE_CAMERA`` (MAV_COMP_ID_CAMERA..6).
-CAMERA_COMPONENTS = range(mavlink.MAV_COMP_ID_CAMERA, mavlink.MAV_COMP_ID_CAMERA6 + 1)
-#: ``CAMERA_TRACKING_STATUS_FLAGS`` per loss status; a stopped tracker is ``IDLE``.
-TRACKING_FLAGS = {
-    TrackStatus.TRACKING: mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE,
-    TrackStatus.UNCERTAIN: mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE,
-    # LOST: the tracker still runs and may re-acquire, the box is not trusted (NaN).
-    TrackStatus.LOST: mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
-    | mavlink.CAMERA_TRACKING_STATUS_FLAGS_COASTING,
-}
-#: CAMERA_INFORMATION capability flags.
-CAMERA_FLAGS = (mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_POINT
-                | mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_RECTANGLE
-                | mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_GEO_STATUS)
 #: Legacy request commands and the message each one asks for.
 LEGACY_REQUESTS = {
     mavlink.MAV_CMD_REQUEST_CAMERA_INFORMATION: mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION,
@@ -163,149 +127,6 @@ LEGACY_REQUESTS = {
 }
 #: Reason pymavlink gives a frame whose signature is missing or wrong.
 INVALID_SIGNATURE = "Invalid signature"
-#: ArduCopter flight modes :attr:`BridgeConfig.stop_mode` may ask for, and their custom
-#: mode numbers (ArduCopter ``mode.h``, ``enum class Mode::Number``; pymavlink's
-#: ``mavutil.mode_mapping_acm``).
-COPTER_MODES = {"LOITER": 5, "RTL": 6, "LAND": 9, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
-#: Wall seconds between re-sends of the stop mode command while no ACK has come.
-MODE_RETRY_S = 0.25
-
-
-@dataclass(frozen=True)
-class BridgeConfig:
-    """Settings of the MAVLink bridge (a scenario's ``mavlink`` mapping; docs/mavlink.md).
-
-    Attributes
-    ----------
-    url : str or None
-        Connection string, ``udpout:HOST:PORT``, ``udpin:HOST:PORT`` (``udp:``),
-        ``tcp:HOST:PORT`` or ``tcpin:HOST:PORT`` (:mod:`envs.mavlink_link`); None: no bridge.
-    system_id : int
-        Our system id, 1..255 (default 1: the vehicle's own system).
-    component_id : int
-        Our component id, 1..255 (default 191, ``MAV_COMP_ID_ONBOARD_COMPUTER``;
-        100-105 announce a camera).
-    target_system, target_component : int
-        The autopilot the setpoints address, 1..255 (default 1, 1).
-    realtime : bool
-        Pace the run to wall time (module docstring).
-    allow_remote : bool
-        Allow ``udpin`` / ``tcpin`` on a non-loopback address.
-    signing_key_file : str or None
-        File with the 32-byte signing key (raw or 64 hex digits).
-    signing_passphrase : str or None
-        Passphrase whose sha256 is the key (MAVProxy's ``signing setup``). At most one
-        of the two; either turns signing on (:mod:`envs.mavlink_signing`).
-    geo_status : bool
-        Send CAMERA_TRACKING_GEO_STATUS when the target position can be estimated.
-    geo_height_m : float or None
-        Height above the ground of the tracked point, metres; None: half the box
-        height of the scenario's target class for ground targets, and no geo status
-        for flying targets (their height is unknown).
-    home_lat_deg, home_lon_deg, home_alt_m : float
-        Geographic position of the world origin (:class:`envs.mavlink_camera.GeoOrigin`;
-        default ArduPilot SITL's home).
-    stop_count : int
-        Zero-velocity setpoints of a stop, >= 1 (module docstring, Safe end).
-    stop_interval_s : float
-        Wall seconds between them, >= 0.
-    stop_mode : str or None
-        ArduCopter mode asked for after the final stop (a key of :data:`COPTER_MODES`,
-        e.g. ``BRAKE`` or ``LOITER``); None: stay in the current mode (GUIDED hovers).
-    stop_mode_timeout_s : float
-        Wall seconds to wait for the mode command's ``COMMAND_ACK``, > 0.
-    stall_timeout_s : float or None
-        Wall seconds without a frame after which the watchdog stops the vehicle, > 0
-        (below the autopilot's own setpoint timeout, about 3 s for ArduCopter);
-        None: no watchdog.
-    """
-
-    url: str | None = None
-    system_id: int = 1
-    component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
-    target_system: int = 1
-    target_component: int = 1
-    realtime: bool = False
-    allow_remote: bool = False
-    signing_key_file: str | None = None
-    signing_passphrase: str | None = None
-    geo_status: bool = True
-    geo_height_m: float | None = None
-    home_lat_deg: float = GeoOrigin.lat_deg
-    home_lon_deg: float = GeoOrigin.lon_deg
-    home_alt_m: float = GeoOrigin.alt_m
-    stop_count: int = 5
-    stop_interval_s: float = 0.05
-    stop_mode: str | None = None
-    stop_mode_timeout_s: float = 1.0
-    stall_timeout_s: float | None = 1.0
-
-    def __post_init__(self) -> None:
-        owner = "BridgeConfig"
-        if self.url is not None:
-            try:
-                endpoint = parse_url(self.url)
-            except ValueError as error:
-                raise ValueError(f"{owner}.url: {error}") from None
-        for name in ("system_id", "component_id", "target_system", "target_component"):
-            value = check.integer(owner, name, getattr(self, name), low=1)
-            if value > 255:
-                raise ValueError(f"{owner}.{name} must be in 1..255, got {value}")
-        for name in ("realtime", "allow_remote", "geo_status"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{owner}.{name} must be true or false, "
-                                 f"got {getattr(self, name)!r}")
-        if self.url is not None:
-            check_binding(endpoint, self.allow_remote)
-        for name in ("signing_key_file", "signing_passphrase"):
-            if getattr(self, name) is not None and not isinstance(getattr(self, name), str):
-                raise ValueError(f"{owner}.{name} must be a string, got {getattr(self, name)!r}")
-        if self.signing_key_file is not None and self.signing_passphrase is not None:
-            raise ValueError(f"{owner}: give signing_key_file or signing_passphrase, not both")
-        self.signing_key()  # reads and checks the key file / passphrase
-        if self.geo_height_m is not None:
-            check.number(owner, "geo_height_m", self.geo_height_m)
-        self.origin()
-        if check.integer(owner, "stop_count", self.stop_count, low=1) > 50:
-            raise ValueError(f"{owner}.stop_count must be in 1..50, got {self.stop_count}")
-        object.__setattr__(self, "stop_interval_s", check.number(
-            owner, "stop_interval_s", self.stop_interval_s, low=0.0, high=1.0))
-        if self.stop_mode is not None:
-            check.choice(owner, "stop_mode", self.stop_mode, tuple(COPTER_MODES))
-        object.__setattr__(self, "stop_mode_timeout_s", check.positive(
-            owner, "stop_mode_timeout_s", self.stop_mode_timeout_s))
-        if self.stall_timeout_s is not None:
-            object.__setattr__(self, "stall_timeout_s", check.positive(
-                owner, "stall_timeout_s", self.stall_timeout_s))
-
-    @classmethod
-    def from_mapping(cls, values: dict[str, object]) -> BridgeConfig:
-        """Build from a scenario's ``mavlink`` mapping (unknown keys raise, naming them)."""
-        return from_mapping(cls, values)
-
-    @property
-    def is_camera(self) -> bool:
-        """Whether the component id is a camera's (100-105): heartbeat ``MAV_TYPE_CAMERA``."""
-        return self.component_id in CAMERA_COMPONENTS
-
-    def signing_key(self) -> bytes | None:
-        """The 32-byte signing key, or None when signing is off."""
-        if self.signing_key_file is not None:
-            return key_from_file(self.signing_key_file)
-        if self.signing_passphrase is not None:
-            return key_from_passphrase(self.signing_passphrase)
-        return None
-
-    def origin(self) -> GeoOrigin:
-        """Geographic position of the world origin."""
-        return GeoOrigin(self.home_lat_deg, self.home_lon_deg, self.home_alt_m)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The settings, JSON-ready, the passphrase masked."""
-        out = {f.name: getattr(self, f.name) for f in fields(self)}
-        if out["signing_passphrase"] is not None:
-            out["signing_passphrase"] = "***"
-        return out
 
 
 def _counted(counter: Counter[str], span_sim_s: float, span_wall_s: float) -> dict[str, Any]:
@@ -316,28 +137,7 @@ def _counted(counter: Counter[str], span_sim_s: float, span_wall_s: float) -> di
                    "per_wall_s": rate(n, span_wall_s)} for name, n in sorted(counter.items())}
 
 
-def _message_id(frame: bytes | bytearray) -> int | None:
-    """Message id in a raw MAVLink 2 (or 1) frame header, None when too short."""
-    if len(frame) >= 10 and frame[0] == mavlink.PROTOCOL_MARKER_V2:
-        return frame[7] | frame[8] << 8 | frame[9] << 16
-    if len(frame) >= 6 and frame[0] == mavlink.PROTOCOL_MARKER_V1:
-        return frame[5]
-    return None
-
-
-def _message_name(msg_id: int | None) -> str:
-    if msg_id is None:
-        return "UNKNOWN"
-    message = mavlink.mavlink_map.get(msg_id)
-    return message.msgname if message is not None else f"UNKNOWN_{msg_id}"
-
-
-def _enum_name(enum: str, value: int) -> str:
-    entry = mavlink.enums[enum].get(value)
-    return entry.name if entry is not None else f"{enum}_{value}"
-
-
-class MavlinkBridge:
+class MavlinkBridge(SafeStop):
     """The MAVLink bridge of a run (module docstring); a :class:`scenarios.runner.RunObserver`.
 
     Parameters
@@ -389,26 +189,7 @@ class MavlinkBridge:
         self._frames = 0
         self._period_s = 0.0
         self._next_heartbeat_s = 0.0
-        # Safe end (module docstring): one lock around the link and the encoder, which
-        # the watchdog thread shares with the run's thread.
-        self._io = threading.RLock()
-        self._closed = threading.Event()
-        self._watchdog: threading.Thread | None = None
-        self._setpoint_wall: float | None = None  # wall time of the last frame's setpoint
-        self._stalled = False
-        self._final_reason: str | None = None  # why the stream ended, once it has
-        self._signalled: str | None = None  # the signal that is unwinding the run
-        self.stops_sent = 0
-        self.stalls = 0
-        self.mode_requested: str | None = None
-        self.mode_ack: str | None = None
-        self._previous_sigterm: Any = None
-        if threading.current_thread() is threading.main_thread():
-            previous = signal.getsignal(signal.SIGTERM)
-            if previous is not signal.SIG_IGN:
-                self._previous_sigterm = previous
-                signal.signal(signal.SIGTERM, self._on_sigterm)
-        atexit.register(self._at_exit)
+        self._init_safe_stop()
 
     # ------------------------------------------------------------------ observer protocol
 
@@ -431,15 +212,17 @@ class MavlinkBridge:
             self._pace(step.time_s, loop.config.frame_period_s)
         with self._io:
             if step.time_s >= self._next_heartbeat_s:
-                self._send(self._heartbeat())
+                self._send(heartbeat(self.mav, self.config.is_camera))
                 self._next_heartbeat_s = step.time_s + HEARTBEAT_PERIOD_S - 1e-9
-            self._send(self._setpoint(step))
+            sp = step.setpoint
+            self._send(velocity_setpoint(self.mav, self.config, boot_time_ms(step), sp.vx_forward,
+                                         sp.vy_right, sp.vz_down, sp.yaw_rate))
             self._setpoint_wall = time.monotonic()
             if self._stalled:
                 self._stalled = False
                 log.warning("MAVLink: frames resumed after a stall, setpoints go out again")
-        self._send(self._image_status(step))
-        geo = self._geo_status(loop, step)
+        self._send(image_status(self.mav, step, self.tracking_mode))
+        geo = geo_status(self.mav, loop, step, geo_height(self.config, loop), self.origin)
         if geo is not None:
             self._send(geo)
         self.serve()
@@ -452,7 +235,7 @@ class MavlinkBridge:
     def finish(self, run_dir: Path | None = None) -> dict[str, Any]:
         """Stop the vehicle and serve what is still queued.
 
-        The stop is the module docstring's Safe end; returns :meth:`summary` (metrics.json
+        The stop is :mod:`envs.mavlink_safe_stop`'s; returns :meth:`summary` (metrics.json
         ``mavlink``).
         """
         self.safe_stop("finish")
@@ -494,102 +277,6 @@ class MavlinkBridge:
         else:
             self.close("exception")
 
-    # ------------------------------------------------------------------ safe end
-
-    def safe_stop(self, reason: str) -> None:
-        """End the setpoint stream: the stop messages, then the configured mode.
-
-        Once; later calls do nothing. Nothing is sent when no setpoint went out.
-        """
-        if self._final_reason is not None or self._closed.is_set():
-            return
-        self._final_reason = reason
-        if self._setpoint_wall is None:
-            log.info("MAVLink safe stop (%s): no setpoint was sent, nothing to stop", reason)
-            return
-        sent = self._send_stops()
-        if self.config.stop_mode is not None:
-            self._request_mode(self.config.stop_mode)
-        log.warning("MAVLink safe stop (%s): %d zero-velocity setpoints sent%s", reason, sent,
-                    "" if self.mode_requested is None else
-                    f", mode {self.mode_requested} requested ({self.mode_ack})")
-
-    def _stop_setpoint(self) -> Any:
-        return self.mav.set_position_target_local_ned_encode(
-            self._time_ms(), self.config.target_system, self.config.target_component,
-            mavlink.MAV_FRAME_BODY_NED, MAVLINK_TYPE_MASK, 0.0, 0.0, 0.0,
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-    def _send_stops(self, interrupted_by_frame: bool = False) -> int:
-        """Send the stop messages; the watchdog's give up when a frame came meanwhile."""
-        since = self._setpoint_wall
-        sent = 0
-        for k in range(self.config.stop_count):
-            if k:
-                time.sleep(self.config.stop_interval_s)
-            with self._io:
-                if interrupted_by_frame and self._setpoint_wall != since:
-                    break
-                self.mav.send(self._stop_setpoint())
-                self.stops_sent += 1
-                sent += 1
-        return sent
-
-    def _request_mode(self, name: str) -> None:
-        """MAV_CMD_DO_SET_MODE to ArduCopter mode ``name``; wait for its COMMAND_ACK."""
-        self.mode_requested = name
-        self.mode_ack = None
-        deadline = time.monotonic() + self.config.stop_mode_timeout_s
-        next_send = 0.0
-        while self.mode_ack is None and (now := time.monotonic()) < deadline:
-            if now >= next_send:
-                with self._io:
-                    self.mav.send(self.mav.command_long_encode(
-                        self.config.target_system, self.config.target_component,
-                        mavlink.MAV_CMD_DO_SET_MODE, 0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                        COPTER_MODES[name], 0, 0, 0, 0, 0))
-                next_send = now + MODE_RETRY_S
-            self.serve(timeout_s=max(0.0, min(next_send, deadline) - time.monotonic()))
-        if self.mode_ack is None:
-            self.mode_ack = "NO_ACK"
-            log.warning("MAVLink safe stop: no COMMAND_ACK for mode %s within %.1f s", name,
-                        self.config.stop_mode_timeout_s)
-
-    def _watch(self) -> None:
-        """Watchdog thread: stop the vehicle when no frame came for ``stall_timeout_s``."""
-        timeout = self.config.stall_timeout_s
-        assert timeout is not None
-        while not self._closed.wait(min(0.05, timeout / 4)):
-            if self._final_reason is not None:
-                return
-            last = self._setpoint_wall
-            if last is None or self._stalled or time.monotonic() - last < timeout:
-                continue
-            with self._io:
-                if self._setpoint_wall != last or self._closed.is_set():
-                    continue
-                self._stalled = True
-                self.stalls += 1
-            sent = self._send_stops(interrupted_by_frame=True)
-            log.warning("MAVLink safe stop (stall): no frame for %.2f s, %d zero-velocity "
-                        "setpoints sent", timeout, sent)
-
-    def _on_sigterm(self, signum: int, frame: Any) -> None:
-        """SIGTERM while the bridge is open: unwind the run through :meth:`__exit__`."""
-        self._signalled = "SIGTERM"
-        previous = self._previous_sigterm
-        if callable(previous):  # a handler installed before ours runs first
-            previous(signum, frame)
-        raise SystemExit(128 + signum)
-
-    def _at_exit(self) -> None:
-        self.close("exit")
-
-    def _safe_stop_summary(self) -> dict[str, Any]:
-        return {"reason": self._final_reason, "stops_sent": self.stops_sent,
-                "mode_requested": self.mode_requested, "mode_ack": self.mode_ack,
-                "stalls": self.stalls}
-
     # ------------------------------------------------------------------ timing
 
     def _pace(self, time_s: float, period_s: float) -> None:
@@ -614,79 +301,12 @@ class MavlinkBridge:
             self.sent[message.get_type()] += 1
             self.mav.send(message)
 
-    def _time_ms(self) -> int:
-        return 0 if self._last is None else round(self._last.time_s * 1000.0) & 0xFFFFFFFF
-
-    def _heartbeat(self) -> Any:
-        kind = mavlink.MAV_TYPE_CAMERA if self.config.is_camera else \
-            mavlink.MAV_TYPE_ONBOARD_CONTROLLER
-        return self.mav.heartbeat_encode(kind, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                         mavlink.MAV_STATE_ACTIVE)
-
-    def _setpoint(self, step: LoopStep) -> Any:
-        sp = step.setpoint
-        return self.mav.set_position_target_local_ned_encode(
-            self._time_ms(), self.config.target_system, self.config.target_component,
-            mavlink.MAV_FRAME_BODY_NED, MAVLINK_TYPE_MASK, 0.0, 0.0, 0.0,
-            sp.vx_forward, sp.vy_right, sp.vz_down, 0.0, 0.0, 0.0, 0.0, sp.yaw_rate)
-
-    def _image_status(self, step: LoopStep) -> Any:
-        nan = math.nan
-        if step.track is None:  # stopped (or no tracker at all)
-            return self.mav.camera_tracking_image_status_encode(
-                mavlink.CAMERA_TRACKING_STATUS_FLAGS_IDLE, mavlink.CAMERA_TRACKING_MODE_NONE,
-                mavlink.CAMERA_TRACKING_TARGET_DATA_IN_STATUS, nan, nan, nan, nan, nan, nan, nan)
-        flags = TRACKING_FLAGS[step.status]
-        box = None if step.status == TrackStatus.LOST or step.track is None else step.track.box
-        if box is None:
-            values = (nan,) * 7
-        else:
-            width, height = step.image.shape[1], step.image.shape[0]
-            left, top, right, bottom = normalised_box(box, width, height)
-            radius = 0.5 * max(box[2], box[3]) / width
-            values = (0.5 * (left + right), 0.5 * (top + bottom), radius, left, top, right,
-                      bottom)
-        return self.mav.camera_tracking_image_status_encode(
-            flags, self.tracking_mode, mavlink.CAMERA_TRACKING_TARGET_DATA_IN_STATUS, *values)
-
-    def _geo_height(self, loop: PursuitLoop) -> float | None:
-        if not self.config.geo_status:
-            return None
-        if self.config.geo_height_m is not None:
-            return self.config.geo_height_m
-        target = loop.world.targets[0]
-        return float(target.half_extents[2]) if target.kind in GROUND_KINDS else None
-
-    def _geo_status(self, loop: PursuitLoop, step: LoopStep) -> Any | None:
-        height = self._geo_height(loop)
-        if height is None or step.track is None or step.status == TrackStatus.LOST:
-            return None
-        pose = loop.session.camera.pose_in(loop.world)
-        point = ground_point(np.asarray(step.track.box), pose, loop.intrinsics, height)
-        if point is None:
-            return None
-        lat, lon, alt = self.origin.to_geo(point)
-        nan = math.nan
-        flags = TRACKING_FLAGS[step.status]
-        return self.mav.camera_tracking_geo_status_encode(
-            flags, round(lat * 1e7), round(lon * 1e7), alt,
-            horizontal_accuracy(point, pose, max(height, 0.5)), max(height, 0.5),
-            nan, nan, nan, nan, float(np.linalg.norm(point - pose.position)), nan, nan)
-
-    def _camera_information(self) -> Any:
-        assert self._loop is not None
-        info = describe_camera(self._loop.intrinsics, f"night camera ({self._loop.tracker_name})")
-        return self.mav.camera_information_encode(
-            self._time_ms(), list(info.vendor.encode().ljust(32, b"\0")[:32]),
-            list(info.model.encode().ljust(32, b"\0")[:32]), 0, info.focal_length_mm,
-            info.sensor_width_mm, info.sensor_height_mm, info.width, info.height, 0,
-            CAMERA_FLAGS, 0, b"")
-
     def _reply_message(self, msg_id: int) -> Any | None:
         """The message a request asks for, or None when we do not provide it."""
-        t = self._time_ms()
+        t = boot_time_ms(self._last)
         if msg_id == mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION:
-            return self._camera_information()
+            assert self._loop is not None
+            return camera_information(self.mav, self._loop, t)
         if msg_id == mavlink.MAVLINK_MSG_ID_CAMERA_SETTINGS:
             return self.mav.camera_settings_encode(t, mavlink.CAMERA_MODE_VIDEO, math.nan,
                                                    math.nan)
@@ -697,7 +317,7 @@ class MavlinkBridge:
             return self.mav.camera_capture_status_encode(t, 0, 0, 0.0, 0, 0.0)
         if msg_id == mavlink.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS and \
                 self._last is not None:
-            return self._image_status(self._last)
+            return image_status(self.mav, self._last, self.tracking_mode)
         return None
 
     # ------------------------------------------------------------------ receiving
@@ -736,10 +356,10 @@ class MavlinkBridge:
             return
         source = (message.get_srcSystem(), message.get_srcComponent())
         if kind == "HEARTBEAT":
-            self.peers[source] = _enum_name("MAV_TYPE", message.type)
+            self.peers[source] = enum_name("MAV_TYPE", message.type)
         elif kind == "COMMAND_ACK" and message.command == mavlink.MAV_CMD_DO_SET_MODE and \
                 self.mode_requested is not None and source[0] == self.config.target_system:
-            self.mode_ack = _enum_name("MAV_RESULT", message.result)
+            self.mode_ack = enum_name("MAV_RESULT", message.result)
         elif kind == "PING" and message.target_system == 0:  # a request: answer it
             self._send(self.mav.ping_encode(message.time_usec, message.seq, *source))
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
@@ -754,7 +374,7 @@ class MavlinkBridge:
 
     def _bad_data(self, message: Any) -> None:
         if message.reason == INVALID_SIGNATURE:
-            name = _message_name(_message_id(message.data))
+            name = message_name(message_id(message.data))
             self.rejected[name] += 1
             signed = len(message.data) > 2 and message.data[2] & mavlink.MAVLINK_IFLAG_SIGNED
             if signed:
@@ -771,11 +391,11 @@ class MavlinkBridge:
 
     def _ack(self, command: int, result: int, source: tuple[int, int], param: int = 0,
              reason: str | None = None) -> None:
-        self.commands[_enum_name("MAV_CMD", command)][_enum_name("MAV_RESULT", result)] += 1
+        self.commands[enum_name("MAV_CMD", command)][enum_name("MAV_RESULT", result)] += 1
         self._send(self.mav.command_ack_encode(command, result, 0, param, *source))
         if reason is not None:
-            log.info("MAVLink %s: %s (%s)", _enum_name("MAV_CMD", command),
-                     _enum_name("MAV_RESULT", result), reason)
+            log.info("MAVLink %s: %s (%s)", enum_name("MAV_CMD", command),
+                     enum_name("MAV_RESULT", result), reason)
             self._send(self.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING,
                                                   reason.encode()[:50]))
 
@@ -794,7 +414,7 @@ class MavlinkBridge:
             reply = self._reply_message(msg_id)
             if reply is None:
                 self._ack(command, mavlink.MAV_RESULT_UNSUPPORTED, source, 1,
-                          f"message {_message_name(msg_id)} is not provided")
+                          f"message {message_name(msg_id)} is not provided")
                 return
             self._ack(command, accepted, source)
             if wanted:
@@ -842,7 +462,7 @@ class MavlinkBridge:
         simulated seconds (``per_sim_s``) and the wall time from the first to the last
         frame scaled by ``frames / (frames - 1)`` (``per_wall_s``). ``sent`` counts the
         messages handed to the link; those it could not deliver are in ``dropped``.
-        ``safe_stop`` is the end of the stream (module docstring, Safe end): ``reason``
+        ``safe_stop`` is the end of the stream (:mod:`envs.mavlink_safe_stop`): ``reason``
         (``finish``, ``close``, ``exception``, ``SIGINT``, ``SIGTERM``, ``exit``; None
         while running), ``stops_sent`` (zero-velocity setpoints, stalls included),
         ``mode_requested`` (:attr:`BridgeConfig.stop_mode` once asked for),

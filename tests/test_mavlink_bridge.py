@@ -11,12 +11,16 @@ import dataclasses
 import hashlib
 import math
 import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from envs import mavlink_config, mavlink_messages, mavlink_safe_stop
 from envs.loop import PursuitLoop
 from envs.loss import TrackStatus
 from envs.mavlink import BridgeConfig, MavlinkBridge
@@ -444,3 +448,31 @@ def test_retarget_and_stop_validate(fresh):
     assert not fresh.tracking
     fresh.reset(seed=0)
     assert fresh.tracking  # a new episode tracks again
+
+
+def test_public_names_are_importable_from_envs_mavlink():
+    """The split modules' names stay reachable as ``envs.mavlink.NAME``, the same objects."""
+    import envs.mavlink as bridge
+
+    homes = {"BridgeConfig": mavlink_config, "COPTER_MODES": mavlink_config,
+             "CAMERA_COMPONENTS": mavlink_config, "TRACKING_FLAGS": mavlink_messages,
+             "CAMERA_FLAGS": mavlink_messages, "MODE_RETRY_S": mavlink_safe_stop}
+    for name, home in homes.items():
+        assert name in bridge.__all__
+        assert getattr(bridge, name) is getattr(home, name), name
+    assert issubclass(bridge.MavlinkBridge, mavlink_safe_stop.SafeStop)
+    # ArduCopter Mode::Number (mode.h) and MAV_COMP_ID_CAMERA..CAMERA6 = 100..105.
+    assert bridge.COPTER_MODES["BRAKE"] == 17 and bridge.COPTER_MODES["LOITER"] == 5
+    assert list(bridge.CAMERA_COMPONENTS) == [100, 101, 102, 103, 104, 105]
+
+
+def test_importing_the_config_module_alone_switches_mavutil_to_mavlink2():
+    """``envs.mavlink_config`` (imported without ``envs.mavlink``) makes mavutil speak v2."""
+    code = ("import os; os.environ.pop('MAVLINK20', None)\n"
+            "from pymavlink import mavutil\n"
+            "before = mavutil.mavlink.WIRE_PROTOCOL_VERSION\n"
+            "import envs.mavlink_config\n"
+            "print(before, mavutil.mavlink.WIRE_PROTOCOL_VERSION, os.environ['MAVLINK20'])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).resolve().parents[1])
+    assert out.stdout.split() == ["1.0", "2.0", "1"]
