@@ -90,18 +90,18 @@ controller:
   max_height_m: 80
 success:
   min_lock_fraction: 0.4
-# Regression: measured with python -m scenarios.regression --baseline aerial_traffic_50m
-# (both trackers keep the car for the 6 s at 320x240).
+# Regression (python -m scenarios.regression --baseline aerial_traffic_50m): in 18 s ADTrack
+# keeps the car (one 0.8 s loss), BACF loses it for 3.5 s from 14.6 s (in a full 20 s run
+# ADTrack first lost it at 17.0 s).
 regression:  # baseline: python -m scenarios.regression --baseline aerial_traffic_50m
   resolution: [320, 240]
-  duration_s: 6
+  duration_s: 18
   seeds: [0]
   expect:
     - tracker: adtrack
       outcome: holds
-      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
-      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.75  # measured 0.807 (seed 0); margin 0.05
+      max_longest_loss_s: 1.3  # measured 0.800 s (seed 0); margin 0.5 s
     - tracker: bacf
-      outcome: holds
-      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
-      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
+      outcome: fails
+      min_longest_loss_s: 2.9  # measured 3.480 s (seed 0); margin 0.5 s

@@ -88,18 +88,18 @@ controller:
   max_height_m: 120
 success:
   min_lock_fraction: 0.4
-# Regression: measured with python -m scenarios.regression --baseline aerial_traffic_90m
-# (both trackers keep the car for the 6 s at 320x240).
+# Regression (python -m scenarios.regression --baseline aerial_traffic_90m): in 18 s BACF
+# keeps the grey car, ADTrack loses it for 3.9 s from 14.1 s: from higher up the ranking
+# turns round (aerial_traffic_50m).
 regression:  # baseline: python -m scenarios.regression --baseline aerial_traffic_90m
   resolution: [320, 240]
-  duration_s: 6
+  duration_s: 18
   seeds: [0]
   expect:
     - tracker: adtrack
-      outcome: holds
-      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
-      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
+      outcome: fails
+      min_longest_loss_s: 3.4  # measured 3.920 s (seed 0); margin 0.5 s
     - tracker: bacf
       outcome: holds
-      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
+      min_lock_fraction: 0.75  # measured 0.804 (seed 0); margin 0.05
       max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
