@@ -32,7 +32,9 @@ class PlusConfig:
     ``bright_enhance`` (True): bright frames are enhanced too (the ICRA code's "always");
     False enhances dark frames only (the journal's rule, applied per frame).
     ``dark_denoise_sigma`` (0 px): standard deviation of a Gaussian blur of a dark frame
-    before any feature is computed (frame pixels; 0: none).
+    before any feature is computed (frame pixels; 0: none), applied when the frame's
+    estimated noise (:func:`adtrack.plus.noise_sigma`) is above ``dark_denoise_above``
+    (2 gray levels).
     ``loss_evidence`` ("count"): with ``TrackerConfig.redetect``, doubtful frames add to and
     reliable frames take from a count that declares the loss at ``redetect_after``
     (:class:`adtrack.plus.HysteresisRedetector`); "run": the faithful rule,
@@ -49,6 +51,7 @@ class PlusConfig:
     bright_margin: float = 1.5
     bright_enhance: bool = True
     dark_denoise_sigma: float = 0.0
+    dark_denoise_above: float = 2.0
     rollback_frames: int = 10
     loss_evidence: Literal["count", "run"] = "count"
     doubtful_confidence: float = 0.5
@@ -59,7 +62,7 @@ class PlusConfig:
                 f"PlusConfig.illumination must be 'frame' or 'sequence', got {self.illumination!r}"
             )
         for name, low in (("bright_margin", 1.0), ("dark_denoise_sigma", 0.0),
-                          ("doubtful_confidence", 0.0)):
+                          ("dark_denoise_above", 0.0), ("doubtful_confidence", 0.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= low):
                 raise ValueError(f"PlusConfig.{name} must be >= {low:g}, got {value!r}")

@@ -104,6 +104,33 @@ class HysteresisRedetector(Redetector):
         super().remember(pos, scale, psr)
 
 
+#: Immerkaer's noise-estimation mask (the difference of two Laplacians); its response to
+#: an image of white noise of standard deviation s has standard deviation 6 s.
+_NOISE_MASK = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float32)
+
+#: Side (pixels) of the central region of a frame whose noise is estimated.
+_NOISE_REGION = 256
+
+
+def noise_sigma(image: np.ndarray) -> float:
+    """Standard deviation of the sensor noise (gray levels) of a uint8 image, estimated.
+
+    J. Immerkaer, "Fast noise variance estimation", CVIU 64(2), 1996:
+    ``sqrt(pi / 2) / 6 * mean(|I * M|)`` over the interior, ``M`` the mask
+    :data:`_NOISE_MASK`, on the luminance of the central ``_NOISE_REGION`` square
+    (fine texture counts as noise too, so it is read with the dark verdict only).
+    """
+    rows, cols = image.shape[:2]
+    top, left = max((rows - _NOISE_REGION) // 2, 0), max((cols - _NOISE_REGION) // 2, 0)
+    region = image[top : top + _NOISE_REGION, left : left + _NOISE_REGION]
+    if region.ndim == 3:
+        region = cv2.cvtColor(region, cv2.COLOR_RGB2GRAY)
+    if min(region.shape) < 3:
+        return 0.0
+    response = cv2.filter2D(region.astype(np.float32), -1, _NOISE_MASK)[1:-1, 1:-1]
+    return float(np.sqrt(np.pi / 2) / 6 * np.abs(response).mean())
+
+
 @dataclass(frozen=True)
 class _Snapshot:
     """A kept copy of the model: filters, model spectra and scale filter (arrays, not copied).
@@ -217,10 +244,10 @@ class ADTrackPlus(ADTrack):
         return self._dark or self.plus.bright_enhance
 
     def _image(self, frame: np.ndarray) -> np.ndarray:
-        """The frame as the features see it; a dark frame blurred by ``dark_denoise_sigma`` px."""
+        """The frame as the features see it; a dark, noisy frame blurred (``dark_denoise_*``)."""
         image = super()._image(frame)
         sigma = self.plus.dark_denoise_sigma
-        if self._dark and sigma > 0:
+        if self._dark and sigma > 0 and noise_sigma(image) > self.plus.dark_denoise_above:
             return cv2.GaussianBlur(image, (0, 0), sigma)
         return image
 

@@ -9,9 +9,10 @@ from test_redetect import _iou, occluded_sequence
 
 import adtrack
 from adtrack.config import PlusConfig, TrackerConfig
+from adtrack.eval.darken import LOWLIGHT_PRESETS, darken_frame
 from adtrack.eval.datasets import load_otb_sequence, read_frame
 from adtrack.eval.metrics import score_sequence
-from adtrack.plus import ADTrackPlus, frame_log_average, judge_dark
+from adtrack.plus import ADTrackPlus, frame_log_average, judge_dark, noise_sigma
 
 from conftest import shared_path
 
@@ -156,3 +157,28 @@ def test_plus_config_reaches_the_scale_model():
     faithful = adtrack.create("adtrack")
     faithful.init(frames[0], truth[0])
     assert faithful._space.model_hw == (10, 10)
+
+
+@pytest.mark.parametrize("sigma", [2.0, 5.0])
+def test_noise_sigma_of_white_noise(sigma):
+    # Immerkaer's estimate of Gaussian white noise on a flat image is its sigma.
+    rng = np.random.default_rng(0)
+    image = np.clip(np.round(120 + rng.normal(0, sigma, (300, 300))), 0, 255).astype(np.uint8)
+    assert noise_sigma(image) == pytest.approx(sigma, rel=0.05)
+    assert noise_sigma(np.full((300, 300, 3), 77, np.uint8)) == 0.0
+
+
+def test_only_noisy_dark_frames_are_blurred():
+    # The recorded night sequence S1301 is dark but clean (JPEG, estimated noise under
+    # 1 gray level): it is not blurred.  Its low-light version (--darken night:0 model)
+    # is dark and noisy: it is.
+    frames, truth = _real("UAVDT/S1301", 1)
+    night = darken_frame(frames[0], LOWLIGHT_PRESETS["night"], seed=0, frame_index=0,
+                         sequence="S1301")
+    tracker = adtrack.create("adtrack_plus")
+    for frame, blurred in ((frames[0], False), (night, True)):
+        tracker.init(frame, truth[0])
+        assert tracker.dark_history == [True]
+        assert noise_sigma(frame) > 2.0 if blurred else noise_sigma(frame) < 1.0
+        image = tracker._image(frame)
+        assert (not np.array_equal(image, frame)) == blurred
