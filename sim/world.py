@@ -17,7 +17,10 @@ bounds are kept as :class:`sim.assets.Obstacle` boxes (:meth:`World.static_aabbs
 Albedo: every body is white (``rgbaColor`` 1) with a texture holding linear albedo
 as ``255 * rho`` (see :mod:`sim.assets`), so a render with ambient 1 and no
 diffuse or specular light returns albedo. Light sources are not in the render;
-:meth:`World.lights` lists them for the night camera model.
+:meth:`World.lights` lists them for the night camera model. Surfaces that glow (lit
+windows, shop signs, LED strips; :class:`EmissiveConfig`) carry emission maps next to
+their textures (:attr:`sim.assets.AssetRegistry.emission`), which the OpenGL renderer
+draws as luminance in cd/m^2.
 """
 
 from __future__ import annotations
