@@ -261,8 +261,10 @@ def test_servo_action_flies_what_the_loop_controller_flies():
     # float32 actions: the setpoints agree to ~1e-7 relative (measured: positions to 4e-9 m)
     positions = np.array([s.drone.position for s in got])
     assert np.allclose(positions, [s.drone.position for s in expected], atol=1e-6)
-    assert got[-1].setpoint.vx_forward > 2.0  # the servo is chasing the car (measured 4.0)
-    assert positions[-1, 1] - positions[0, 1] > 0.4  # and the drone follows it north (0.49 m)
+    # the servo is chasing the car (measured 3.2 m/s with the calibrated dusk camera, 3.9
+    # before; it speeds up as the car's box shrinks) and the drone follows it north (0.23 m)
+    assert got[-1].setpoint.vx_forward > 2.0
+    assert positions[-1, 1] - positions[0, 1] > 0.1
     assert [s.servo_mode for s in got] == [s.servo_mode for s in expected]
     assert np.allclose([s.track.box for s in got], [s.track.box for s in expected], atol=1e-3)
     with pytest.raises(RuntimeError, match="tracker=None"):
