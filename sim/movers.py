@@ -1,0 +1,399 @@
+"""Runtimes of the target motion models: exact path following, road driving, evasive flight.
+
+:func:`build_mover` makes the runtime of a motion spec (:mod:`sim.target_specs`):
+:class:`WaypointMover`, :class:`RoadDriver` or :class:`EvasiveFlyer`, each returning the
+:class:`Kinematics` of the target's reference point per step. All randomness comes from
+the generator passed to ``reset``. Frames and units: world x east, y north, z up (ENU),
+metres, seconds; yaw counter-clockwise from east, radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim import assets
+from sim.roads import LaneStyle, RoadGraph, lane_segment, ramp_speeds, turn_curve
+from sim.target_specs import EvasiveFlight, MotionSpec, RoadMotion, Vec3, WaypointMotion
+
+
+class PathFollower:
+    """Exact motion along a polyline with speeds linear in arc length between knots.
+
+    Knots are polyline vertices ``points`` (K, 3) with speeds ``speeds`` (K,) > 0. The
+    path can be extended at its end (:meth:`extend`); consumed knots are dropped.
+    """
+
+    def __init__(self, points: np.ndarray, speeds: np.ndarray, loop: bool = False) -> None:
+        pts = np.asarray(points, dtype=float)
+        spd = np.asarray(speeds, dtype=float)
+        if loop:
+            pts = np.vstack([pts, pts[:1]])
+            spd = np.concatenate([spd, spd[:1]])
+        self.loop = loop
+        self._set_knots(pts, spd, np.concatenate(
+            [[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]))
+        self.distance = 0.0
+        self._segment = 0
+        self.finished = False
+
+    def _set_knots(self, points: np.ndarray, speeds: np.ndarray, arc: np.ndarray) -> None:
+        """Store knots (K, 3) m, speeds (K,) m/s and arc lengths (K,) m as Python floats.
+
+        The per-step code reads single knots, which is much cheaper from lists than
+        from numpy arrays.
+        """
+        self._points = [tuple(point) for point in points.tolist()]
+        self._speeds = speeds.tolist()
+        self._s = arc.tolist()
+
+    @property
+    def remaining_m(self) -> float:
+        """Path length ahead, metres."""
+        return self._s[-1] - self.distance
+
+    @property
+    def end_point(self) -> np.ndarray:
+        """Last knot (3,)."""
+        return np.array(self._points[-1])
+
+    def extend(self, points: np.ndarray, speeds: np.ndarray) -> None:
+        """Append knots (the first new knot continues from the current end)."""
+        pts = np.asarray(points, dtype=float)
+        keep = max(0, self._segment - 1)
+        knots = np.vstack([np.array(self._points[keep:]), pts])
+        steps = np.linalg.norm(np.diff(knots, axis=0), axis=1)
+        base = self._s[keep]
+        self._set_knots(knots,
+                        np.concatenate([self._speeds[keep:], np.asarray(speeds, dtype=float)]),
+                        base + np.concatenate([[0.0], np.cumsum(steps)]))
+        self._segment -= keep
+        self.finished = False
+
+    def _locate(self) -> int:
+        while self._segment < len(self._s) - 2 and self.distance >= self._s[self._segment + 1]:
+            self._segment += 1
+        return self._segment
+
+    def advance(self, dt: float, scale: float = 1.0) -> None:
+        """Move on by ``dt`` seconds at ``scale`` times the knot speeds (exactly)."""
+        total = self._s[-1]
+        while dt > 0.0 and not self.finished:
+            j = self._locate()
+            s0, s1 = self._s[j], self._s[j + 1]
+            length = s1 - s0
+            if length <= 0.0:  # only the last segment can be empty (see _locate)
+                self.finished = not self.loop
+                self.distance, self._segment = (s1, j) if self.finished else (0.0, 0)
+                continue
+            v0, v1 = self._speeds[j] * scale, self._speeds[j + 1] * scale
+            g = (v1 - v0) / length
+            x = self.distance - s0
+            v = v0 + g * x
+            flat = abs(g) < 1e-12
+            t_end = (length - x) / v if flat else math.log((v0 + g * length) / v) / g
+            if t_end > dt:
+                x_new = x + v * dt if flat else (v * math.exp(g * dt) - v0) / g
+                self.distance = s0 + min(x_new, length)
+                return
+            dt -= t_end
+            self.distance = s1
+            if j + 1 >= len(self._s) - 1:
+                if self.loop:
+                    self.distance = 0.0
+                    self._segment = 0
+                else:
+                    self.finished = True
+        if self.finished:
+            self.distance = total
+
+    def sample(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Position (3,), unit tangent (3,) and knot speed (m/s, unscaled) at the current point.
+
+        The speed is 0 once a non-looping path has finished.
+        """
+        position, tangent, speed = self.sample_floats()
+        return np.array(position), np.array(tangent), speed
+
+    def sample_floats(self) -> tuple[Vec3, Vec3, float]:
+        """:meth:`sample` as tuples of floats (position m, unit tangent, speed m/s)."""
+        j = self._locate()
+        s0, s1 = self._s[j], self._s[j + 1]
+        length = max(s1 - s0, 1e-12)
+        f = (self.distance - s0) / length
+        a, b = self._points[j], self._points[j + 1]
+        ab = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+        tangent = (ab[0] / length, ab[1] / length, ab[2] / length)
+        v0, v1 = self._speeds[j], self._speeds[j + 1]
+        speed = 0.0 if self.finished else v0 + f * (v1 - v0)
+        return (a[0] + f * ab[0], a[1] + f * ab[1], a[2] + f * ab[2]), tangent, speed
+
+
+@dataclass
+class Kinematics:
+    """A moving reference point: position (3,), velocity (3,), yaw (ENU rad), accel (3,)."""
+
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw: float = 0.0
+    acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def _kinematics(position: Vec3, velocity: Vec3, yaw: float, previous: Kinematics | None,
+                dt: float) -> Kinematics:
+    """Kinematics at ``position`` (m) with ``velocity`` (m/s) and ``yaw`` (rad).
+
+    The acceleration is the velocity change since ``previous`` over ``dt`` seconds (zero without a
+    previous state or for ``dt <= 0``).
+    """
+    if previous is None or dt <= 0:
+        acc = np.zeros(3)
+    else:
+        before = previous.velocity.tolist()
+        acc = np.array([(velocity[i] - before[i]) / dt for i in range(3)])
+    return Kinematics(np.array(position), np.array(velocity), yaw, acc)
+
+
+class WaypointMover:
+    """Runtime of :class:`WaypointMotion`."""
+
+    def __init__(self, spec: WaypointMotion) -> None:
+        self.spec = spec
+
+    def reset(self, rng: np.random.Generator) -> Kinematics:
+        """Start at the first waypoint (``rng`` unused: the path is fixed)."""
+        self._path = PathFollower(np.asarray(self.spec.waypoints), np.asarray(self.spec.speeds_mps),
+                                  loop=self.spec.loop)
+        return self._state(None)
+
+    def _state(self, previous: Kinematics | None, dt: float = 0.0) -> Kinematics:
+        pos, tangent, speed = self._path.sample_floats()
+        vel = (tangent[0] * speed, tangent[1] * speed, tangent[2] * speed)
+        yaw = math.atan2(tangent[1], tangent[0]) if math.hypot(*tangent[:2]) > 1e-9 else (
+            previous.yaw if previous else 0.0)
+        return _kinematics(pos, vel, yaw, previous, dt)
+
+    def advance(self, state: Kinematics, dt: float, chaser: np.ndarray) -> Kinematics:
+        """Advance by ``dt`` seconds (the chaser is ignored)."""
+        self._path.advance(dt)
+        return self._state(state, dt)
+
+
+class RoadDriver:
+    """Runtime of :class:`RoadMotion` on a road graph (``ground_z`` is the road height).
+
+    Attributes
+    ----------
+    route : list of int
+        Nodes of the route so far, planned ahead by up to :attr:`LOOKAHEAD_M`
+        (``route[0] -> route[1]`` is the start road).
+    """
+
+    #: Keep at least this much path planned ahead, metres.
+    LOOKAHEAD_M = 40.0
+
+    def __init__(self, spec: RoadMotion, graph: RoadGraph, ground_z: float) -> None:
+        if spec.start_edge is not None and spec.start_edge >= len(graph.edges):
+            raise ValueError(f"RoadMotion.start_edge must be < {len(graph.edges)} (edges in the "
+                             f"road graph), got {spec.start_edge}")
+        self.spec = spec
+        self.graph = graph
+        self.ground_z = ground_z
+        offset = graph.width_m / 4 if spec.lane == "drive" else graph.width_m / 2 + 1.5
+        self.style = LaneStyle(offset, spec.cruise_speed_mps, spec.lateral_accel_mps2,
+                               spec.accel_mps2)
+
+    def reset(self, rng: np.random.Generator) -> Kinematics:
+        """Pick the start road, direction and point (random where the spec leaves it open)."""
+        self._rng = rng
+        spec, graph = self.spec, self.graph
+        edge = spec.start_edge if spec.start_edge is not None else int(
+            rng.integers(len(graph.edges)))
+        a, b = graph.edges[edge]
+        if rng.random() < 0.5:
+            a, b = b, a
+        frac = spec.start_fraction if spec.start_fraction is not None else float(
+            rng.uniform(0.2, 0.8))
+        lane = lane_segment(graph, a, b, self.style)
+        self._prev, self._node = a, b
+        self.route = [a, b]
+        self._scale = 1.0
+        self._chaser: np.ndarray | None = None
+        start = lane[0] + frac * (lane[1] - lane[0])
+        points, speeds = self._plan(start, lane[1], spec.cruise_speed_mps)
+        self._path = PathFollower(self._lift(np.vstack([start, points])),
+                                  np.concatenate([[spec.cruise_speed_mps], speeds]))
+        return self._state(None)
+
+    def _lift(self, xy: np.ndarray) -> np.ndarray:
+        return np.column_stack([xy, np.full(len(xy), self.ground_z)])
+
+    def _next_node(self, position: np.ndarray) -> int:
+        """Choose the road after ``self._node``: random, or away from the chaser when evading."""
+        options = [n for n in self.graph.neighbours(self._node) if n != self._prev]
+        if not options:
+            return self._prev
+        chaser = self._chaser
+        if chaser is not None and self._evading(position):
+            far = [np.linalg.norm(self.graph.nodes[n] - chaser[:2]) for n in options]
+            return options[int(np.argmax(far))]
+        return options[int(self._rng.integers(len(options)))]
+
+    def _plan(self, here: np.ndarray, lane_end: np.ndarray,
+              speed: float) -> tuple[np.ndarray, np.ndarray]:
+        """Knots (K, 2) and speeds (K,) from ``here`` to the start of the next lane.
+
+        From ``here`` (at ``speed``) to ``lane_end`` and round the next junction; advances the node
+        state.
+        """
+        nxt = self._next_node(here)
+        curve, turn_speed = turn_curve(self.graph, self._prev, self._node, nxt, self.style)
+        length = float(np.linalg.norm(lane_end - here))
+        s, v = ramp_speeds(speed, turn_speed, length, self.style)
+        direction = (lane_end - here) / max(length, 1e-12)
+        straight = here + s[1:, None] * direction
+        self._prev, self._node = self._node, nxt
+        self.route.append(nxt)
+        self._entry_speed = turn_speed
+        return (np.vstack([straight, curve[1:]]),
+                np.concatenate([v[1:], np.full(len(curve) - 1, turn_speed)]))
+
+    def _evading(self, position: np.ndarray) -> bool:
+        return (self.spec.evade_radius_m > 0.0 and self._chaser is not None
+                and float(np.linalg.norm(self._chaser[:2] - position[:2]))
+                < self.spec.evade_radius_m)
+
+    def _state(self, previous: Kinematics | None, dt: float = 0.0) -> Kinematics:
+        pos, tangent, speed = self._path.sample_floats()
+        scale = self._scale
+        vel = (tangent[0] * speed * scale, tangent[1] * speed * scale,
+               tangent[2] * speed * scale)
+        return _kinematics(pos, vel, math.atan2(tangent[1], tangent[0]), previous, dt)
+
+    def advance(self, state: Kinematics, dt: float, chaser: np.ndarray) -> Kinematics:
+        """Advance by ``dt`` seconds, planning new roads as needed."""
+        self._chaser = np.asarray(chaser, dtype=float)
+        evading = self._evading(state.position)
+        goal = self.spec.evade_speed_mps / self.spec.cruise_speed_mps if evading else 1.0
+        rate = self.spec.accel_mps2 / self.spec.cruise_speed_mps * dt
+        self._scale += min(max(goal - self._scale, -rate), rate)
+        while self._path.remaining_m < self.LOOKAHEAD_M:
+            lane = lane_segment(self.graph, self._prev, self._node, self.style)
+            points, speeds = self._plan(self._path.end_point[:2], lane[1], self._entry_speed)
+            self._path.extend(self._lift(points), speeds)
+        self._path.advance(dt, self._scale)
+        return self._state(state, dt)
+
+
+class EvasiveFlyer:
+    """Runtime of :class:`EvasiveFlight`; ``obstacles`` are avoided by turning."""
+
+    #: Look-ahead time of the obstacle check, seconds, and the heading offsets tried
+    #: (radians, in order) when the way ahead is blocked.
+    LOOKAHEAD_S = 1.5
+    TURNS = (0.5, -0.5, 1.0, -1.0, 1.6, -1.6, 2.2, -2.2, math.pi)
+    #: Clearance kept from obstacles, metres.
+    CLEARANCE_M = 2.0
+    #: Points checked along the look-ahead line, as fractions of its length (4, 1).
+    _PATH_FRACTIONS = np.array([[0.25], [0.5], [0.75], [1.0]])
+
+    def __init__(self, spec: EvasiveFlight, obstacles: list[assets.Obstacle]) -> None:
+        self.spec = spec
+        self.obstacles = assets.ObstacleSet(obstacles)
+        # Obstacles grown by the clearance, (N, 3) each: _path_blocked tests all its
+        # points against them in one pass (the same test as ObstacleSet.overlapping).
+        self._grown_lower = self.obstacles.lower - self.CLEARANCE_M
+        self._grown_upper = self.obstacles.upper + self.CLEARANCE_M
+        # Look far enough to stop: v^2 / (2 a) plus the clearance.
+        fast = max(spec.cruise_speed_mps, spec.evade_speed_mps)
+        self._reach_m = max(self.LOOKAHEAD_S * fast,
+                            fast**2 / (2 * spec.max_accel_mps2) + 2 * self.CLEARANCE_M)
+
+    def _blocked(self, point: np.ndarray) -> bool:
+        return self.obstacles.overlapping(point, point, margin=self.CLEARANCE_M).size > 0
+
+    def _path_blocked(self, start: np.ndarray, heading: float) -> bool:
+        """Whether the straight line of length ``_reach_m`` along ``heading`` hits an obstacle."""
+        step = np.array([math.cos(heading), math.sin(heading), 0.0]) * self._reach_m
+        points = (start + self._PATH_FRACTIONS * step)[:, None, :]  # (4, 1, 3)
+        inside = (points > self._grown_lower) & (points < self._grown_upper)
+        return bool(inside.all(axis=2).any())
+
+    def reset(self, rng: np.random.Generator) -> Kinematics:
+        """Start at ``spec.start`` or a random free point, heading random, at rest."""
+        self._rng = rng
+        spec = self.spec
+        if spec.start is not None:
+            start = np.asarray(spec.start)
+        else:
+            half = spec.area_half_m - 10.0
+            for _ in range(1000):
+                start = np.array([*rng.uniform(-half, half, 2), rng.uniform(*spec.altitude_m)])
+                if not self._blocked(start):
+                    break
+        self._heading = float(rng.uniform(-math.pi, math.pi))
+        self._jink_sign = 1.0
+        self._next_jink = float(rng.exponential(spec.jink_interval_s))
+        self._climb = 0.0
+        return Kinematics(start.astype(float), np.zeros(3), self._heading, np.zeros(3))
+
+    def advance(self, state: Kinematics, dt: float, chaser: np.ndarray) -> Kinematics:
+        """Advance by ``dt`` seconds."""
+        spec, rng = self.spec, self._rng
+        pos = state.position
+        away = pos[:2] - np.asarray(chaser)[:2]
+        dist = float(np.linalg.norm(away))
+        self._next_jink -= dt
+        if self._next_jink <= 0.0:
+            self._jink_sign = -self._jink_sign
+            self._next_jink = float(rng.exponential(spec.jink_interval_s))
+            self._climb = float(rng.uniform(-1.0, 1.0))
+        if spec.evade_radius_m > 0.0 and dist < spec.evade_radius_m:
+            heading = math.atan2(away[1], away[0]) + self._jink_sign * spec.jink_angle_rad
+            speed = spec.evade_speed_mps
+        else:
+            heading = self._heading + spec.wander_rate * math.sqrt(dt) * float(
+                rng.standard_normal())
+            speed = spec.cruise_speed_mps
+        limit = spec.area_half_m - 10.0
+        if np.any(np.abs(pos[:2]) > limit):
+            heading = math.atan2(-pos[1], -pos[0])
+        for turn in (0.0, *self.TURNS):
+            if not self._path_blocked(pos, heading + turn):
+                heading += turn
+                break
+        self._heading = heading
+        lo, hi = spec.altitude_m
+        vz = 0.3 * speed * self._climb
+        if pos[2] < lo + 1.0:
+            vz = abs(vz) + 0.5
+        elif pos[2] > hi - 1.0:
+            vz = -abs(vz) - 0.5
+        desired = np.array([speed * math.cos(heading), speed * math.sin(heading), vz])
+        step = desired - state.velocity
+        norm = float(np.linalg.norm(step))
+        max_dv = spec.max_accel_mps2 * dt
+        if norm > max_dv:
+            step *= max_dv / norm
+        vel = state.velocity + step
+        new_pos = pos + vel * dt
+        yaw = math.atan2(vel[1], vel[0]) if math.hypot(vel[0], vel[1]) > 0.3 else state.yaw
+        return Kinematics(new_pos, vel, yaw, step / dt)
+
+
+Mover = WaypointMover | RoadDriver | EvasiveFlyer
+
+
+def build_mover(spec: MotionSpec, graph: RoadGraph, obstacles: list[assets.Obstacle],
+                ground_z: float) -> Mover:
+    """Create the runtime motion model for ``spec`` in a world with ``graph`` and ``obstacles``.
+
+    ``ground_z`` is the height of the road surface, metres (road drivers' reference points).
+    """
+    if isinstance(spec, WaypointMotion):
+        return WaypointMover(spec)
+    if isinstance(spec, RoadMotion):
+        return RoadDriver(spec, graph, ground_z)
+    return EvasiveFlyer(spec, obstacles)
