@@ -26,6 +26,12 @@ that contains itself (a recursive alias), a mapping with the same key twice (bot
 lines named) and a file that is not UTF-8. The YAML is read with a
 ``yaml.SafeLoader`` subclass: tags such as ``!!python/object`` run no code, they
 are errors.
+
+The code sits in three modules, all re-exported here: the reader (field metadata,
+YAML loading within the bounds, :class:`ScenarioError` and the wrapping of simulator
+errors: :mod:`scenarios.schema_reader`), the sections (:mod:`scenarios.sections`), and
+this one: :class:`Scenario` with its builders, loading and listing, and
+:func:`schema_reference`.
 """
 
 from __future__ import annotations
@@ -33,17 +39,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import reprlib
 import types
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
-from types import MappingProxyType
-from typing import Any, ClassVar
-
-import yaml
+from typing import Any
 
 import adtrack
 from adtrack.config import TrackerConfig
@@ -52,479 +54,73 @@ from envs.loop import LoopConfig
 from envs.mavlink import BridgeConfig
 from envs.servo import ServoConfig
 from scenarios import DEFAULT_SCENARIO
+from scenarios.schema_reader import (
+    _BOUNDS_ALLOWED,
+    _REQUIRED,
+    MAX_DEPTH,
+    MAX_EXCERPT_CHARS,
+    MAX_FILE_BYTES,
+    MAX_NODES,
+    ScenarioError,
+    _bounds_problem,
+    _dump,
+    _excerpt,
+    _key,
+    _meta,
+    _meta_of,
+    _no_overrides,
+    _read_yaml,
+    _Reader,
+    _required,
+    _Rewrap,
+    _strip_none,
+    _values,
+    describe_type,
+)
+from scenarios.sections import (
+    OUTCOMES,
+    CameraSection,
+    DroneSection,
+    EvasiveFlightSection,
+    ExpectationSection,
+    GimbalSection,
+    IspSection,
+    LampsSection,
+    LayoutSection,
+    LightingSection,
+    MotionSection,
+    OcclusionSection,
+    RegressionSection,
+    RoadMotionSection,
+    SensorSection,
+    SpotlightSection,
+    SuccessSection,
+    TargetSection,
+    TrackerSection,
+    WaypointMotionSection,
+    WindSection,
+    WorldSection,
+)
 from sim.camera import CameraConfig, GimbalConfig
-from sim.isp import ISP_PRESETS, IspConfig, isp_preset
-from sim.lights import WHITE, SpotLight
+from sim.isp import IspConfig, isp_preset
+from sim.lights import SpotLight
 from sim.nightcam import (
-    ENVIRONMENT_PRESETS,
     Environment,
     LightingConfig,
     NightCameraConfig,
     environment_preset,
 )
-from sim.presets import PRESET_NAMES, TARGETS, world_config
-from sim.sensor import SENSOR_PRESETS, SensorConfig, sensor_preset
+from sim.presets import TARGETS, world_config
+from sim.sensor import SensorConfig, sensor_preset
 from sim.session import SessionConfig
-from sim.targets import TARGET_KINDS, EvasiveFlight, RoadMotion, TargetSpec, WaypointMotion
-from sim.world import FLICKER_MODES, DroneStart, EmissiveConfig, LampConfig, WorldConfig
+from sim.targets import TargetSpec
+from sim.world import DroneStart, EmissiveConfig, LampConfig, WorldConfig
 
 #: Package holding the built-in scenario files.
 _PACKAGE = "scenarios"
-#: Largest scenario file read, bytes (refused before parsing). The built-in files are
-#: under 5 KiB; PyYAML's pure-Python parser reads about 100 KiB/s, so this bounds the
-#: parse to a few seconds.
-MAX_FILE_BYTES = 256 * 1024
-#: Deepest nesting of mappings and lists, counting the document as level 1 (the
-#: schema's deepest key, ``targets[i].motion.waypoints[j][k]``, is at level 6).
-MAX_DEPTH = 32
-#: Most values (mappings, lists and scalars) in a document with every alias expanded.
-MAX_NODES = 100_000
-#: Longest excerpt of an offending value in an error message, characters.
-MAX_EXCERPT_CHARS = 120
 
-
-class ScenarioError(ValueError):
-    """A scenario file that does not match the schema.
-
-    Attributes
-    ----------
-    source : str
-        The file (or ``"<mapping>"`` for an in-memory mapping).
-    path : str
-        Key path of the offending value, e.g. ``targets[0].motion.cruise_speed_mps``
-        (empty for the whole document).
-    problem : str
-        What is wrong.
-    allowed : str
-        The allowed values or keys.
-    """
-
-    def __init__(self, source: str, path: str, problem: str, allowed: str) -> None:
-        self.source = source
-        self.path = path
-        self.problem = problem
-        self.allowed = allowed
-        where = f"{source}: {path}" if path else source
-        super().__init__(f"{where}: {problem}; allowed: {allowed}")
-
-
-# ----------------------------------------------------------------------------- field metadata
-
-
-def _meta_of(doc: str, *, unit: str = "", low: float | None = None, high: float | None = None,
-             low_open: bool = False, high_open: bool = False,
-             choices: tuple[str, ...] | None = None, min_items: int = 0) -> dict[str, Any]:
-    """Field metadata: documentation and the allowed range or choices.
-
-    ``low``/``high`` bound every number in the value (scalars and vector elements);
-    ``choices`` lists the allowed strings; ``min_items`` is the least list length.
-    """
-    return {"doc": doc, "unit": unit, "low": low, "high": high, "low_open": low_open,
-            "high_open": high_open, "choices": choices, "min_items": min_items}
-
-
-def _key(default: Any, doc: str, **limits: Any) -> Any:
-    """A schema field with a hashable default (scalar, tuple or None); see :func:`_meta_of`."""
-    return field(default=default, metadata=_meta_of(doc, **limits))
-
-
-def _required(doc: str, **limits: Any) -> Any:
-    """A schema field without a default."""
-    return field(metadata=_meta_of(doc, **limits))
-
-
-def _no_overrides() -> Mapping[str, Any]:
-    return MappingProxyType({})
-
-
-_REQUIRED = dataclasses.MISSING
 #: ``world.layout`` keys that override ``sim.world.EmissiveConfig`` fields.
 _EMISSIVE_KEYS = ("window_lit_fraction", "sign_fraction", "strip_fraction")
-
-
-# ----------------------------------------------------------------------------- sections
-
-
-@dataclass(frozen=True)
-class LayoutSection:
-    """Overrides of the world preset's static scenery (``null`` keeps the preset's)."""
-
-    layout_seed: int | None = _key(None, "Seed of the scenery (buildings, trees, bridge "
-                                         "position).", low=0)
-    bridge: bool | None = _key(None, "Put a bridge across a road.")
-    trees: int | None = _key(None, "Number of trees.", low=0, high=2000)
-    blocks: tuple[int, int] | None = _key(None, "Urban layouts: blocks east-west and "
-                                                "north-south.", low=1, high=12)
-    window_lit_fraction: float | None = _key(None, "Probability that a window is lit "
-                                                   "(seeded by layout_seed).", low=0.0,
-                                             high=1.0)
-    sign_fraction: float | None = _key(None, "Probability that a road-facing building face "
-                                             "has an illuminated shop sign (urban).",
-                                       low=0.0, high=1.0)
-    strip_fraction: float | None = _key(None, "Probability that a road-facing building face "
-                                              "has an LED strip on its roof line (urban).",
-                                        low=0.0, high=1.0)
-
-
-@dataclass(frozen=True)
-class WindSection:
-    """Overrides of the world preset's wind (``null`` keeps the preset's)."""
-
-    mean_mps: tuple[float, float, float] | None = _key(
-        None, "Mean wind (east, north, up).", unit="m/s", low=-30.0, high=30.0)
-    gust_sigma_mps: tuple[float, float, float] | None = _key(
-        None, "Gust standard deviation per axis.", unit="m/s", low=0.0, high=15.0)
-
-
-@dataclass(frozen=True)
-class WorldSection:
-    """Which world preset (``sim.presets``) and what to change in it."""
-
-    preset: str = _key("urban_night", "World preset: layout, lamps, target, distractors, wind.",
-                       choices=PRESET_NAMES)
-    distractors: bool = _key(True, "Keep the preset's distractor cars and pedestrians.")
-    physics_hz: int = _key(240, "Physics rate.", unit="Hz", low=100, high=2000)
-    layout: LayoutSection = field(default_factory=LayoutSection,
-                                 metadata=_meta_of("Scenery overrides."))
-    wind: WindSection = field(default_factory=WindSection, metadata=_meta_of("Wind overrides."))
-
-
-@dataclass(frozen=True)
-class LampsSection:
-    """Overrides of the street lamps, ``sim.world.LampConfig`` (``null`` keeps the preset's)."""
-
-    on: bool | None = _key(None, "Lamps lit.")
-    intensity_cd: float | None = _key(None, "Peak downward intensity of a luminaire.",
-                                      unit="cd", low=0.0, high=1e5)
-    spacing_m: float | None = _key(None, "Distance between lamps along a road.", unit="m",
-                                   low=5.0, high=500.0)
-    colour: tuple[float, float, float] | None = _key(
-        None, "Colour weights (linear RGB, normalised to sum 1).", low=0.0, high=1.0)
-    flicker: str | None = _key(None, "Flicker of the selected lamps: none, mains (ripple at "
-                                     "twice mains_hz) or failing (seeded random lit/dim "
-                                     "switching plus the ripple while lit).",
-                               choices=FLICKER_MODES)
-    mains_hz: int | None = _key(None, "Supply frequency, 50 or 60.", unit="Hz", low=50,
-                                high=60)
-    modulation_depth: float | None = _key(None, "Ripple depth (I_max - I_min) / (I_max + "
-                                                "I_min).", low=0.0, high=1.0)
-    mean_on_s: float | None = _key(None, "Failing lamps: mean lit duration.", unit="s",
-                                   low=0.0, high=3600.0, low_open=True)
-    mean_off_s: float | None = _key(None, "Failing lamps: mean dim duration.", unit="s",
-                                    low=0.0, high=3600.0, low_open=True)
-    dim_level: float | None = _key(None, "Failing lamps: relative intensity when dim (0: "
-                                         "dark).", low=0.0, high=1.0, high_open=True)
-    flicker_fraction: float | None = _key(None, "Fraction of the lamps that flicker (chosen "
-                                                "with the layout seed).", low=0.0, high=1.0)
-    flicker_lamps: tuple[int, ...] | None = _key(None, "Indices of the flickering lamps "
-                                                       "instead of a fraction.", low=0)
-
-
-@dataclass(frozen=True)
-class SpotlightSection:
-    """A spotlight carried by the chasing drone, fixed to its body (it yaws with the drone)."""
-
-    intensity_cd: float = _key(20000.0, "On-axis intensity.", unit="cd", low=0.0, high=1e6,
-                               low_open=True)
-    pitch_deg: float = _key(-35.0, "Elevation of the beam axis in the body frame (negative "
-                                   "down).", unit="deg", low=-90.0, high=0.0)
-    inner_angle_deg: float = _key(12.0, "Half-angle of the full-intensity core.", unit="deg",
-                                  low=0.0, high=89.0)
-    outer_angle_deg: float = _key(25.0, "Half-angle of the cut-off (>= inner).", unit="deg",
-                                  low=0.0, high=89.0, low_open=True)
-    colour: tuple[float, float, float] = _key(WHITE, "Colour weights (linear RGB).",
-                                              low=0.0, high=1.0)
-    offset_m: tuple[float, float, float] = _key((0.15, 0.0, -0.1), "Lamp position in the "
-                                                "drone body frame (forward, left, up).",
-                                                unit="m", low=-1.0, high=1.0)
-
-
-@dataclass(frozen=True)
-class LightingSection:
-    """Sky, lamps, glare and the drone's spotlight."""
-
-    preset: str | None = _key(None, "Sky preset (ambient, sky luminance, sun/moon); null: "
-                                    "the one named like world.preset.",
-                              choices=tuple(ENVIRONMENT_PRESETS))
-    ambient_lux: float | None = _key(None, "Ambient illuminance on the ground (null: the "
-                                           "sky preset's).", unit="lx", low=0.0, high=2e5)
-    sky_luminance_cd_m2: float | None = _key(None, "Luminance of the visible sky (null: the "
-                                                   "sky preset's).", unit="cd/m^2", low=0.0,
-                                             high=1e5)
-    glare_fraction: float = _key(LightingConfig.glare_fraction,
-                                 "Fraction of a visible light source's flux spread as a halo "
-                                 "(veiling glare of headlights and lamps).", low=0.0, high=1.0,
-                                 high_open=True)
-    glare_sigma_px: float | None = _key(LightingConfig.glare_sigma_px,
-                                        "Standard deviation of the glare halo; null: from "
-                                        "glare_sigma_deg and the lens.", unit="px", low=0.0,
-                                        high=50.0, low_open=True)
-    glare_sigma_deg: float = _key(LightingConfig.glare_sigma_deg,
-                                  "Standard deviation of the glare halo as a field angle "
-                                  "(the lens's veiling-glare spread; fx * radians(this) px).",
-                                  unit="deg", low=0.0, high=10.0, low_open=True)
-    lamps: LampsSection = field(default_factory=LampsSection,
-                               metadata=_meta_of("Street-lamp overrides."))
-    spotlight: SpotlightSection | None = field(
-        default=None, metadata=_meta_of("Drone spotlight (null: none)."))
-
-
-@dataclass(frozen=True)
-class GimbalSection:
-    """The stabilised pan/tilt gimbal of the camera."""
-
-    initial_pitch_deg: float | None = _key(
-        None, "Camera elevation at the start (negative down); null: aimed at the target's "
-              "reference point from a relative drone start (-atan(height_m / distance_m)), "
-              "-30 from an absolute one.", unit="deg", low=-90.0, high=30.0)
-    max_rate_deg_s: float = _key(120.0, "Slew-rate limit of both axes.", unit="deg/s",
-                                 low=0.0, high=720.0, low_open=True)
-    stabilised: bool = _key(True, "Camera ignores the drone's roll and pitch.")
-
-
-@dataclass(frozen=True)
-class CameraSection:
-    """The drone camera (``adtrack run --resolution WxH`` overrides the size)."""
-
-    width: int = _key(320, "Image width.", unit="px", low=16, high=4096)
-    height: int = _key(240, "Image height.", unit="px", low=16, high=4096)
-    hfov_deg: float = _key(70.0, "Horizontal field of view.", unit="deg", low=1.0, high=170.0)
-    fps: float = _key(25.0, "Camera frame rate.", unit="Hz", low=1.0, high=240.0)
-    renderer: str = _key("auto", "Renderer: OpenGL over EGL (gl), TinyRenderer (tiny), "
-                                 "PyBullet's EGL plugin (egl), or auto (gl wherever an EGL "
-                                 "context starts, else tiny, or egl at 640x480 and above).",
-                         choices=("auto", "gl", "tiny", "egl"))
-    gimbal: GimbalSection = field(default_factory=GimbalSection, metadata=_meta_of("Gimbal."))
-
-
-@dataclass(frozen=True)
-class SensorSection:
-    """Sensor preset plus any ``sim.sensor.SensorConfig`` field as an override key."""
-
-    EXTRA: ClassVar[type] = SensorConfig
-
-    preset: str | None = _key(None, "Sensor preset (null: the one named like the sky preset).",
-                              choices=tuple(SENSOR_PRESETS))
-    overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
-        "Any SensorConfig field, e.g. gain_max: 32 (written next to preset, not under "
-        "'overrides')."))
-
-
-@dataclass(frozen=True)
-class IspSection:
-    """Camera ISP preset (``sim.isp``) plus any ``sim.isp.IspConfig`` field as an override key."""
-
-    EXTRA: ClassVar[type] = IspConfig
-
-    preset: str | None = _key(None, "ISP preset (null: the one named like the sensor preset).",
-                              choices=tuple(ISP_PRESETS))
-    overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
-        "Any IspConfig field, e.g. jpeg_quality: 60 or denoise: none (written next to "
-        "preset, not under 'overrides')."))
-
-
-@dataclass(frozen=True)
-class DroneSection:
-    """Where the chasing drone starts (relative to the target unless ``position`` is set)."""
-
-    distance_m: float = _key(15.0, "Horizontal distance behind the target.", unit="m",
-                             low=0.0, high=500.0)
-    height_m: float = _key(12.0, "Height above the target's reference point.", unit="m",
-                           low=0.0, high=300.0, low_open=True)
-    position: tuple[float, float, float] | None = _key(
-        None, "Absolute start (east, north, up) instead.", unit="m", low=-2000.0, high=2000.0)
-    yaw_deg: float = _key(0.0, "Heading for an absolute start, clockwise from north.",
-                          unit="deg", low=-360.0, high=360.0)
-
-
-@dataclass(frozen=True)
-class RoadMotionSection:
-    """Drive on the road graph (or walk on the pavement)."""
-
-    TAG: ClassVar[str] = "road"
-
-    cruise_speed_mps: float = _key(RoadMotion.cruise_speed_mps, "Speed on straight road.",
-                                   unit="m/s", low=0.0, high=60.0, low_open=True)
-    lane: str = _key(RoadMotion.lane, "Driving lane or pavement.", choices=("drive", "pavement"))
-    lateral_accel_mps2: float = _key(RoadMotion.lateral_accel_mps2, "Turn comfort limit.",
-                                     unit="m/s^2", low=0.0, high=20.0, low_open=True)
-    accel_mps2: float = _key(RoadMotion.accel_mps2, "Speed-ramp limit.", unit="m/s^2", low=0.0,
-                             high=20.0, low_open=True)
-    start_edge: int | None = _key(None, "Road (edge index) to start on; null: random.", low=0)
-    start_fraction: float | None = _key(None, "Where along that road to start; null: random "
-                                              "in [0.2, 0.8].", low=0.0, high=1.0)
-    evade_radius_m: float = _key(RoadMotion.evade_radius_m, "Chaser distance below which it "
-                                 "evades (0: never).", unit="m", low=0.0, high=500.0)
-    evade_speed_mps: float = _key(RoadMotion.evade_speed_mps, "Cruise speed while evading "
-                                  "(>= cruise_speed_mps).", unit="m/s", low=0.0, high=60.0,
-                                  low_open=True)
-
-    def build(self) -> RoadMotion:
-        """The simulator's motion spec."""
-        return RoadMotion(**_values(self))
-
-
-@dataclass(frozen=True)
-class WaypointMotionSection:
-    """Follow a polyline of reference points with a speed at each."""
-
-    TAG: ClassVar[str] = "waypoints"
-
-    waypoints: tuple[tuple[float, float, float], ...] = _required(
-        "Reference points (east, north, up); at least 2.", unit="m", low=-2000.0, high=2000.0,
-        min_items=2)
-    speeds_mps: tuple[float, ...] = _required("Speed at each waypoint.", unit="m/s", low=0.0,
-                                              high=60.0, low_open=True, min_items=2)
-    loop: bool = _key(False, "Go round again after the last waypoint.")
-
-    def build(self) -> WaypointMotion:
-        """The simulator's motion spec."""
-        return WaypointMotion(**_values(self))
-
-
-@dataclass(frozen=True)
-class EvasiveFlightSection:
-    """Free 3-D flight for a drone target, evading the chaser."""
-
-    TAG: ClassVar[str] = "evasive_flight"
-
-    start: tuple[float, float, float] | None = _key(
-        None, "Start position (east, north, up); null: random free point.", unit="m",
-        low=-2000.0, high=2000.0)
-    cruise_speed_mps: float = _key(EvasiveFlight.cruise_speed_mps, "Wandering speed.",
-                                   unit="m/s", low=0.0, high=40.0, low_open=True)
-    evade_speed_mps: float = _key(EvasiveFlight.evade_speed_mps, "Evading speed.", unit="m/s",
-                                  low=0.0, high=40.0, low_open=True)
-    evade_radius_m: float = _key(EvasiveFlight.evade_radius_m, "Chaser distance below which "
-                                 "it evades (0: never).", unit="m", low=0.0, high=500.0)
-    max_accel_mps2: float = _key(EvasiveFlight.max_accel_mps2, "Acceleration limit.",
-                                 unit="m/s^2", low=0.0, high=30.0, low_open=True)
-    altitude_m: tuple[float, float] = _key(EvasiveFlight.altitude_m, "Lowest and highest "
-                                           "altitude.", unit="m", low=0.0, high=500.0)
-    jink_angle_deg: float = _key(math.degrees(EvasiveFlight.jink_angle_rad), "Heading offset "
-                                 "of the jinks while evading.", unit="deg", low=0.0, high=180.0)
-    jink_interval_s: float = _key(EvasiveFlight.jink_interval_s, "Mean time between jinks.",
-                                  unit="s", low=0.0, high=60.0, low_open=True)
-    wander_rate: float = _key(EvasiveFlight.wander_rate, "Heading random-walk intensity.",
-                              unit="rad/sqrt(s)", low=0.0, high=10.0)
-    area_half_m: float = _key(EvasiveFlight.area_half_m, "Stay within |x|, |y| <= this.",
-                              unit="m", low=0.0, high=2000.0, low_open=True)
-
-    def build(self) -> EvasiveFlight:
-        """The simulator's motion spec."""
-        values = _values(self)
-        values["jink_angle_rad"] = math.radians(values.pop("jink_angle_deg"))
-        return EvasiveFlight(**values)
-
-
-MotionSection = RoadMotionSection | WaypointMotionSection | EvasiveFlightSection
-
-
-@dataclass(frozen=True)
-class TargetSection:
-    """A target (``targets[0]``) or an extra distractor (``targets[1:]``)."""
-
-    kind: str = _key("car", "What it is.", choices=TARGET_KINDS)
-    name: str = _key("", "Name in metadata and errors (empty: the kind).")
-    colour: tuple[float, float, float] | None = _key(
-        None, "Main albedo (linear RGB); null: the standard target's.", low=0.0, high=1.0)
-    lights_on: bool | None = _key(None, "Headlights / navigation lights; null: as in the "
-                                        "world preset.")
-    motion: MotionSection | None = field(default=None, metadata=_meta_of(
-        "Motion model, selected by its 'type' key; null: the standard motion of the kind."))
-
-
-@dataclass(frozen=True)
-class TrackerSection:
-    """Tracker spec plus, for a preset, any ``adtrack.config.TrackerConfig`` field as a key.
-
-    A tracker that is not a preset takes its factory's keyword arguments in ``options``.
-    """
-
-    EXTRA: ClassVar[type] = TrackerConfig
-
-    preset: str = _key("adtrack", "Tracker spec: a preset, a built-in adapter (cv2_mil, dlib, "
-                                  "static), module:factory or an installed plugin's name "
-                                  "(docs/trackers.md); adtrack run --tracker overrides it.")
-    options: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
-        "Keyword arguments of a non-preset tracker's factory (module:factory or plugin)."))
-    overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
-        "Any TrackerConfig field, e.g. learning_rate: 0.02 (written next to preset; presets "
-        "only)."))
-
-
-@dataclass(frozen=True)
-class SuccessSection:
-    """Pass/fail criteria of a run (reported in metrics.json under ``success``)."""
-
-    min_lock_fraction: float = _key(0.5, "Least fraction of frames with IoU >= 0.3.", low=0.0,
-                                    high=1.0)
-    min_mean_iou: float = _key(0.0, "Least mean IoU over the frames.", low=0.0, high=1.0)
-    max_first_loss_s: float | None = _key(None, "Latest allowed first loss of the target "
-                                                "(null: no limit).", unit="s", low=0.0)
-
-
-#: Outcomes a regression expectation can describe.
-OUTCOMES = ("holds", "fails")
-
-
-@dataclass(frozen=True)
-class OcclusionSection:
-    """What a tracker must do when the target is hidden (a loss with hidden frames)."""
-
-    min_hidden_s: float = _key(0.5, "A ground-truth loss is an occlusion when the target has "
-                                    "no visible pixel for at least this long in it; the run "
-                                    "must have at least one.", unit="s", low=0.0,
-                               low_open=True)
-    flagged: bool = _key(True, "Status uncertain or lost on at least one frame of every "
-                               "occlusion.")
-    max_recovery_s: float | None = _key(None, "Lock (IoU >= 0.3) regained within this long "
-                                              "after the target is visible again, in every "
-                                              "occlusion (null: not checked).", unit="s",
-                                        low=0.0)
-
-
-@dataclass(frozen=True)
-class ExpectationSection:
-    """Expected outcome of one tracker in the regression runs (null bounds are not checked)."""
-
-    tracker: str = _required("Tracker spec the expectation is about (a preset, an adapter, "
-                             "module:factory or a plugin; docs/trackers.md).")
-    outcome: str = _key("holds", "holds: the tracker keeps the target (bounds min_lock_fraction, "
-                                 "max_longest_loss_s, occlusion); fails: a weaker tracker is "
-                                 "expected to lose it (bounds max_lock_fraction, "
-                                 "min_longest_loss_s).", choices=OUTCOMES)
-    min_lock_fraction: float | None = _key(None, "Least fraction of frames with IoU >= 0.3.",
-                                           low=0.0, high=1.0)
-    max_longest_loss_s: float | None = _key(None, "Longest allowed ground-truth loss (IoU < 0.1 "
-                                                  "for >= 0.5 s).", unit="s", low=0.0)
-    occlusion: OcclusionSection | None = field(default=None, metadata=_meta_of(
-        "Occlusion checks (null: none)."))
-    max_lock_fraction: float | None = _key(None, "Most fraction of frames with IoU >= 0.3.",
-                                           low=0.0, high=1.0)
-    min_longest_loss_s: float | None = _key(None, "Least duration of the longest ground-truth "
-                                                  "loss.", unit="s", low=0.0)
-
-    #: Bounds each outcome may use.
-    BOUNDS: ClassVar[dict[str, tuple[str, ...]]] = {
-        "holds": ("min_lock_fraction", "max_longest_loss_s", "occlusion"),
-        "fails": ("max_lock_fraction", "min_longest_loss_s"),
-    }
-
-
-@dataclass(frozen=True)
-class RegressionSection:
-    """Runs of the regression suite (pytest -m regression, see docs/regression.md)."""
-
-    resolution: tuple[int, int] = _key((160, 120), "Camera (width, height) of the suite's runs.",
-                                       unit="px", low=16, high=4096)
-    duration_s: float = _key(10.0, "Simulated duration of the suite's runs.", unit="s", low=0.0,
-                             high=3600.0, low_open=True)
-    seeds: tuple[int, ...] = _key((0,), "Episode seeds; every expectation is run with each.",
-                                  low=0, min_items=1)
-    expect: tuple[ExpectationSection, ...] = _key((), "One expected outcome per tracker (closed "
-                                                      "loop, IBVS controller); empty: the "
-                                                      "scenario is not in the suite.")
 
 
 @dataclass(frozen=True)
@@ -764,296 +360,6 @@ def _accepts(build: Any, key: str, value: object) -> bool:
     return True
 
 
-class _Rewrap:
-    """Context manager turning a simulator ValueError/TypeError into a ScenarioError."""
-
-    def __init__(self, source: str, path: str,
-                 allowed: str = "what the message before states") -> None:
-        self.source, self.path, self.allowed = source, path, allowed
-
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, kind: type | None, exc: BaseException | None, tb: object) -> None:
-        if isinstance(exc, (ValueError, TypeError)) and not isinstance(exc, ScenarioError):
-            raise ScenarioError(self.source, self.path, f"rejected: {_clip(str(exc))}",
-                                self.allowed) from exc
-
-
-# ----------------------------------------------------------------------------- validation
-
-
-def _values(section: object) -> dict[str, Any]:
-    """Field values of a schema dataclass (no recursion)."""
-    return {f.name: getattr(section, f.name) for f in fields(section)}  # type: ignore[arg-type]
-
-
-def _strip_none(hint: Any) -> tuple[Any, bool]:
-    """``X | None`` -> ``(X, True)``; other hints -> ``(hint, False)``."""
-    args = typing.get_args(hint)
-    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
-        rest = tuple(a for a in args if a is not type(None))
-        return (rest[0] if len(rest) == 1 else typing.Union[rest]), True  # noqa: UP007
-    return hint, False
-
-
-def _range_text(meta: Mapping[str, Any]) -> str:
-    low, high = meta.get("low"), meta.get("high")
-    if low is None and high is None:
-        return ""
-    lo = "-inf" if low is None else f"{low:g}"
-    hi = "inf" if high is None else f"{high:g}"
-    return f"{'(' if meta.get('low_open') or low is None else '['}{lo}, {hi}" \
-           f"{')' if meta.get('high_open') or high is None else ']'}"
-
-
-def describe_type(hint: Any, meta: Mapping[str, Any]) -> str:
-    """Human-readable allowed values of a field (used in errors and in the docs)."""
-    inner, optional = _strip_none(hint)
-    text = _describe(inner, meta)
-    return f"{text} or null" if optional else text
-
-
-def _describe(hint: Any, meta: Mapping[str, Any]) -> str:
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    span = _range_text(meta)
-    if hint is bool:
-        return "true or false"
-    if hint is int:
-        return f"an integer in {span}" if span else "an integer"
-    if hint is float:
-        return f"a number in {span}" if span else "a number"
-    if hint is str:
-        choices = meta.get("choices")
-        return "one of " + ", ".join(repr(c) for c in choices) if choices else "a string"
-    if origin is tuple:
-        if len(args) == 2 and args[1] is Ellipsis:
-            least = meta.get("min_items") or 0
-            count = f"a list of at least {least}" if least else "a list"
-            return f"{count} of ({_describe(args[0], meta)})"
-        return f"a list of {len(args)} numbers" + (f" each in {span}" if span else "")
-    if origin in (typing.Union, types.UnionType):
-        return "a mapping with 'type': " + ", ".join(repr(a.TAG) for a in args)
-    if hint is Mapping or origin is Mapping:
-        return "a mapping"
-    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
-        extra = getattr(hint, "EXTRA", None)
-        more = f" or any {extra.__name__} field" if extra is not None else ""
-        return "a mapping with keys " + ", ".join(_keys(hint)) + more
-    return str(hint)
-
-
-def _keys(cls: type) -> list[str]:
-    return [f.name for f in fields(cls) if not f.metadata.get("internal")
-            and f.name != "overrides"]
-
-
-class _Reader:
-    """Checks a YAML document against the schema dataclasses, naming file and key path."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, path: str, problem: str, allowed: str) -> typing.NoReturn:
-        raise ScenarioError(self.source, path, problem, allowed)
-
-    def section(self, cls: type, data: object, path: str) -> Any:
-        if not isinstance(data, Mapping):
-            self.fail(path, f"expected a mapping, got {_show(data)}", _describe(cls, {}))
-        hints = typing.get_type_hints(cls)
-        known = _keys(cls)
-        extra_cls = getattr(cls, "EXTRA", None)
-        extra_names = [f.name for f in fields(extra_cls)] if extra_cls else []
-        values: dict[str, Any] = {}
-        overrides: dict[str, Any] = {}
-        for key, value in data.items():
-            sub = f"{path}.{_key_text(key)}" if path else _key_text(key)
-            if key in known:
-                values[key] = self.value(hints[key], _meta(cls, key), value, sub)
-            elif key in extra_names:
-                overrides[key] = _freeze(value)
-            else:
-                allowed = [*known, f"any {extra_cls.__name__} field ({', '.join(extra_names)})"
-                           ] if extra_cls else known
-                self.fail(sub, f"unknown key {_excerpt(key)}", ", ".join(allowed))
-        for f in fields(cls):
-            if f.default is _REQUIRED and f.default_factory is _REQUIRED and \
-                    not f.metadata.get("internal") and f.name not in values:
-                sub = f"{path}.{f.name}" if path else f.name
-                self.fail(sub, "missing required key", describe_type(hints[f.name], f.metadata))
-        if extra_cls:
-            values["overrides"] = MappingProxyType(overrides)
-        return cls(**values)
-
-    def value(self, hint: Any, meta: Mapping[str, Any], data: object, path: str) -> Any:
-        inner, optional = _strip_none(hint)
-        if data is None:
-            if optional:
-                return None
-            self.fail(path, "got null", describe_type(hint, meta))
-        allowed = describe_type(hint, meta)
-        origin, args = typing.get_origin(inner), typing.get_args(inner)
-        if isinstance(inner, type) and dataclasses.is_dataclass(inner):
-            return self.section(inner, data, path)
-        if origin in (typing.Union, types.UnionType):
-            return self.tagged(args, data, path)
-        if inner is Mapping or origin is Mapping:
-            if not isinstance(data, Mapping):
-                self.fail(path, f"expected a mapping, got {_show(data)}", allowed)
-            return _freeze(data)
-        if origin is tuple:
-            return self.sequence(args, meta, data, path, allowed)
-        return self.scalar(inner, meta, data, path, allowed)
-
-    def tagged(self, options: tuple[Any, ...], data: object, path: str) -> Any:
-        tags = {cls.TAG: cls for cls in options}
-        allowed = ", ".join(repr(t) for t in tags)
-        if not isinstance(data, Mapping):
-            self.fail(path, f"expected a mapping, got {_show(data)}", f"a mapping with 'type': "
-                      f"{allowed}")
-        if "type" not in data:
-            self.fail(f"{path}.type", "missing required key", allowed)
-        tag = data["type"]
-        if not isinstance(tag, str) or tag not in tags:
-            self.fail(f"{path}.type", f"got {_show(tag)}", allowed)
-        return self.section(tags[tag], {k: v for k, v in data.items() if k != "type"}, path)
-
-    def sequence(self, args: tuple[Any, ...], meta: Mapping[str, Any], data: object,
-                 path: str, allowed: str) -> tuple[Any, ...]:
-        if not isinstance(data, (list, tuple)):
-            self.fail(path, f"expected a list, got {_show(data)}", allowed)
-        if len(args) == 2 and args[1] is Ellipsis:
-            least = meta.get("min_items") or 0
-            if len(data) < least:
-                self.fail(path, f"got {len(data)} items", allowed)
-            return tuple(self.value(args[0], meta, item, f"{path}[{i}]")
-                         for i, item in enumerate(data))
-        if len(data) != len(args):
-            self.fail(path, f"got {len(data)} items", allowed)
-        return tuple(self.value(a, meta, item, f"{path}[{i}]")
-                     for i, (a, item) in enumerate(zip(args, data, strict=True)))
-
-    def scalar(self, hint: Any, meta: Mapping[str, Any], data: object, path: str,
-               allowed: str) -> Any:
-        if hint is bool:
-            if not isinstance(data, bool):
-                self.fail(path, f"got {_show(data)}", allowed)
-            return data
-        if hint is str:
-            if not isinstance(data, str):
-                self.fail(path, f"got {_show(data)}", allowed)
-            choices = meta.get("choices")
-            if choices and data not in choices:
-                self.fail(path, f"got {_excerpt(data)}", allowed)
-            return data
-        if hint is int:
-            if isinstance(data, bool) or not isinstance(data, int):
-                self.fail(path, f"got {_show(data)}", allowed)
-            number: float = data
-        elif hint is float:
-            if isinstance(data, bool) or not isinstance(data, (int, float)):
-                self.fail(path, f"got {_show(data)}", allowed)
-            try:
-                number = float(data)
-            except OverflowError:  # an integer beyond the float range
-                self.fail(path, f"got {_excerpt(data)}", allowed)
-        else:
-            raise TypeError(f"unsupported schema type {hint!r} at {path}")
-        low, high = meta.get("low"), meta.get("high")
-        bad = not math.isfinite(number)
-        if low is not None:
-            bad |= number <= low if meta.get("low_open") else number < low
-        if high is not None:
-            bad |= number >= high if meta.get("high_open") else number > high
-        if bad:
-            self.fail(path, f"got {_excerpt(data)}", allowed)
-        return number
-
-
-def _meta(cls: type, name: str) -> Mapping[str, Any]:
-    return next(f.metadata for f in fields(cls) if f.name == name)
-
-
-def _show(value: object) -> str:
-    kind = "null" if value is None else type(value).__name__
-    return f"{_excerpt(value)} ({kind})"
-
-
-class _ExcerptRepr(reprlib.Repr):
-    """``reprlib`` with small limits: never builds the repr of a whole large value."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.maxlevel, self.maxlist, self.maxtuple, self.maxdict = 3, 6, 6, 4
-        self.maxset = self.maxfrozenset = 6
-        self.maxstring, self.maxlong, self.maxother = 60, 40, 60
-
-    def repr_mappingproxy(self, value: Mapping[Any, Any], level: int) -> str:
-        return self.repr_dict(dict(value), level)
-
-    def repr_int(self, value: int, level: int) -> str:
-        try:
-            return super().repr_int(value, level)
-        except ValueError:  # more digits than int -> str converts
-            return f"<an integer of {value.bit_length()} bits>"
-
-
-_EXCERPT = _ExcerptRepr()
-
-
-def _excerpt(value: object) -> str:
-    """A bounded repr of ``value`` (at most :data:`MAX_EXCERPT_CHARS` characters)."""
-    text = _EXCERPT.repr(value)
-    if len(text) > MAX_EXCERPT_CHARS:
-        text = text[:MAX_EXCERPT_CHARS - 3] + "..."
-    return text
-
-
-def _key_text(key: object) -> str:
-    """A mapping key as written in a key path (an excerpt when long or not a string)."""
-    if isinstance(key, str) and len(key) <= 60:
-        return key
-    return _excerpt(key)
-
-
-def _clip(text: str) -> str:
-    """``text`` cut to a few excerpts' length (a simulator message quoting a big value)."""
-    limit = 4 * MAX_EXCERPT_CHARS
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def _freeze(value: object) -> Any:
-    """YAML lists -> tuples, mappings -> read-only mappings (recursively)."""
-    if isinstance(value, Mapping):
-        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
-    if isinstance(value, list):
-        return tuple(_freeze(v) for v in value)
-    return value
-
-
-def _dump(value: object) -> Any:
-    """Schema objects -> plain YAML-ready data (inverse of the reader)."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        out: dict[str, Any] = {}
-        tag = getattr(value, "TAG", None)
-        if tag is not None:
-            out["type"] = tag
-        for f in fields(value):
-            if f.metadata.get("internal"):
-                continue
-            item = getattr(value, f.name)
-            if f.name == "overrides" and getattr(value, "EXTRA", None) is not None:
-                out.update(_dump(item))
-            else:
-                out[f.name] = _dump(item)
-        return out
-    if isinstance(value, Mapping):
-        return {k: _dump(v) for k, v in value.items()}
-    if isinstance(value, tuple):
-        return [_dump(v) for v in value]
-    return value
-
-
 # ----------------------------------------------------------------------------- loading
 
 
@@ -1089,62 +395,6 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
     _check_mavlink(scenario)
     _check_regression(scenario)
     return scenario
-
-
-_BOUNDS_ALLOWED = (f"a scenario document of at most {MAX_FILE_BYTES // 1024} KiB, "
-                   f"{MAX_DEPTH} levels of nesting and {MAX_NODES:,} values with every "
-                   f"alias expanded (docs/bad_input.md)")
-
-
-def _children(value: object) -> list[Any] | None:
-    """The contained values of a mapping (its keys and values) or list; None for a scalar."""
-    if isinstance(value, Mapping):
-        return [*value.keys(), *value.values()]
-    if isinstance(value, (list, tuple, set, frozenset)):
-        return list(value)
-    return None
-
-
-def _bounds_problem(data: object) -> str | None:
-    """Why ``data`` is past the bounds (:data:`MAX_DEPTH`, :data:`MAX_NODES`, a cycle), or None.
-
-    YAML aliases make shared (or self-containing) Python objects; this counts the
-    document as if every alias were expanded, in time proportional to the distinct
-    objects, without expanding anything and without recursion.
-    """
-    sizes: dict[int, tuple[int, int]] = {}  # id -> (expanded values, depth)
-    open_ids: set[int] = set()  # containers whose values are being measured
-    stack: list[tuple[object, list[Any] | None, bool]] = [(data, _children(data), False)]
-    while stack:
-        value, children, measured = stack.pop()
-        if children is None:
-            continue
-        key = id(value)
-        if measured:
-            open_ids.discard(key)
-            count, depth = 1, 0
-            for child in children:
-                c, d = sizes.get(id(child), (1, 0)) if _children(child) is not None else (1, 0)
-                count, depth = count + c, max(depth, d)
-            depth += 1
-            sizes[key] = (count, depth)
-            if depth > MAX_DEPTH:
-                return f"nested deeper than {MAX_DEPTH} levels (with aliases expanded)"
-            if count > MAX_NODES:
-                return f"more than {MAX_NODES:,} values with every alias expanded (an " \
-                       f"alias bomb?)"
-            continue
-        if key in sizes:
-            continue
-        if key in open_ids:
-            return "a value that contains itself (a recursive alias)"
-        open_ids.add(key)
-        stack.append((value, children, True))
-        if len(open_ids) > MAX_DEPTH:
-            return f"nested deeper than {MAX_DEPTH} levels"
-        stack.extend((child, grand, False) for child in children
-                     if (grand := _children(child)) is not None and id(child) not in sizes)
-    return None
 
 
 def _check_regression(scenario: Scenario) -> None:
@@ -1255,89 +505,6 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
     return scenario_from_mapping(_read_yaml(path), name=path.stem, source=str(path))
 
 
-class _Refused(yaml.YAMLError):
-    """A document the bounded loader will not read: ``problem`` and the ``allowed`` text."""
-
-    def __init__(self, problem: str, allowed: str) -> None:
-        super().__init__(problem)
-        self.problem, self.allowed = problem, allowed
-
-
-_MERGE_TAG = "tag:yaml.org,2002:merge"
-
-
-class _BoundedLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses nesting past :data:`MAX_DEPTH` and duplicate keys.
-
-    The composer is recursive (one Python frame per level), so a deep ``[[[...``
-    would end in a RecursionError; the depth is counted as it composes. Aliases are
-    measured afterwards on the data (:func:`_bounds_problem`).
-    """
-
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self._depth = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        self._depth += 1
-        try:
-            if self._depth > MAX_DEPTH:
-                line = self.peek_event().start_mark.line + 1
-                raise _Refused(f"refused: nested deeper than {MAX_DEPTH} levels (line {line})",
-                               _BOUNDS_ALLOWED)
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
-        if isinstance(node, yaml.MappingNode):
-            first: dict[Any, int] = {}
-            for key_node, _ in node.value:
-                if key_node.tag == _MERGE_TAG or not isinstance(key_node, yaml.ScalarNode):
-                    continue  # merged keys may be overridden; complex keys fail later
-                key = self.construct_object(key_node)
-                line = key_node.start_mark.line + 1
-                if key in first:
-                    raise _Refused(f"duplicate key {_excerpt(key)} on line {line} (first on "
-                                   f"line {first[key]})", "each key once in a mapping")
-                first[key] = line
-        return super().construct_mapping(node, deep=deep)
-
-
-def _read_yaml(path: Path) -> Any:
-    """The YAML document of ``path``, read within the bounds (see the module docstring)."""
-    source = str(path)
-    size = path.stat().st_size
-    if size > MAX_FILE_BYTES:
-        raise ScenarioError(source, "", f"refused: the file has {size:,} bytes, more than "
-                            f"{MAX_FILE_BYTES:,}", _BOUNDS_ALLOWED)
-    with path.open("rb") as stream:
-        raw = stream.read(MAX_FILE_BYTES + 1)
-    if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioError(source, "", f"refused: the file has more than "
-                            f"{MAX_FILE_BYTES:,} bytes", _BOUNDS_ALLOWED)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw.count(b"\n", 0, exc.start) + 1
-        raise ScenarioError(source, "", f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at "
-                            f"offset {exc.start} (line {line})",
-                            "a UTF-8 YAML file") from None
-    loader = _BoundedLoader(text)
-    loader.name = source  # YAML error marks name the file
-    try:
-        return loader.get_single_data()
-    except _Refused as exc:
-        raise ScenarioError(source, "", exc.problem, exc.allowed) from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(source, "", f"not valid YAML: {_clip(str(exc))}",
-                            "a YAML mapping") from exc
-    except (ValueError, TypeError, OverflowError) as exc:  # a scalar the constructor rejects
-        raise ScenarioError(source, "", f"not valid YAML: {_clip(str(exc))}",
-                            "a YAML mapping") from exc
-    finally:
-        loader.dispose()
-
 
 def list_scenarios() -> list[tuple[str, str]]:
     """``(name, description)`` of every built-in scenario, default first."""
@@ -1408,3 +575,13 @@ def _short(value: object) -> str:
     if isinstance(value, list):
         return "[" + ", ".join(_short(v) for v in value) + "]"
     return json.dumps(value)
+
+
+__all__ = ["MAX_DEPTH", "MAX_EXCERPT_CHARS", "MAX_FILE_BYTES", "MAX_NODES", "OUTCOMES",
+           "CameraSection", "DroneSection", "EvasiveFlightSection", "ExpectationSection",
+           "GimbalSection", "IspSection", "LampsSection", "LayoutSection", "LightingSection",
+           "MotionSection", "OcclusionSection", "RegressionSection", "RoadMotionSection",
+           "Scenario", "ScenarioError", "SensorSection", "SpotlightSection", "SuccessSection",
+           "TargetSection", "TrackerSection", "WaypointMotionSection", "WindSection",
+           "WorldSection", "builtin_dir", "describe_type", "list_scenarios", "load_scenario",
+           "scenario_from_mapping", "scenario_names", "schema_reference"]
