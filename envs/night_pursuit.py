@@ -135,8 +135,9 @@ class NightPursuitEnv(gym.Env):
     | image      | -     | camera frame (H, W, 3) RGB   | 0     | 255   | uint8             |
 
     The box is the tracked ``(x, y, w, h)`` (0-based pixels) clipped to the image and
-    divided by the image size; every Box entry is float32 and clipped to its bounds;
-    the gimbal bounds are the gimbal's angle limits.
+    divided by the image size (zeros, with confidence 0, on a frame without a track:
+    one the tracker failed on, or after ``loop.stop_tracking()``); every Box entry is
+    float32 and clipped to its bounds; the gimbal bounds are the gimbal's angle limits.
 
     ## Rewards
 
@@ -437,7 +438,12 @@ class NightPursuitEnv(gym.Env):
     def _observation(self, step: LoopStep) -> dict[str, Any]:
         w, h = self.loop.width, self.loop.height
         obs: dict[str, Any] = {}
-        if step.track is not None:
+        if "box" in self.observation_space.spaces and step.track is None:
+            # a frame without a track (the tracker failed on it, or was stopped)
+            obs["box"] = np.zeros(4, np.float32)
+            obs["confidence"] = np.zeros(1, np.float32)
+            obs["status"] = np.int64(step.status)
+        elif step.track is not None:
             x, y, bw, bh = step.track.box
             x0, y0 = min(max(x, 0.0), w), min(max(y, 0.0), h)
             x1, y1 = min(max(x + bw, 0.0), w), min(max(y + bh, 0.0), h)

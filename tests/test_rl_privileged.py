@@ -227,3 +227,16 @@ def test_a_loss_onto_a_distractor_follows_it_until_it_hides():
     assert np.array_equal(tracker.update(target, 1.0, 5.0, [far, None, moved]).box, moved)
     hidden = tracker.update(target, 1.0, 5.0, [far, None, None]).box  # then drifts from there
     assert tracker.lost and np.array_equal(hidden[2:], moved[2:])
+
+
+def test_a_frame_without_a_track_keeps_the_observation_space():
+    env = NightPursuitEnv(replace(straight_car_config(), duration_s=1.0), resolution=SMALL)
+    try:
+        env.reset(seed=0)
+        env.loop.stop_tracking()  # from now on the loop has no track (as on a failed frame)
+        obs, *_ = env.step(env.servo_action())
+        assert env.last_step.track is None
+        assert obs in env.observation_space
+        assert not obs["box"].any() and obs["confidence"][0] == 0.0 and obs["status"] == 2
+    finally:
+        env.close()
