@@ -61,3 +61,11 @@ regression:  # baseline: python -m scenarios.regression --baseline bridge_occlus
       occlusion:
         min_hidden_s: 0.5
         flagged: true  # measured flagged at 6.00 s
+    - tracker: adtrack_plus  # ours (docs/adtrack_plus.md): loss rule, model roll-back, search
+      outcome: holds
+      min_lock_fraction: 0.65  # measured 0.707 (seed 0); margin 0.05
+      max_longest_loss_s: 1.9  # measured 1.360 s (seed 0); margin 0.5 s
+      occlusion:
+        min_hidden_s: 0.5
+        flagged: true  # measured flagged at 6.44 s
+        max_recovery_s: 1.0  # measured 0.479 s after the car reappeared; margin 0.5 s

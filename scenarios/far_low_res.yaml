@@ -25,3 +25,7 @@ regression:  # baseline: python -m scenarios.regression --baseline far_low_res
     - tracker: bacf
       outcome: fails
       max_lock_fraction: 0.61  # measured 0.560 (seed 0); margin 0.05
+    - tracker: adtrack_plus  # ours (docs/adtrack_plus.md)
+      outcome: holds
+      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
+      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
