@@ -42,25 +42,25 @@ regression:  # baseline: python -m scenarios.regression --baseline bridge_occlus
   expect:
     - tracker: adtrack
       outcome: holds
-      min_lock_fraction: 0.63  # measured 0.689 (seed 0); margin 0.05
-      max_longest_loss_s: 3.3  # measured 2.760 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.76  # measured 0.813 (seed 0); margin 0.05
+      max_longest_loss_s: 2.1  # measured 1.600 s (seed 0); margin 0.5 s
       occlusion:
         min_hidden_s: 0.5
-        flagged: true  # measured flagged at 7.36 s
+        flagged: true  # measured flagged at 6.44 s
     - tracker: bacf
       outcome: holds
-      min_lock_fraction: 0.67  # measured 0.720 (seed 0); margin 0.05
-      max_longest_loss_s: 2.9  # measured 2.320 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.63  # measured 0.684 (seed 0); margin 0.05
+      max_longest_loss_s: 3.3  # measured 2.800 s (seed 0); margin 0.5 s
       occlusion:
         min_hidden_s: 0.5
-        flagged: true  # measured flagged at 6.72 s
+        flagged: true  # measured flagged at 6.24 s
     - tracker: adtrack_rd
       outcome: holds
-      min_lock_fraction: 0.55  # measured 0.600 (seed 0); margin 0.05
-      max_longest_loss_s: 3.6  # measured 3.040 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.8  # measured 0.853 (seed 0); margin 0.05
+      max_longest_loss_s: 1.8  # measured 1.240 s (seed 0); margin 0.5 s
       occlusion:
         min_hidden_s: 0.5
-        flagged: true  # measured flagged at 6.00 s
+        flagged: true  # measured flagged at 6.44 s
     - tracker: adtrack_plus  # ours (docs/adtrack_plus.md): loss rule, model roll-back, search
       outcome: holds
       min_lock_fraction: 0.65  # measured 0.707 (seed 0); margin 0.05

@@ -19,8 +19,9 @@ drone:
   height_m: 2
 success:
   min_lock_fraction: 0.4
-# Regression: ADTrack locks about half the frames (IoU >= 0.3) with no loss of 0.5 s;
-# BACF locks clearly fewer, so it is expected to stay below that level.
+# Regression: through the calibrated dusk camera ADTrack locks a fifth of the frames
+# (IoU >= 0.3) and loses the small drone for at most about 2 s; BACF loses it for over
+# 7 s, so it is expected to fail on its longest loss.
 regression:  # baseline: python -m scenarios.regression --baseline evasive_drone_dusk
   resolution: [320, 240]
   duration_s: 12
@@ -28,8 +29,8 @@ regression:  # baseline: python -m scenarios.regression --baseline evasive_drone
   expect:
     - tracker: adtrack
       outcome: holds
-      min_lock_fraction: 0.42  # measured 0.470 (seed 0); margin 0.05
-      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.14  # measured 0.193 (seed 0); margin 0.05
+      max_longest_loss_s: 2.6  # measured 2.080 s (seed 0); margin 0.5 s
     - tracker: bacf
       outcome: fails
-      max_lock_fraction: 0.35  # measured 0.297 (seed 0); margin 0.05
+      min_longest_loss_s: 6.9  # measured 7.480 s (seed 0); margin 0.5 s

@@ -10,9 +10,9 @@ drone:
   height_m: 20
 success:
   min_lock_fraction: 0.4
-# Regression: on the OpenGL frames ADTrack keeps the 5-10 px car locked for the 6 s;
-# BACF's box loses the overlap (IoU < 0.3) for almost half the frames while the servo
-# falls back, so it is expected to stay below ADTrack's level.
+# Regression: through the calibrated urban night camera (issue 13) both ADTrack and BACF
+# keep the 5-10 px car locked for the 6 s (BACF lost the overlap on almost half the
+# frames before the calibration).
 regression:  # baseline: python -m scenarios.regression --baseline far_low_res
   resolution: [320, 240]
   duration_s: 6
@@ -22,9 +22,10 @@ regression:  # baseline: python -m scenarios.regression --baseline far_low_res
       outcome: holds
       min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
       max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
-    - tracker: bacf
-      outcome: fails
-      max_lock_fraction: 0.61  # measured 0.560 (seed 0); margin 0.05
+    - tracker: bacf  # holds since the calibrated camera (issue 13); failed before (0.560)
+      outcome: holds
+      min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05
+      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
     - tracker: adtrack_plus  # ours (docs/adtrack_plus.md)
       outcome: holds
       min_lock_fraction: 0.95  # measured 1.000 (seed 0); margin 0.05

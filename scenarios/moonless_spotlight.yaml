@@ -19,8 +19,9 @@ drone:
   height_m: 10
 success:
   min_lock_fraction: 0.4
-# Regression: both trackers lose the car (ADTrack for about 1 s, BACF for about 2 s);
-# the bounds guard the measured level.
+# Regression: through the calibrated moonless camera (issue 13) ADTrack never loses the
+# car (IoU >= 0.1 throughout) but its box overlaps it by less than 0.3 on most frames
+# (lock 0.135); BACF loses it for 6.5 s of the 8, so it is expected to fail.
 regression:  # baseline: python -m scenarios.regression --baseline moonless_spotlight
   resolution: [160, 120]
   duration_s: 8
@@ -28,9 +29,8 @@ regression:  # baseline: python -m scenarios.regression --baseline moonless_spot
   expect:
     - tracker: adtrack
       outcome: holds
-      min_lock_fraction: 0.52  # measured 0.575 (seed 0); margin 0.05
-      max_longest_loss_s: 1.7  # measured 1.120 s (seed 0); margin 0.5 s
+      min_lock_fraction: 0.08  # measured 0.135 (seed 0); margin 0.05
+      max_longest_loss_s: 0.5  # measured 0.000 s (seed 0); margin 0.5 s
     - tracker: bacf
-      outcome: holds
-      min_lock_fraction: 0.52  # measured 0.570 (seed 0); margin 0.05
-      max_longest_loss_s: 2.7  # measured 2.120 s (seed 0); margin 0.5 s
+      outcome: fails
+      min_longest_loss_s: 6.0  # measured 6.520 s (seed 0); margin 0.5 s
