@@ -81,8 +81,12 @@ def test_worker_processes_give_the_serial_trajectories():
             assert reward == pytest.approx(p_reward[i], abs=1e-6), step  # VecEnv: float32
             for key, value in obs.items():
                 assert np.array_equal(value, p_obs[key][i]), (step, key)
-    # distinct seeds per sub-env: different episodes
-    assert not np.array_equal(parallel[5][0]["box"][0], parallel[5][0]["box"][1])
+    # distinct seeds per sub-env: sub-env 1's seed flown with sub-env 0's actions gives
+    # another episode (wind, sensor noise)
+    first = serial_rollout(kwargs, 3, actions[:, 0])
+    other = serial_rollout(kwargs, 4, actions[:, 0])
+    assert any(not np.array_equal(a[key], b[key])
+               for (a, _, _), (b, _, _) in zip(first, other, strict=True) for key in a)
 
 
 def test_factory_and_builder_reject_bad_arguments():
