@@ -31,7 +31,7 @@ import numpy as np
 import pybullet as p
 
 from adtrack.eval.metrics import iou as box_iou
-from envs.loop import LoopConfig, LoopStep, loop_config_of, overlaps_image
+from envs.loop import CONTROLLERS, LoopConfig, LoopStep, loop_config_of, overlaps_image
 from envs.loss import LossDetector, TrackStatus
 from envs.servo import ServoInput, VisualServo
 from envs.tracker_model import ModelTracker, TrackerErrorModel, light_level_lux
@@ -46,8 +46,6 @@ EMPTY_IMAGE = np.zeros((0, 0, 3), np.uint8)
 #: The light level at the target is recomputed every this many frames (0.2 s at 30 Hz;
 #: :func:`envs.tracker_model.light_level_lux` costs about as much as the physics).
 LIGHT_PERIOD_FRAMES = 6
-#: Controllers of the privileged loop (as in :data:`envs.loop.CONTROLLERS`).
-CONTROLLERS = ("ibvs", "oracle")
 
 
 class GeometrySession(Session):
