@@ -22,6 +22,7 @@ import dataclasses
 from typing import Any
 
 from adtrack.config import PlusConfig, TrackerConfig
+from adtrack.errors import InvalidValue
 from adtrack.plus import ADTrackPlus
 from adtrack.presets import PRESETS
 from adtrack.tracker import ADTrack, TrackResult
@@ -50,9 +51,9 @@ def create(name: str = "adtrack", **overrides: Any) -> ADTrack:
         For an unknown preset, an unknown field or an invalid value.
     """
     if name not in PRESETS:
-        raise ValueError(f"unknown tracker preset {name!r}; choose one of {sorted(PRESETS)}")
+        raise InvalidValue(f"unknown tracker preset {name!r}; choose one of {sorted(PRESETS)}")
     unknown = sorted(set(overrides) - set(TrackerConfig.field_names()))
     if unknown:
-        raise ValueError(f"unknown TrackerConfig field(s) {unknown} for preset {name!r}")
+        raise InvalidValue(f"unknown TrackerConfig field(s) {unknown} for preset {name!r}")
     config = dataclasses.replace(PRESETS[name], **overrides)
     return ADTrack(config) if config.plus is None else ADTrackPlus(config)

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
+
 __all__ = ["add_row", "cell_means", "check_cell_size", "emit_cell_row", "pool_cells"]
 
 
@@ -51,15 +53,15 @@ def cell_means(image: np.ndarray, cell_size: int = 4) -> np.ndarray:
         If ``image`` is not 2-D or 3-D, is smaller than one cell, or ``cell_size < 1``.
     """
     if not isinstance(image, np.ndarray) or image.dtype != np.float32:
-        raise TypeError(
+        raise InvalidType(
             f"image must be a float32 ndarray, got {getattr(image, 'dtype', type(image).__name__)}"
         )
     if image.ndim not in (2, 3):
-        raise ValueError(f"image must be (H, W) or (H, W, C), got shape {image.shape}")
+        raise InvalidValue(f"image must be (H, W) or (H, W, C), got shape {image.shape}")
     cell = check_cell_size(cell_size)
     rows, cols = image.shape[0] // cell, image.shape[1] // cell
     if rows < 1 or cols < 1:
-        raise ValueError(f"image of shape {image.shape} is smaller than one {cell} x {cell} cell")
+        raise InvalidValue(f"image of shape {image.shape} is smaller than one {cell} x {cell} cell")
     planes = image if image.ndim == 3 else image[:, :, np.newaxis]
     means = pool_cells(np.ascontiguousarray(planes), cell)
     return means if image.ndim == 3 else means[:, :, 0]
@@ -121,7 +123,7 @@ def emit_cell_row(
 def check_cell_size(cell_size: object) -> int:
     """``cell_size`` as an int, or TypeError (not an integer) / ValueError (< 1)."""
     if isinstance(cell_size, bool) or not isinstance(cell_size, (int, np.integer)):
-        raise TypeError(f"cell_size must be an int, got {cell_size!r}")
+        raise InvalidType(f"cell_size must be an int, got {cell_size!r}")
     if cell_size < 1:
-        raise ValueError(f"cell_size must be >= 1, got {cell_size}")
+        raise InvalidValue(f"cell_size must be >= 1, got {cell_size}")
     return int(cell_size)

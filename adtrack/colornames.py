@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from adtrack.cells import cell_means
+from adtrack.errors import InvalidType, InvalidValue
 
 __all__ = [
     "CN_TABLE_ENV",
@@ -150,11 +151,11 @@ def _load_table(path: Path, origin: str) -> np.ndarray:
         try:
             array = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as err:
-            raise ValueError(f"{where}: not a readable .npy array ({err})") from err
+            raise InvalidValue(f"{where}: not a readable .npy array ({err})") from err
     elif suffix == ".mat":
         array = _mat_variable(path, where)
     else:
-        raise ValueError(f"{where}: unknown extension {path.suffix!r} (expected .npy or .mat)")
+        raise InvalidValue(f"{where}: unknown extension {path.suffix!r} (expected .npy or .mat)")
     return _checked_table(array, where)
 
 
@@ -165,9 +166,9 @@ def _mat_variable(path: Path, where: str) -> np.ndarray:
     try:
         variables = scipy.io.loadmat(path)
     except NotImplementedError as err:  # MATLAB v7.3 (HDF5)
-        raise ValueError(f"{where}: MATLAB v7.3 files are not supported; save with -v7") from err
+        raise InvalidValue(f"{where}: MATLAB v7.3 files are not supported; save with -v7") from err
     except (scipy.io.matlab.MatReadError, OSError, ValueError, TypeError) as err:
-        raise ValueError(f"{where}: not a readable .mat file ({err})") from err
+        raise InvalidValue(f"{where}: not a readable .mat file ({err})") from err
     if "CNnorm" in variables:
         return variables["CNnorm"]
     names = sorted(k for k in variables if not k.startswith("__"))
@@ -178,7 +179,7 @@ def _mat_variable(path: Path, where: str) -> np.ndarray:
     ]  # fmt: skip
     if len(candidates) != 1:
         problem = "no" if not candidates else f"{len(candidates)} ({', '.join(candidates)})"
-        raise ValueError(
+        raise InvalidValue(
             f"{where}: no variable 'CNnorm' and {problem} numeric {N_BINS} x {N_CN_CHANNELS}"
             f" variables; variables present: {names}"
         )
@@ -192,13 +193,13 @@ def _is_real_numeric(dtype: np.dtype) -> bool:
 def _checked_table(array: np.ndarray, where: str) -> np.ndarray:
     """Validate shape, dtype and finiteness; return a float32 C-contiguous copy."""
     if not _is_real_numeric(array.dtype):
-        raise ValueError(f"{where}: dtype {array.dtype} is not a real numeric type")
+        raise InvalidValue(f"{where}: dtype {array.dtype} is not a real numeric type")
     if array.shape != (N_BINS, N_CN_CHANNELS):
-        raise ValueError(f"{where}: shape {array.shape}, expected ({N_BINS}, {N_CN_CHANNELS})")
+        raise InvalidValue(f"{where}: shape {array.shape}, expected ({N_BINS}, {N_CN_CHANNELS})")
     table = np.ascontiguousarray(array, dtype=np.float32)
     if not np.isfinite(table).all():
         bad = int(np.count_nonzero(~np.isfinite(table)))
-        raise ValueError(f"{where}: {bad} NaN or infinite value(s)")
+        raise InvalidValue(f"{where}: {bad} NaN or infinite value(s)")
     return table
 
 
@@ -487,15 +488,15 @@ def colour_names(image: np.ndarray, table: np.ndarray, cell_size: int = 4) -> np
     """
     table = np.asarray(table)
     if table.shape != (N_BINS, N_CN_CHANNELS):
-        raise ValueError(f"table must have shape ({N_BINS}, {N_CN_CHANNELS}), got {table.shape}")
+        raise InvalidValue(f"table must have shape ({N_BINS}, {N_CN_CHANNELS}), got {table.shape}")
     table = np.ascontiguousarray(table, dtype=np.float32)
     return cell_means(np.take(table, cn_index(image), axis=0), cell_size)
 
 
 def _check_rgb(image: object) -> None:
     if not isinstance(image, np.ndarray):
-        raise TypeError(f"image must be a numpy array, got {type(image).__name__}")
+        raise InvalidType(f"image must be a numpy array, got {type(image).__name__}")
     if image.dtype != np.uint8:
-        raise TypeError(f"image must have dtype uint8, got {image.dtype}")
+        raise InvalidType(f"image must have dtype uint8, got {image.dtype}")
     if image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError(f"image must have shape (H, W, 3), got {image.shape}")
+        raise InvalidValue(f"image must have shape (H, W, 3), got {image.shape}")

@@ -18,6 +18,7 @@ import numpy as np
 
 import adtrack
 from adtrack.arguments import image_size_within, integer_at_least, integer_between
+from adtrack.errors import InvalidValue
 from adtrack.eval.datasets import load_otb_sequence, read_frame
 from adtrack.eval.metrics import score_sequence, valid_mask
 from adtrack.files import atomic_write
@@ -96,7 +97,7 @@ def parse_box(text: str) -> np.ndarray:
     except ValueError:
         values = []
     if len(values) != 4:
-        raise ValueError(f"--init must be four comma-separated numbers x,y,w,h; got {text!r}")
+        raise InvalidValue(f"--init must be four comma-separated numbers x,y,w,h; got {text!r}")
     return np.array(values)
 
 
@@ -104,7 +105,7 @@ def read_video(path: Path) -> list[np.ndarray]:
     """Decode every frame of a video file as RGB uint8."""
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
-        raise ValueError(f"cannot open video {path}")
+        raise InvalidValue(f"cannot open video {path}")
     frames = []
     while True:
         ok, bgr = capture.read()
@@ -113,7 +114,7 @@ def read_video(path: Path) -> list[np.ndarray]:
         frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
     capture.release()
     if not frames:
-        raise ValueError(f"video {path} has no decodable frames")
+        raise InvalidValue(f"video {path} has no decodable frames")
     return frames
 
 
@@ -142,10 +143,10 @@ def write_otb_boxes(path: Path, boxes: np.ndarray) -> None:
 def check_out_file(path: Path) -> None:
     """Refuse a ``--out`` that cannot become a file (an existing folder), before any work."""
     if path.is_dir():
-        raise ValueError(f"--out {path} is an existing folder; give the path of a file, "
+        raise InvalidValue(f"--out {path} is an existing folder; give the path of a file, "
                          f"e.g. {path / 'boxes.txt'}")
     if path.parent.exists() and not path.parent.is_dir():
-        raise ValueError(f"--out {path}: {path.parent} is not a folder")
+        raise InvalidValue(f"--out {path}: {path.parent} is not a folder")
 
 
 def _report(name: str, frames: int, fps: float, gt: np.ndarray | None, boxes: np.ndarray,
@@ -163,7 +164,7 @@ def _report(name: str, frames: int, fps: float, gt: np.ndarray | None, boxes: np
 
 def _create(args: argparse.Namespace) -> Tracker:
     if args.cn_table and args.tracker not in adtrack.PRESETS:
-        raise ValueError(f"--cn-table is a setting of the ADTrack presets, not of "
+        raise InvalidValue(f"--cn-table is a setting of the ADTrack presets, not of "
                          f"{args.tracker!r}")
     overrides = {"cn_table": args.cn_table} if args.cn_table else {}
     return create_tracker(args.tracker, **overrides)
@@ -182,12 +183,12 @@ def run_track(args: argparse.Namespace) -> int:
         frames = [read_frame(p) for p in sequence.frames]
         init = parse_box(args.init) if args.init else gt[0]
         if not np.all(np.isfinite(init)):
-            raise ValueError(
+            raise InvalidValue(
                 f"{sequence.annotation_path}: the first frame's box is NaN; pass --init x,y,w,h"
             )
     elif source.is_file():
         if not args.init:
-            raise ValueError(f"{source} is a video file: pass --init x,y,w,h (0-based pixels)")
+            raise InvalidValue(f"{source} is a video file: pass --init x,y,w,h (0-based pixels)")
         init = parse_box(args.init)
         frames = read_video(source)
     else:
@@ -206,7 +207,7 @@ def run_demo(args: argparse.Namespace) -> int:
     width, height = args.size
     needed = args.frames * width * height * 3
     if needed > DEMO_MAX_BYTES:
-        raise ValueError(
+        raise InvalidValue(
             f"--frames {args.frames} of --size {width}x{height} would hold "
             f"{needed / 1024**3:.1f} GiB of frames in memory; at most "
             f"{DEMO_MAX_BYTES // 1024**3} GiB: use fewer frames or a smaller size"

@@ -14,6 +14,8 @@ from dataclasses import dataclass, fields, replace
 from types import MappingProxyType
 from typing import Any, Literal
 
+from adtrack.errors import InvalidType, InvalidValue
+
 EnhanceMode = Literal["always", "never", "auto"]
 AdmmSchedule = Literal["official", "alternate"]
 ScaleModelSample = Literal["shift", "resample"]
@@ -58,25 +60,25 @@ class PlusConfig:
 
     def __post_init__(self) -> None:
         if self.illumination not in ("frame", "sequence"):
-            raise ValueError(
+            raise InvalidValue(
                 f"PlusConfig.illumination must be 'frame' or 'sequence', got {self.illumination!r}"
             )
         for name, low in (("bright_margin", 1.0), ("dark_denoise_sigma", 0.0),
                           ("dark_denoise_above", 0.0), ("doubtful_confidence", 0.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= low):
-                raise ValueError(f"PlusConfig.{name} must be >= {low:g}, got {value!r}")
+                raise InvalidValue(f"PlusConfig.{name} must be >= {low:g}, got {value!r}")
         if self.loss_evidence not in ("count", "run"):
-            raise ValueError(
+            raise InvalidValue(
                 f"PlusConfig.loss_evidence must be 'count' or 'run', got {self.loss_evidence!r}"
             )
         if (not isinstance(self.rollback_frames, int) or isinstance(self.rollback_frames, bool)
                 or self.rollback_frames < 0):
-            raise ValueError(
+            raise InvalidValue(
                 f"PlusConfig.rollback_frames must be an int >= 0, got {self.rollback_frames!r}"
             )
         if not isinstance(self.bright_enhance, bool):
-            raise TypeError(
+            raise InvalidType(
                 f"PlusConfig.bright_enhance must be a bool, got {self.bright_enhance!r}"
             )
 
@@ -241,7 +243,7 @@ class TrackerConfig:
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"TrackerConfig.{name} must be a positive number, got {value!r}")
+                raise InvalidValue(f"TrackerConfig.{name} must be a positive number, got {value!r}")
         non_negative = (
             "mask_sigmas", "response_weight", "coupling", "admm_lambda", "admm_lambda_target",
             "scale_lambda", "admm_iterations", "admm_iterations_target", "newton_iterations",
@@ -250,66 +252,67 @@ class TrackerConfig:
         for name in non_negative:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"TrackerConfig.{name} must be >= 0, got {value!r}")
+                raise InvalidValue(f"TrackerConfig.{name} must be >= 0, got {value!r}")
         for name in ("learning_rate", "scale_learning_rate", "dark_threshold"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value <= 1):
-                raise ValueError(f"TrackerConfig.{name} must be in [0, 1], got {value!r}")
+                raise InvalidValue(f"TrackerConfig.{name} must be in [0, 1], got {value!r}")
         for name in ("template_size", "cell_size", "num_scales", "admm_iterations",
                      "admm_iterations_target", "newton_iterations", "hog_orientations",
                      "redetect_after", "redetect_confirm", "redetect_max_windows",
                      "redetect_memory"):
             if not isinstance(getattr(self, name), int) or isinstance(getattr(self, name), bool):
-                raise TypeError(f"TrackerConfig.{name} must be an int, got {getattr(self, name)!r}")
+                raise InvalidType(f"TrackerConfig.{name} must be an int, "
+                                  f"got {getattr(self, name)!r}")
         if self.template_size % self.cell_size:
-            raise ValueError(
+            raise InvalidValue(
                 f"TrackerConfig.template_size ({self.template_size}) must be a multiple of "
                 f"cell_size ({self.cell_size})"
             )
         if self.admm_penalty_growth < 1:
-            raise ValueError(
+            raise InvalidValue(
                 f"TrackerConfig.admm_penalty_growth must be >= 1, got {self.admm_penalty_growth!r}"
             )
         if self.enhance not in ("always", "never", "auto"):
-            raise ValueError(
+            raise InvalidValue(
                 f"TrackerConfig.enhance must be 'always', 'never' or 'auto', got {self.enhance!r}"
             )
         if self.admm_schedule not in ("official", "alternate"):
-            raise ValueError(
+            raise InvalidValue(
                 "TrackerConfig.admm_schedule must be 'official' or 'alternate', "
                 f"got {self.admm_schedule!r}"
             )
         if self.scale_model_sample not in ("shift", "resample"):
-            raise ValueError(
+            raise InvalidValue(
                 "TrackerConfig.scale_model_sample must be 'shift' or 'resample', "
                 f"got {self.scale_model_sample!r}"
             )
         if not isinstance(self.redetect, bool):
-            raise TypeError(f"TrackerConfig.redetect must be a bool, got {self.redetect!r}")
+            raise InvalidType(f"TrackerConfig.redetect must be a bool, got {self.redetect!r}")
         if self.redetect_accept < self.redetect_below:
-            raise ValueError(
+            raise InvalidValue(
                 f"TrackerConfig.redetect_accept ({self.redetect_accept!r}) must be >= "
                 f"redetect_below ({self.redetect_below!r})"
             )
         if self.redetect_max_windows < 2:
-            raise ValueError(
+            raise InvalidValue(
                 "TrackerConfig.redetect_max_windows must be >= 2, "
                 f"got {self.redetect_max_windows!r}"
             )
         lo, hi = self.mask_centre_fraction
         if not 0 <= lo < hi <= 1:
-            raise ValueError(
+            raise InvalidValue(
                 f"TrackerConfig.mask_centre_fraction must satisfy 0 <= lo < hi <= 1, got {(lo, hi)}"
             )
         if self.mask_target_ratio is not None and not self.mask_target_ratio > 0:
-            raise ValueError(
+            raise InvalidValue(
                 f"TrackerConfig.mask_target_ratio must be positive or None, "
                 f"got {self.mask_target_ratio!r}"
             )
         if self.bright_overrides is not None:
             unknown = sorted(set(self.bright_overrides) - set(self.field_names()))
             if unknown or "bright_overrides" in self.bright_overrides:
-                raise ValueError(
+                raise InvalidValue(
                     f"TrackerConfig.bright_overrides has unknown or invalid fields: "
                     f"{unknown or ['bright_overrides']}"
                 )
@@ -318,14 +321,14 @@ class TrackerConfig:
             frozen = MappingProxyType(dict(self.bright_overrides))
             object.__setattr__(self, "bright_overrides", frozen)
         if self.plus is not None and not isinstance(self.plus, PlusConfig):
-            raise TypeError(f"TrackerConfig.plus must be a PlusConfig or None, got {self.plus!r}")
+            raise InvalidType(f"TrackerConfig.plus must be a PlusConfig or None, got {self.plus!r}")
         if self.scale_model_min_area > self.scale_model_max_area:
-            raise ValueError(
+            raise InvalidValue(
                 f"TrackerConfig.scale_model_min_area ({self.scale_model_min_area!r}) must be <= "
                 f"scale_model_max_area ({self.scale_model_max_area!r})"
             )
         if not (self.use_gray or self.use_hog or self.use_cn):
-            raise ValueError("TrackerConfig: one of use_gray, use_hog, use_cn must be True")
+            raise InvalidValue("TrackerConfig: one of use_gray, use_hog, use_cn must be True")
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

@@ -13,6 +13,7 @@ import numba
 import numpy as np
 import scipy.fft
 
+from adtrack.errors import InvalidValue
 from adtrack.rounding import cmul
 
 
@@ -49,7 +50,7 @@ def fused_response_spectrum(
     spectrum = _correlate(g, z)
     if g_m is not None and weight:
         if z_m is None:
-            raise ValueError("fused_response_spectrum: z_m is required with g_m")
+            raise InvalidValue("fused_response_spectrum: z_m is required with g_m")
         spectrum += np.float32(weight) * _correlate(g_m, z_m)
     return spectrum
 

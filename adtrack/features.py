@@ -37,6 +37,7 @@ import numpy as np
 
 from adtrack.cells import add_row, cell_means, check_cell_size, emit_cell_row, pool_cells
 from adtrack.colornames import N_BINS, N_CN_CHANNELS, resolve_cn_table
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.fhog import fhog, fhog_num_channels
 from adtrack.frames import validate_frame
 
@@ -161,9 +162,9 @@ def is_colour_frame(frame: np.ndarray) -> bool:
         If ``frame`` is not an ndarray of 2 or 3 dimensions.
     """
     if not isinstance(frame, np.ndarray):
-        raise TypeError(f"frame must be a numpy array, got {type(frame).__name__}")
+        raise InvalidType(f"frame must be a numpy array, got {type(frame).__name__}")
     if frame.ndim not in (2, 3):
-        raise ValueError(f"frame must be (H, W) or (H, W, C), got shape {frame.shape}")
+        raise InvalidValue(f"frame must be (H, W) or (H, W, C), got shape {frame.shape}")
     return (
         frame.ndim == 3 and frame.shape[2] == 3 and not np.array_equal(frame[..., 0], frame[..., 1])
     )
@@ -212,9 +213,9 @@ class FeatureExtractor:
         self.cell_size = check_cell_size(cell_size)
         for name, flag in (("use_gray", use_gray), ("use_hog", use_hog), ("use_cn", use_cn)):
             if not isinstance(flag, bool):
-                raise TypeError(f"{name} must be a bool, got {flag!r}")
+                raise InvalidType(f"{name} must be a bool, got {flag!r}")
         if not (use_gray or use_hog or use_cn):
-            raise ValueError("at least one of use_gray, use_hog, use_cn must be True")
+            raise InvalidValue("at least one of use_gray, use_hog, use_cn must be True")
         self.use_gray, self.use_hog, self.use_cn = use_gray, use_hog, use_cn
         self.hog_orientations = hog_orientations
         self._hog_channels = fhog_num_channels(hog_orientations) if use_hog else 0
@@ -280,7 +281,7 @@ def _check_image(image: np.ndarray, min_cells: int, cell_size: int) -> None:
     """Validate a uint8 (H, W) or (H, W, 3) patch of at least ``min_cells`` cells per side."""
     validate_frame(image)
     if min(image.shape[0], image.shape[1]) < min_cells * cell_size:
-        raise ValueError(
+        raise InvalidValue(
             f"image of shape {image.shape} is smaller than {min_cells} x {min_cells} cells"
             f" of {cell_size} px"
         )

@@ -54,6 +54,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.rounding import fma32
 
 __all__ = ["fhog", "fhog_batch", "fhog_num_channels"]
@@ -144,7 +145,7 @@ def _fhog(images: np.ndarray, cell_size: int, n_orients: int, clip: float) -> np
     clip32 = _check_clip(clip)
     height, width = images.shape[1], images.shape[2]
     if height // cell_size < 2 or width // cell_size < 2:
-        raise ValueError(
+        raise InvalidValue(
             f"image size must be at least 2 x 2 cells of {cell_size} px, got {height} x {width}"
         )
     layout = _layout(height, width, cell_size)
@@ -423,30 +424,30 @@ def _normalise(
 
 def _check_array(name: str, array: object, ndims: tuple[int, ...]) -> None:
     if not isinstance(array, np.ndarray):
-        raise TypeError(f"{name} must be a numpy ndarray, got {type(array).__name__}")
+        raise InvalidType(f"{name} must be a numpy ndarray, got {type(array).__name__}")
     if array.dtype not in (np.uint8, np.float32):
-        raise TypeError(f"{name} dtype must be uint8 or float32, got {array.dtype}")
+        raise InvalidType(f"{name} dtype must be uint8 or float32, got {array.dtype}")
     if array.ndim not in ndims:
-        raise ValueError(
+        raise InvalidValue(
             f"{name} must have {' or '.join(map(str, ndims))} dimensions, got shape {array.shape}"
         )
     if array.ndim == max(ndims) and array.shape[-1] < 1:
-        raise ValueError(f"{name} must have at least one channel, got shape {array.shape}")
+        raise InvalidValue(f"{name} must have at least one channel, got shape {array.shape}")
     if array.dtype == np.float32 and not np.isfinite(array).all():
-        raise ValueError(f"{name} must be finite (no NaN or inf)")
+        raise InvalidValue(f"{name} must be finite (no NaN or inf)")
 
 
 def _check_int(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+        raise InvalidType(f"{name} must be an int, got {type(value).__name__}")
     if value < 1:
-        raise ValueError(f"{name} must be >= 1, got {value}")
+        raise InvalidValue(f"{name} must be >= 1, got {value}")
     return int(value)
 
 
 def _check_clip(value: object) -> np.float32:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"clip must be a real number, got {type(value).__name__}")
+        raise InvalidType(f"clip must be a real number, got {type(value).__name__}")
     if not (np.isfinite(value) and value > 0):
-        raise ValueError(f"clip must be finite and > 0, got {value}")
+        raise InvalidValue(f"clip must be finite and > 0, got {value}")
     return np.float32(value)

@@ -19,6 +19,8 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
+
 
 def matlab_round(x: np.ndarray | float) -> np.ndarray:
     """Round half away from zero, as MATLAB's ``round`` (``np.round`` rounds half to even)."""
@@ -45,15 +47,15 @@ def validate_frame(frame: np.ndarray, expected_shape: tuple[int, ...] | None = N
         shape differs from ``expected_shape``.
     """
     if not isinstance(frame, np.ndarray):
-        raise TypeError(f"frame must be a numpy.ndarray, got {type(frame).__name__}")
+        raise InvalidType(f"frame must be a numpy.ndarray, got {type(frame).__name__}")
     if frame.dtype != np.uint8:
-        raise TypeError(f"frame must have dtype uint8 (RGB 0..255), got {frame.dtype}")
+        raise InvalidType(f"frame must have dtype uint8 (RGB 0..255), got {frame.dtype}")
     if frame.ndim not in (2, 3) or (frame.ndim == 3 and frame.shape[2] != 3):
-        raise ValueError(f"frame must have shape (H, W, 3) or (H, W), got {frame.shape}")
+        raise InvalidValue(f"frame must have shape (H, W, 3) or (H, W), got {frame.shape}")
     if frame.shape[0] == 0 or frame.shape[1] == 0:
-        raise ValueError(f"frame is empty: shape {frame.shape}")
+        raise InvalidValue(f"frame is empty: shape {frame.shape}")
     if expected_shape is not None and frame.shape != expected_shape:
-        raise ValueError(
+        raise InvalidValue(
             f"frame shape changed mid-sequence: expected {expected_shape}, got {frame.shape}"
         )
     return np.ascontiguousarray(frame)
@@ -71,17 +73,17 @@ def validate_box(box: Sequence[float], frame_shape: tuple[int, ...]) -> np.ndarr
     try:
         b = np.asarray(box, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise TypeError(f"box must be 4 numbers (x, y, w, h), got {box!r}") from exc
+        raise InvalidType(f"box must be 4 numbers (x, y, w, h), got {box!r}") from exc
     if b.size != 4:
-        raise ValueError(f"box must have 4 values (x, y, w, h), got {b.size}: {box!r}")
+        raise InvalidValue(f"box must have 4 values (x, y, w, h), got {b.size}: {box!r}")
     if not np.all(np.isfinite(b)):
-        raise ValueError(f"box has non-finite values: {tuple(b)}")
+        raise InvalidValue(f"box has non-finite values: {tuple(b)}")
     x, y, w, h = b
     if w <= 0 or h <= 0:
-        raise ValueError(f"box width and height must be positive, got w={w:g}, h={h:g}")
+        raise InvalidValue(f"box width and height must be positive, got w={w:g}, h={h:g}")
     height, width = frame_shape[:2]
     if x >= width or y >= height or x + w <= 0 or y + h <= 0:
-        raise ValueError(
+        raise InvalidValue(
             f"box {tuple(float(v) for v in b)} lies entirely outside the {width}x{height} image"
         )
     return b

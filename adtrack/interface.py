@@ -55,6 +55,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
+
 #: ``(x, y, w, h)``, 0-based float pixels, top-left corner.
 Box = tuple[float, float, float, float]
 #: Entry-point group of installed tracker plugins.
@@ -121,7 +123,7 @@ def confidence_level(tracker: object) -> float | None:
         return None
     if isinstance(level, bool) or not isinstance(level, (int, float, np.number)) or \
             not (math.isfinite(level) and level > 0):
-        raise ValueError(f"{type(tracker).__name__}.confidence_level must be a finite number "
+        raise InvalidValue(f"{type(tracker).__name__}.confidence_level must be a finite number "
                          f"> 0 or None, got {level!r}")
     return float(level)
 
@@ -160,16 +162,16 @@ def _import_module(name: str) -> Any:
 def _load(spec: str, target: str) -> TrackerFactory:
     module_name, _, attr = target.partition(":")
     if not module_name or not attr:
-        raise ValueError(f"tracker spec {spec!r}: a factory spec is module:factory, "
+        raise InvalidValue(f"tracker spec {spec!r}: a factory spec is module:factory, "
                          f"e.g. examples.my_tracker:make")
     try:
         factory = _import_module(module_name)
         for part in attr.split("."):
             factory = getattr(factory, part)
     except (ImportError, AttributeError) as exc:
-        raise ValueError(f"cannot load tracker factory {spec!r}: {exc}") from None
+        raise InvalidValue(f"cannot load tracker factory {spec!r}: {exc}") from None
     if not callable(factory):
-        raise ValueError(f"tracker factory {spec!r} is not callable")
+        raise InvalidValue(f"tracker factory {spec!r} is not callable")
     return factory
 
 
@@ -186,17 +188,17 @@ def check_spec(spec: object) -> str:
         lists the known names).
     """
     if not isinstance(spec, str) or not spec.strip() or spec != spec.strip():
-        raise ValueError(f"a tracker spec must be a non-empty string without surrounding "
+        raise InvalidValue(f"a tracker spec must be a non-empty string without surrounding "
                          f"spaces, got {spec!r}")
     if ":" in spec:
         module_name, _, attr = spec.partition(":")
         if not all(p.isidentifier() for p in (*module_name.split("."), *attr.split("."))):
-            raise ValueError(f"tracker spec {spec!r}: a factory spec is module:factory with "
+            raise InvalidValue(f"tracker spec {spec!r}: a factory spec is module:factory with "
                              f"dotted Python names, e.g. examples.my_tracker:make")
         return spec
     if spec in _presets() or spec in _builtins() or spec in plugin_names():
         return spec
-    raise ValueError(_unknown(spec))
+    raise InvalidValue(_unknown(spec))
 
 
 def _unknown(spec: str) -> str:
@@ -233,10 +235,10 @@ def resolve_tracker(spec: str) -> TrackerFactory:
     try:
         factory = matches[0].load()
     except Exception as exc:  # a broken plugin distribution: report it by name
-        raise ValueError(f"cannot load tracker plugin {spec!r} ({matches[0].value}): "
+        raise InvalidValue(f"cannot load tracker plugin {spec!r} ({matches[0].value}): "
                          f"{type(exc).__name__}: {exc}") from None
     if not callable(factory):
-        raise ValueError(f"tracker plugin {spec!r} ({matches[0].value}) is not callable")
+        raise InvalidValue(f"tracker plugin {spec!r} ({matches[0].value}) is not callable")
     return factory
 
 
@@ -253,10 +255,10 @@ def create_tracker(spec: str, **overrides: Any) -> Tracker:
     try:
         tracker = factory(**overrides)
     except TypeError as exc:
-        raise ValueError(f"tracker {spec!r} rejected its options "
+        raise InvalidValue(f"tracker {spec!r} rejected its options "
                          f"{sorted(overrides)}: {exc}") from None
     if not isinstance(tracker, Tracker):
-        raise ValueError(f"tracker factory {spec!r} returned {type(tracker).__name__}, which "
+        raise InvalidValue(f"tracker factory {spec!r} returned {type(tracker).__name__}, which "
                          f"has no init(frame, box) and update(frame)")
     return tracker
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from adtrack.config import PlusConfig, TrackerConfig
 from adtrack.enhancer import log_average_luminance
+from adtrack.errors import InvalidValue
 from adtrack.frames import validate_frame
 from adtrack.redetect import Redetector, Verdict
 from adtrack.tracker import ADTrack, TrackResult
@@ -162,9 +163,9 @@ class ADTrackPlus(ADTrack):
 
     def __init__(self, config: TrackerConfig) -> None:
         if config.plus is None:
-            raise ValueError("ADTrackPlus needs TrackerConfig.plus (a PlusConfig); got None")
+            raise InvalidValue("ADTrackPlus needs TrackerConfig.plus (a PlusConfig); got None")
         if config.enhance != "always" or config.bright_overrides is not None:
-            raise ValueError(
+            raise InvalidValue(
                 "ADTrackPlus decides the enhancer per frame (PlusConfig); TrackerConfig.enhance "
                 f"must be 'always' and bright_overrides None, got {config.enhance!r}, "
                 f"{config.bright_overrides!r}"

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from adtrack.eval.darken import LowLightParams, frame_rng, linear_to_srgb, sensor_response
 
 
@@ -114,11 +115,11 @@ def night_sequence(
     """
     width, height = int(size[0]), int(size[1])
     if n_frames < 2:
-        raise ValueError(f"n_frames must be >= 2, got {n_frames}")
+        raise InvalidValue(f"n_frames must be >= 2, got {n_frames}")
     if width < 64 or height < 64:
-        raise ValueError(f"frame size must be at least 64x64, got {width}x{height}")
+        raise InvalidValue(f"frame size must be at least 64x64, got {width}x{height}")
     if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
+        raise InvalidValue(f"seed must be >= 0, got {seed}")
     camera = camera or LowLightParams(exposure=1 / 16, gain=2.0)
     rng = np.random.default_rng(seed)
     light = _illumination(rng, height, width)

@@ -33,6 +33,7 @@ from adtrack.admm import DualFilterTrainer, blend_spectra
 from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak, response_map
 from adtrack.enhancer import enhance, log_average_luminance
+from adtrack.errors import InvalidValue
 from adtrack.features import FeatureExtractor, is_colour_frame
 from adtrack.frames import (
     centred_indices,
@@ -123,7 +124,7 @@ def limit_box(box: np.ndarray, frame_shape: tuple[int, ...], min_side: float) ->
     if h > height or not 0 <= y + h / 2 <= height - 1:
         y, h = max(y, 0.0), min(y + h, float(height)) - max(y, 0.0)
     if w < min_side or h < min_side:
-        raise ValueError(
+        raise InvalidValue(
             f"box width and height (inside the {width}x{height} image) must be at least "
             f"TrackerConfig.min_box_side = {min_side:g} px, got w={w:g}, h={h:g}"
         )

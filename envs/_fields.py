@@ -6,6 +6,8 @@ from collections.abc import Mapping
 from dataclasses import fields
 from typing import Any, TypeVar
 
+from adtrack.errors import InvalidType, InvalidValue
+
 T = TypeVar("T")
 
 
@@ -21,12 +23,12 @@ def from_mapping(cls: type[T], values: object) -> T:
         and for whatever ``cls`` itself rejects.
     """
     if not isinstance(values, Mapping):
-        raise TypeError(f"{cls.__name__} expects a mapping of its fields, got "
+        raise InvalidType(f"{cls.__name__} expects a mapping of its fields, got "
                         f"{type(values).__name__}")
     known = tuple(f.name for f in fields(cls))  # type: ignore[arg-type]
     unknown = sorted(set(values) - set(known))
     if unknown:
-        raise ValueError(f"unknown {cls.__name__} key(s) {unknown}; allowed keys: "
+        raise InvalidValue(f"unknown {cls.__name__} key(s) {unknown}; allowed keys: "
                          f"{', '.join(known)}")
     kwargs: dict[str, Any] = dict(values)
     return cls(**kwargs)

@@ -31,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from adtrack.errors import InvalidValue
 from envs.loss import ground_truth_lost
 
 #: IoU at or above which a frame counts as locked (``lock_fraction`` of ``metrics.json``).
@@ -61,14 +62,14 @@ class ServoController:
 
     def __init__(self, mode: str = "ibvs") -> None:
         if mode not in ("ibvs", "oracle"):
-            raise ValueError(f"mode must be 'ibvs' or 'oracle', got {mode!r}")
+            raise InvalidValue(f"mode must be 'ibvs' or 'oracle', got {mode!r}")
         self.mode = mode
 
     def reset(self, env: Any) -> None:
         """Check that ``env`` runs the servo this controller names (ValueError if not)."""
         running = env.unwrapped.loop.controller_name
         if running != self.mode:
-            raise ValueError(f"ServoController({self.mode!r}) on an env whose servo is "
+            raise InvalidValue(f"ServoController({self.mode!r}) on an env whose servo is "
                              f"{running!r}: make the env with servo={self.mode!r}")
 
     def act(self, observation: dict[str, Any], env: Any) -> np.ndarray:
@@ -92,7 +93,7 @@ class ServoResidual(gym.Wrapper):
     def __init__(self, env: gym.Env, scale: float = 0.5) -> None:
         super().__init__(env)
         if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
-            raise ValueError(f"ServoResidual.scale must be > 0, got {scale!r}")
+            raise InvalidValue(f"ServoResidual.scale must be > 0, got {scale!r}")
         self.scale = float(scale)
         shape = env.action_space.shape
         self.observation_space = spaces.Dict({**env.observation_space.spaces,
@@ -176,7 +177,7 @@ class PolicyController:
             with (folder / "vecnormalize.pkl").open("rb") as handle:
                 normalize = pickle.load(handle)
             if not isinstance(normalize, VecNormalize):
-                raise ValueError(f"{folder / 'vecnormalize.pkl'}: not a VecNormalize")
+                raise InvalidValue(f"{folder / 'vecnormalize.pkl'}: not a VecNormalize")
             normalize.training = False
         info = json.loads((folder / "policy.json").read_text()) \
             if (folder / "policy.json").exists() else {}

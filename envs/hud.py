@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from envs.records import FrameRecord
 
 #: BGR colours of the tracked box per status label.
@@ -123,7 +124,7 @@ def response_inset(response: np.ndarray | None, side: int) -> np.ndarray:
         return np.full((side, side, 3), 60, np.uint8)
     r = np.asarray(response, dtype=np.float64)
     if r.ndim != 2:
-        raise ValueError(f"response must be a 2-D map, got shape {r.shape}")
+        raise InvalidValue(f"response must be a 2-D map, got shape {r.shape}")
     lo, hi = np.nanmin(r), np.nanmax(r)
     if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
         return np.full((side, side, 3), 60, np.uint8)
@@ -153,7 +154,7 @@ def compose(image_rgb: np.ndarray, overlay: Overlay, response: np.ndarray | None
     """
     image = np.asarray(image_rgb)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"image must be (H, W, 3) uint8, got {image.shape} {image.dtype}")
+        raise InvalidValue(f"image must be (H, W, 3) uint8, got {image.shape} {image.dtype}")
     scale = video_scale(image.shape[1])
     canvas = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
     if scale > 1:

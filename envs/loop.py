@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.metrics import iou as box_iou
 from adtrack.interface import Tracker, TrackOutput, check_spec, confidence_level, create_tracker
 from envs.loss import LossConfig, LossDetector, TrackStatus
@@ -107,20 +108,20 @@ class LoopConfig:
         for name, kind in (("world", WorldConfig), ("session", SessionConfig),
                            ("servo", ServoConfig), ("loss", LossConfig)):
             if not isinstance(getattr(self, name), kind):
-                raise TypeError(f"{owner}.{name} must be a {kind.__name__}, "
+                raise InvalidType(f"{owner}.{name} must be a {kind.__name__}, "
                                 f"got {getattr(self, name)!r}")
         try:
             pairs = dict(self.tracker_overrides)
         except (TypeError, ValueError):
-            raise TypeError(f"{owner}.tracker_overrides must be a mapping or (name, value) "
+            raise InvalidType(f"{owner}.tracker_overrides must be a mapping or (name, value) "
                             f"pairs, got {self.tracker_overrides!r}") from None
         object.__setattr__(self, "tracker_overrides", tuple(sorted(pairs.items())))
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or \
                 self.seed < 0:
-            raise ValueError(f"{owner}.seed must be an integer >= 0, got {self.seed!r}")
+            raise InvalidValue(f"{owner}.seed must be an integer >= 0, got {self.seed!r}")
         if not (isinstance(self.duration_s, (int, float)) and math.isfinite(self.duration_s)
                 and self.duration_s > 0):
-            raise ValueError(f"{owner}.duration_s must be > 0, got {self.duration_s!r}")
+            raise InvalidValue(f"{owner}.duration_s must be > 0, got {self.duration_s!r}")
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> LoopConfig:
@@ -179,11 +180,11 @@ def loop_config_of(source: Any) -> LoopConfig:
         return source
     make = getattr(source, "loop_config", None)
     if not callable(make):
-        raise TypeError(f"expected a LoopConfig or an object with loop_config() (such as a "
+        raise InvalidType(f"expected a LoopConfig or an object with loop_config() (such as a "
                         f"scenarios.schema.Scenario), got {type(source).__name__}")
     config = make()
     if not isinstance(config, LoopConfig):
-        raise TypeError(f"{type(source).__name__}.loop_config() returned "
+        raise InvalidType(f"{type(source).__name__}.loop_config() returned "
                         f"{type(config).__name__}, not a LoopConfig")
     return config
 
@@ -303,10 +304,10 @@ class PursuitLoop:
         if tracker is not None:
             check_spec(tracker)
         if controller is not None and controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {CONTROLLERS} or None, "
+            raise InvalidValue(f"controller must be one of {CONTROLLERS} or None, "
                              f"got {controller!r}")
         if controller == "ibvs" and tracker is None:
-            raise ValueError("controller 'ibvs' servoes on the tracked box and needs a tracker; "
+            raise InvalidValue("controller 'ibvs' servoes on the tracked box and needs a tracker; "
                              "use controller='oracle' or None without a tracker")
         self.config = config
         self.tracker_name = tracker
@@ -368,7 +369,7 @@ class PursuitLoop:
         truth = frame.truth
         box = _finite_box(truth.visible_box)
         if box is None:
-            raise ValueError(
+            raise InvalidValue(
                 f"the target is not visible in the first frame (projected box "
                 f"{truth.projected_box}, visibility {truth.visibility:.2f}); change the "
                 f"drone start or the gimbal's initial pitch")
@@ -416,7 +417,7 @@ class PursuitLoop:
             raise RuntimeError("PursuitLoop.step() called before reset()")
         if setpoint is not None:
             if not isinstance(setpoint, VelocitySetpoint):
-                raise TypeError(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
+                raise InvalidType(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
             self._setpoint = setpoint
             self.world.drone.set_velocity_setpoint(setpoint)
         if gimbal_rates is not None:
@@ -481,10 +482,10 @@ class PursuitLoop:
             raise RuntimeError("PursuitLoop.retarget() needs a tracker (tracker=None)")
         region = np.asarray(box, dtype=np.float64)
         if region.shape != (4,) or _finite_box(region) is None:
-            raise ValueError(f"retarget box must be a finite (x, y, w, h) with w, h > 0, "
+            raise InvalidValue(f"retarget box must be a finite (x, y, w, h) with w, h > 0, "
                              f"got {box!r}")
         if not overlaps_image(region, self.width, self.height):
-            raise ValueError(f"retarget box {tuple(region.tolist())} lies outside the "
+            raise InvalidValue(f"retarget box {tuple(region.tolist())} lies outside the "
                              f"{self.width}x{self.height} image")
         restart = getattr(self.tracker, "retarget", None)
         if callable(restart):

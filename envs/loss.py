@@ -54,6 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from envs._fields import from_mapping
 from sim import validation as check
 
@@ -88,7 +89,7 @@ class TrackStatus(enum.IntEnum):
                 return cls(int(value))
             except ValueError:
                 pass
-        raise ValueError(f"track status must be one of {[s.label for s in cls]} "
+        raise InvalidValue(f"track status must be one of {[s.label for s in cls]} "
                          f"or 0..{len(cls) - 1}, got {value!r}")
 
 
@@ -144,17 +145,17 @@ class LossConfig:
         if isinstance(self.calibration_frames, bool) or \
                 not isinstance(self.calibration_frames, (int, np.integer)) or \
                 self.calibration_frames < 1:
-            raise ValueError(f"{owner}.calibration_frames must be an integer >= 1, "
+            raise InvalidValue(f"{owner}.calibration_frames must be an integer >= 1, "
                              f"got {self.calibration_frames!r}")
         for name in ("uncertain_below", "lost_below", "recover_above"):
             check.number(owner, name, getattr(self, name), low=0.0)
         for name in ("lost_after_s", "recover_after_s"):
             check.number(owner, name, getattr(self, name), low=0.0)
         if self.lost_below > self.uncertain_below:
-            raise ValueError(f"{owner}.lost_below must be <= uncertain_below "
+            raise InvalidValue(f"{owner}.lost_below must be <= uncertain_below "
                              f"({self.uncertain_below!r}), got {self.lost_below!r}")
         if self.recover_above < self.lost_below:
-            raise ValueError(f"{owner}.recover_above must be >= lost_below "
+            raise InvalidValue(f"{owner}.recover_above must be >= lost_below "
                              f"({self.lost_below!r}), got {self.recover_above!r}")
 
     @classmethod
@@ -175,7 +176,7 @@ class LossDetector:
 
     def __init__(self, config: LossConfig, frame_period_s: float) -> None:
         if not isinstance(config, LossConfig):
-            raise TypeError(f"config must be a LossConfig, got {type(config).__name__}")
+            raise InvalidType(f"config must be a LossConfig, got {type(config).__name__}")
         period = check.positive("LossDetector", "frame_period_s", frame_period_s)
         self.config = config
         self._lost_frames = frames_for(config.lost_after_s, period)
@@ -192,7 +193,7 @@ class LossDetector:
             from the coming frames (see the module docstring).
         """
         if level is not None and not (math.isfinite(level) and level > 0):
-            raise ValueError(f"confidence level must be a finite number > 0 or None, "
+            raise InvalidValue(f"confidence level must be a finite number > 0 or None, "
                              f"got {level!r}")
         self.status = TrackStatus.TRACKING
         self._low = 0
@@ -315,7 +316,7 @@ def ground_truth_lost(ious: Sequence[float] | np.ndarray, frame_period_s: float,
     check.number("ground_truth_lost", "min_duration_s", min_duration_s, low=0.0)
     values = np.asarray(ious, dtype=np.float64)
     if values.ndim != 1:
-        raise ValueError(f"ious must be one-dimensional, got shape {values.shape}")
+        raise InvalidValue(f"ious must be one-dimensional, got shape {values.shape}")
     low = np.nan_to_num(values, nan=0.0) < iou_threshold
     need = frames_for(min_duration_s, period)
     out = np.zeros_like(low)
@@ -348,7 +349,7 @@ def score_loss_detection(statuses: Sequence[object], ious: Sequence[float] | np.
     lost = ground_truth_lost(ious, frame_period_s, iou_threshold, min_duration_s)
     detected = np.array([TrackStatus.parse(s) == TrackStatus.LOST for s in statuses], dtype=bool)
     if detected.shape != lost.shape:
-        raise ValueError(f"statuses and ious must have the same length, got {detected.size} "
+        raise InvalidValue(f"statuses and ious must have the same length, got {detected.size} "
                          f"and {lost.size}")
     hits = int(np.count_nonzero(detected & lost))
     n_det, n_lost = int(np.count_nonzero(detected)), int(np.count_nonzero(lost))

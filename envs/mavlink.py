@@ -89,6 +89,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from envs.mavlink_camera import RegionError, point_region, rectangle_region
 from envs.mavlink_config import CAMERA_COMPONENTS, COPTER_MODES, BridgeConfig
 from envs.mavlink_dialect import enum_name, mavlink, message_id, message_name
@@ -157,9 +158,9 @@ class MavlinkBridge(SafeStop):
 
     def __init__(self, config: BridgeConfig) -> None:
         if not isinstance(config, BridgeConfig):
-            raise TypeError(f"config must be a BridgeConfig, got {type(config).__name__}")
+            raise InvalidType(f"config must be a BridgeConfig, got {type(config).__name__}")
         if config.url is None:
-            raise ValueError("MavlinkBridge needs BridgeConfig.url (e.g. udpout:127.0.0.1:14550)")
+            raise InvalidValue("MavlinkBridge needs BridgeConfig.url (e.g. udpout:127.0.0.1:14550)")
         self.config = config
         self.link = Link(parse_url(config.url), config.allow_remote)
         self.mav = mavlink.MAVLink(self.link, srcSystem=config.system_id,

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink import mavextra
 
+from adtrack.errors import InvalidValue
 from sim import validation as check
 from sim.camera import CameraPose, Intrinsics
 
@@ -73,7 +74,7 @@ def normalised_box(box: np.ndarray, width: int, height: int) -> tuple[float, flo
             min(1.0, max(0.0, (x + w) / width)), min(1.0, max(0.0, (y + h) / height)))
 
 
-class RegionError(ValueError):
+class RegionError(InvalidValue):
     """A track command's region is unusable; ``param`` is the offending parameter (1-based).
 
     The message starts with ``paramN`` and fits a STATUSTEXT (50 characters) for short

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
+from adtrack.errors import InvalidValue
 from envs._fields import from_mapping
 from envs.mavlink_camera import GeoOrigin
 from envs.mavlink_dialect import mavlink
@@ -102,28 +103,28 @@ class BridgeConfig:
             try:
                 endpoint = parse_url(self.url)
             except ValueError as error:
-                raise ValueError(f"{owner}.url: {error}") from None
+                raise InvalidValue(f"{owner}.url: {error}") from None
         for name in ("system_id", "component_id", "target_system", "target_component"):
             value = check.integer(owner, name, getattr(self, name), low=1)
             if value > 255:
-                raise ValueError(f"{owner}.{name} must be in 1..255, got {value}")
+                raise InvalidValue(f"{owner}.{name} must be in 1..255, got {value}")
         for name in ("realtime", "allow_remote", "geo_status"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{owner}.{name} must be true or false, "
+                raise InvalidValue(f"{owner}.{name} must be true or false, "
                                  f"got {getattr(self, name)!r}")
         if self.url is not None:
             check_binding(endpoint, self.allow_remote)
         for name in ("signing_key_file", "signing_passphrase"):
             if getattr(self, name) is not None and not isinstance(getattr(self, name), str):
-                raise ValueError(f"{owner}.{name} must be a string, got {getattr(self, name)!r}")
+                raise InvalidValue(f"{owner}.{name} must be a string, got {getattr(self, name)!r}")
         if self.signing_key_file is not None and self.signing_passphrase is not None:
-            raise ValueError(f"{owner}: give signing_key_file or signing_passphrase, not both")
+            raise InvalidValue(f"{owner}: give signing_key_file or signing_passphrase, not both")
         self.signing_key()  # reads and checks the key file / passphrase
         if self.geo_height_m is not None:
             check.number(owner, "geo_height_m", self.geo_height_m)
         self.origin()
         if check.integer(owner, "stop_count", self.stop_count, low=1) > 50:
-            raise ValueError(f"{owner}.stop_count must be in 1..50, got {self.stop_count}")
+            raise InvalidValue(f"{owner}.stop_count must be in 1..50, got {self.stop_count}")
         object.__setattr__(self, "stop_interval_s", check.number(
             owner, "stop_interval_s", self.stop_interval_s, low=0.0, high=1.0))
         if self.stop_mode is not None:

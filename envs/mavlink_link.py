@@ -36,6 +36,8 @@ import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
+from adtrack.errors import InvalidValue
+
 log = logging.getLogger(__name__)
 
 #: Connection-string schemes (``udp:`` is pymavlink's old name of ``udpin:``).
@@ -82,13 +84,13 @@ def parse_url(url: object) -> Endpoint:
         For anything else, naming the URL and the accepted schemes.
     """
     if not isinstance(url, str) or not url.startswith(SCHEMES):
-        raise ValueError(f"MAVLink url must start with one of {SCHEMES}, got {url!r}")
+        raise InvalidValue(f"MAVLink url must start with one of {SCHEMES}, got {url!r}")
     scheme, _, rest = url.partition(":")
     host, sep, port_text = rest.rpartition(":")
     if scheme == "udp":
         scheme = "udpin"
     if not sep or not port_text.isdigit() or not 0 < int(port_text) < 65536:
-        raise ValueError(f"MAVLink url must be {scheme}:HOST:PORT with a port in 1..65535, "
+        raise InvalidValue(f"MAVLink url must be {scheme}:HOST:PORT with a port in 1..65535, "
                          f"got {url!r}")
     if not host:
         host = "0.0.0.0" if scheme in ("udpin", "tcpin") else "127.0.0.1"
@@ -113,7 +115,7 @@ def check_binding(endpoint: Endpoint, allow_remote: bool) -> None:
         Naming the address and the setting that allows it.
     """
     if endpoint.binds and not allow_remote and not is_loopback(endpoint.host):
-        raise ValueError(
+        raise InvalidValue(
             f"MAVLink {endpoint.scheme}:{endpoint.host}:{endpoint.port} would listen on a "
             f"non-loopback address; the bridge accepts commands, so it binds to loopback "
             f"(127.0.0.1) only unless allow_remote is true (scenario mavlink.allow_remote, "

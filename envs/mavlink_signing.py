@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from adtrack.errors import InvalidValue
+
 #: Signing link id of the bridge's outgoing frames.
 LINK_ID = 0
 #: Start of the MAVLink signing clock (2015-01-01 00:00:00 UTC), Unix seconds.
@@ -46,7 +48,7 @@ def key_from_passphrase(passphrase: str) -> bytes:
         For an empty or non-string passphrase.
     """
     if not isinstance(passphrase, str) or not passphrase:
-        raise ValueError(f"MAVLink signing passphrase must be a non-empty string, "
+        raise InvalidValue(f"MAVLink signing passphrase must be a non-empty string, "
                          f"got {type(passphrase).__name__}")
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
@@ -63,13 +65,13 @@ def key_from_file(path: str | Path) -> bytes:
     try:
         data = path.read_bytes()
     except OSError as error:
-        raise ValueError(f"MAVLink signing key file {path}: {error.strerror}") from None
+        raise InvalidValue(f"MAVLink signing key file {path}: {error.strerror}") from None
     if len(data) == KEY_BYTES:
         return data
     text = data.decode("ascii", errors="replace").strip().replace(" ", "")
     if len(text) == 2 * KEY_BYTES and all(c in string.hexdigits for c in text):
         return bytes.fromhex(text)
-    raise ValueError(f"MAVLink signing key file {path} must hold {KEY_BYTES} raw bytes or "
+    raise InvalidValue(f"MAVLink signing key file {path} must hold {KEY_BYTES} raw bytes or "
                      f"{2 * KEY_BYTES} hexadecimal digits, got {len(data)} bytes")
 
 
@@ -85,7 +87,7 @@ def enable_signing(mav: Any, key: bytes) -> None:
     Also guards the stream timestamps against forged frames (module docstring).
     """
     if len(key) != KEY_BYTES:
-        raise ValueError(f"MAVLink signing key must be {KEY_BYTES} bytes, got {len(key)}")
+        raise InvalidValue(f"MAVLink signing key must be {KEY_BYTES} bytes, got {len(key)}")
     signing = mav.signing
     signing.secret_key = key
     signing.sign_outgoing = True

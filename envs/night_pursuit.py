@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from adtrack.errors import InvalidType, InvalidValue
 from envs._fields import from_mapping
 from envs.hud import compose, overlay_of
 from envs.loop import LoopConfig, LoopStep, PursuitLoop, loop_config_of
@@ -252,7 +253,7 @@ class NightPursuitEnv(gym.Env):
                  observation_source: str = "tracker", error_model: Any = None,
                  servo: str = "ibvs") -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+            raise InvalidValue(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
         owner = "NightPursuitEnv"
         self.lost_timeout_s = check.number(owner, "lost_timeout_s", lost_timeout_s, low=0.0)
@@ -438,7 +439,8 @@ class NightPursuitEnv(gym.Env):
     def _observation(self, step: LoopStep) -> dict[str, Any]:
         w, h = self.loop.width, self.loop.height
         obs: dict[str, Any] = {}
-        if "box" in self.observation_space.spaces and step.track is None:
+        space = self.observation_space
+        if step.track is None and isinstance(space, spaces.Dict) and "box" in space.spaces:
             # a frame without a track (the tracker failed on it, or was stopped)
             obs["box"] = np.zeros(4, np.float32)
             obs["confidence"] = np.zeros(1, np.float32)
@@ -495,16 +497,16 @@ def _make_loop(config: LoopConfig, tracker: str | None, resolution: tuple[int, i
                needs_image: bool) -> PursuitLoop | PrivilegedLoop:
     """The full loop (rendered frames, real tracker) or the privileged one (error model)."""
     if source not in OBSERVATION_SOURCES:
-        raise ValueError(f"observation_source must be one of {OBSERVATION_SOURCES}, "
+        raise InvalidValue(f"observation_source must be one of {OBSERVATION_SOURCES}, "
                          f"got {source!r}")
     if servo not in ("ibvs", "oracle"):
-        raise ValueError(f"servo must be 'ibvs' or 'oracle', got {servo!r}")
+        raise InvalidValue(f"servo must be 'ibvs' or 'oracle', got {servo!r}")
     if source == "tracker":
         return PursuitLoop(config, tracker=tracker,
                            controller=servo if tracker is not None else None,
                            resolution=resolution)
     if tracker is None or needs_image:
-        raise ValueError("observation_source='model' makes no camera frame: it needs a tracker "
+        raise InvalidValue("observation_source='model' makes no camera frame: it needs a tracker "
                          "to imitate and no include_image / render_mode")
     if error_model is not None and not isinstance(error_model, TrackerErrorModel):
         error_model = TrackerErrorModel.load(error_model)
@@ -523,5 +525,5 @@ def _loop_config(scenario: Any) -> LoopConfig:
     try:
         return loop_config_of(scenario)
     except TypeError:
-        raise TypeError(f"scenario must be a name, a path, a Scenario or a LoopConfig, "
+        raise InvalidType(f"scenario must be a name, a path, a Scenario or a LoopConfig, "
                         f"got {type(scenario).__name__}") from None

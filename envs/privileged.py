@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.metrics import iou as box_iou
 from envs.loop import CONTROLLERS, LoopConfig, LoopStep, loop_config_of, overlaps_image
 from envs.loss import LossDetector, TrackStatus
@@ -165,10 +166,10 @@ class PrivilegedLoop:
         if resolution is not None:
             config = config.with_resolution(*resolution)
         if controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+            raise InvalidValue(f"controller must be one of {CONTROLLERS}, got {controller!r}")
         self.model = TrackerErrorModel.load() if model is None else model
         if not isinstance(self.model, TrackerErrorModel):
-            raise TypeError(f"model must be a TrackerErrorModel, got {type(model).__name__}")
+            raise InvalidType(f"model must be a TrackerErrorModel, got {type(model).__name__}")
         self.config = config
         self.controller_name = controller
         self.tracker_name = f"model of {imitated}"
@@ -211,7 +212,7 @@ class PrivilegedLoop:
         frame = self.session.reset(seed)
         box = _finite_box(frame.truth.visible_box)
         if box is None:
-            raise ValueError(f"the target is not visible in the first frame (projected box "
+            raise InvalidValue(f"the target is not visible in the first frame (projected box "
                              f"{frame.truth.projected_box})")
         episode = self.config.seed if seed is None else int(seed)
         self.tracker = ModelTracker(self.model, np.random.SeedSequence([episode, 1]))
@@ -238,7 +239,7 @@ class PrivilegedLoop:
             raise RuntimeError("PrivilegedLoop.step() called before reset()")
         if setpoint is not None:
             if not isinstance(setpoint, VelocitySetpoint):
-                raise TypeError(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
+                raise InvalidType(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
             self._setpoint = setpoint
             self.world.drone.set_velocity_setpoint(setpoint)
         if gimbal_rates is not None:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from adtrack.eval.metrics import iou as box_iou
 from envs.loop import STAGES
 from envs.loss import TrackStatus
@@ -80,7 +81,7 @@ def _tuple(values: object, size: int) -> tuple[float, ...]:
         return (math.nan,) * size
     out = tuple(float(v) for v in np.asarray(values, dtype=np.float64).reshape(-1))
     if len(out) != size:
-        raise ValueError(f"expected {size} values, got {values!r}")
+        raise InvalidValue(f"expected {size} values, got {values!r}")
     return out
 
 

@@ -89,6 +89,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from envs._fields import from_mapping
 from envs.loss import TrackStatus
 from sim import validation as check
@@ -228,7 +229,7 @@ class ServoConfig:
         lo, hi = check.vector(owner, "search_pitch_rad", self.search_pitch_rad, 2,
                               low=-math.pi / 2)
         if not lo < hi <= math.pi / 2:
-            raise ValueError(f"{owner}.search_pitch_rad must be (low, high) with "
+            raise InvalidValue(f"{owner}.search_pitch_rad must be (low, high) with "
                              f"-pi/2 <= low < high <= pi/2, got {self.search_pitch_rad!r}")
         object.__setattr__(self, "search_pitch_rad", (lo, hi))
         for name in ("hold_decay_s", "vehicle_max_speed_mps", "vehicle_max_accel_mps2"):
@@ -302,15 +303,15 @@ class ServoInput:
 
     def __post_init__(self) -> None:
         if not isinstance(self.status, TrackStatus):
-            raise TypeError(f"ServoInput.status must be a TrackStatus, got {self.status!r}")
+            raise InvalidType(f"ServoInput.status must be a TrackStatus, got {self.status!r}")
         if self.box is None:
             if self.status != TrackStatus.LOST:
-                raise ValueError(f"ServoInput.box is None but status is {self.status.label!r}; "
+                raise InvalidValue(f"ServoInput.box is None but status is {self.status.label!r}; "
                                  f"a missing box must come with status 'lost'")
         else:
             box = np.asarray(self.box, dtype=np.float64)
             if box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] <= 0 or box[3] <= 0:
-                raise ValueError(f"ServoInput.box must be a finite (x, y, w, h) with w, h > 0, "
+                raise InvalidValue(f"ServoInput.box must be a finite (x, y, w, h) with w, h > 0, "
                                  f"got {self.box!r}")
             object.__setattr__(self, "box", box)
         for name in ("gimbal_pitch_rad", "gimbal_yaw_rad", "height_m", "heading_rad"):
@@ -397,9 +398,9 @@ class VisualServo:
     def __init__(self, config: ServoConfig, intrinsics: Intrinsics,
                  frame_period_s: float) -> None:
         if not isinstance(config, ServoConfig):
-            raise TypeError(f"config must be a ServoConfig, got {type(config).__name__}")
+            raise InvalidType(f"config must be a ServoConfig, got {type(config).__name__}")
         if not isinstance(intrinsics, Intrinsics):
-            raise TypeError(f"intrinsics must be a sim.camera.Intrinsics, "
+            raise InvalidType(f"intrinsics must be a sim.camera.Intrinsics, "
                             f"got {type(intrinsics).__name__}")
         self.config = config
         self.intrinsics = intrinsics
@@ -421,7 +422,7 @@ class VisualServo:
         elif initial_box is not None:
             box = np.asarray(initial_box, dtype=np.float64)
             if box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] <= 0 or box[3] <= 0:
-                raise ValueError(f"initial_box must be a finite (x, y, w, h) with w, h > 0, "
+                raise InvalidValue(f"initial_box must be a finite (x, y, w, h) with w, h > 0, "
                                  f"got {initial_box!r}")
             self.reference_size = self._size(box)
         else:

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.tracker import TrackResult
 from sim import validation as check
 from sim.lights import PointLight, SpotLight
@@ -86,7 +87,7 @@ def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> f
             t = 1.0 if hi <= lo else min(max((cos - lo) / (hi - lo), 0.0), 1.0)
             factor = t * t * (3.0 - 2.0 * t)
         elif not isinstance(light, PointLight):
-            raise TypeError(f"unknown light {light!r}")
+            raise InvalidType(f"unknown light {light!r}")
         total += light.intensity_cd * factor / d2
     return total
 
@@ -157,9 +158,10 @@ class TrackerErrorModel:
         check.number(owner, "size_mean", self.size_mean)
         for name in ("confidence_held", "confidence_lost"):
             if getattr(self, name)[1] < 0:
-                raise ValueError(f"{owner}.{name}: the sd must be >= 0, got {getattr(self, name)}")
+                raise InvalidValue(f"{owner}.{name}: the sd must be >= 0, "
+                                   f"got {getattr(self, name)}")
         if min(self.silhouette_fill) <= 0 or max(self.silhouette_fill) > 1:
-            raise ValueError(f"{owner}.silhouette_fill must be in (0, 1], "
+            raise InvalidValue(f"{owner}.silhouette_fill must be in (0, 1], "
                              f"got {self.silhouette_fill}")
         check.integer(owner, "frames", self.frames, low=0)
 
@@ -183,15 +185,15 @@ class TrackerErrorModel:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as error:
-            raise ValueError(f"{source}: not JSON ({error})") from None
+            raise InvalidValue(f"{source}: not JSON ({error})") from None
         names = {f.name for f in fields(cls)}
         if not isinstance(data, dict) or set(data) - names:
-            raise ValueError(f"{source}: unknown keys {sorted(set(data) - names)}"
+            raise InvalidValue(f"{source}: unknown keys {sorted(set(data) - names)}"
                              if isinstance(data, dict) else f"{source}: not a JSON object")
         try:
             return cls(**data)
         except (TypeError, ValueError) as error:
-            raise ValueError(f"{source}: {error}") from None
+            raise InvalidValue(f"{source}: {error}") from None
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_PARAMETERS) -> TrackerErrorModel:
@@ -231,7 +233,7 @@ class ModelTracker:
 
     def __init__(self, model: TrackerErrorModel, seed: int) -> None:
         if not isinstance(model, TrackerErrorModel):
-            raise TypeError(f"model must be a TrackerErrorModel, got {type(model).__name__}")
+            raise InvalidType(f"model must be a TrackerErrorModel, got {type(model).__name__}")
         self.model = model
         self.rng = np.random.default_rng(seed)
         self.box = np.zeros(4)
@@ -447,7 +449,7 @@ def fit_error_model(sample: ErrorSample) -> TrackerErrorModel:
     conf = np.asarray(sample.confidence, float)
     good = held & visible & np.all(np.isfinite(track), axis=1)
     if good.sum() < 50:
-        raise ValueError(f"need at least 50 held frames to fit, got {int(good.sum())}")
+        raise InvalidValue(f"need at least 50 held frames to fit, got {int(good.sum())}")
     side = np.where(visible, _side(np.nan_to_num(vis, nan=1.0)), np.nan)
     lux = np.asarray(sample.lux, float)
     # silhouette: visible over projected size, on frames seen whole and inside the image

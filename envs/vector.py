@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium
 
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.workers import limit_threads, one_thread_children
 from envs import NIGHT_PURSUIT_ID
 
@@ -54,13 +55,13 @@ class EnvFactory:
 
     def __post_init__(self) -> None:
         if not isinstance(self.env_kwargs, Mapping):
-            raise TypeError(f"EnvFactory.env_kwargs must be a mapping, "
+            raise InvalidType(f"EnvFactory.env_kwargs must be a mapping, "
                             f"got {type(self.env_kwargs).__name__}")
         for name, value in self.env_kwargs.items():
             try:
                 pickle.dumps(value)
             except (TypeError, AttributeError, pickle.PicklingError) as error:
-                raise TypeError(
+                raise InvalidType(
                     f"EnvFactory.env_kwargs[{name!r}] ({type(value).__name__}) cannot be "
                     f"pickled for a worker process ({error}); give a scenario as a name, a "
                     f"path or an envs.loop.LoopConfig") from None
@@ -109,11 +110,11 @@ def night_pursuit_vec_env(num_envs: int, seed: int, *, processes: bool = True,
         raise ImportError("night_pursuit_vec_env needs Stable-Baselines3: "
                           "pip install -e \".[rl]\"") from error
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        raise InvalidValue(f"num_envs must be an integer >= 1, got {num_envs!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        raise InvalidValue(f"seed must be an integer >= 0, got {seed!r}")
     if start_method not in START_METHODS:
-        raise ValueError(f"start_method must be one of {START_METHODS}, got {start_method!r}")
+        raise InvalidValue(f"start_method must be one of {START_METHODS}, got {start_method!r}")
     factory = EnvFactory(env_kwargs)
     if not processes:
         return make_vec_env(factory, n_envs=num_envs, seed=seed, monitor_dir=monitor_dir,

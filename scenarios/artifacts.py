@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from envs.hud import compose, overlay_of
 from envs.loss import frames_for
 from scenarios.metrics import LOSS_IOU, LOSS_MIN_S
@@ -70,9 +71,9 @@ class FrameKeeper:
 
     def __init__(self, frame_period_s: float, before_s: float = 0.5, clips: int = 3) -> None:
         if not frame_period_s > 0:
-            raise ValueError(f"frame_period_s must be > 0, got {frame_period_s!r}")
+            raise InvalidValue(f"frame_period_s must be > 0, got {frame_period_s!r}")
         if clips < 1:
-            raise ValueError(f"clips must be >= 1, got {clips!r}")
+            raise InvalidValue(f"clips must be >= 1, got {clips!r}")
         self.confirm = frames_for(LOSS_MIN_S, frame_period_s)
         self.before = frames_for(before_s, frame_period_s)
         self.max_clips = clips

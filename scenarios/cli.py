@@ -15,6 +15,7 @@ import importlib
 import sys
 
 from adtrack.arguments import EXIT_INTERRUPTED
+from adtrack.errors import InputError
 
 #: Modules that contribute sub-commands, in the order ``adtrack --help`` lists them.
 COMMAND_MODULES = (
@@ -56,7 +57,9 @@ def main(argv: list[str] | None = None) -> int:
         # command that can report partial work (bench, sweep) catches Ctrl-C itself.
         print(f"adtrack {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (ValueError, TypeError, FileNotFoundError, OSError) as exc:
+    except (InputError, OSError) as exc:
+        # bad input (adtrack.errors) or a file the system refuses: one line, exit 2;
+        # any other exception is a bug and keeps its traceback
         print(f"adtrack {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from scenarios import DEFAULT_SCENARIO
 
 if TYPE_CHECKING:
@@ -128,7 +129,7 @@ def write_png(path: Path, image_bgr: np.ndarray, max_bytes: int = MAX_BYTES) -> 
     """
     image = np.asarray(image_bgr)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"image must be (H, W, 3) uint8, got {image.shape} {image.dtype}")
+        raise InvalidValue(f"image must be (H, W, 3) uint8, got {image.shape} {image.dtype}")
     while True:
         for bits in PNG_BITS:
             drop = 8 - bits
@@ -275,7 +276,7 @@ def make(out: Path, settings: Settings, pieces: Sequence[str] = tuple(PIECES)) -
     """Make ``pieces`` (keys of :data:`PIECES`) into ``out``; return the PNGs written."""
     unknown = sorted(set(pieces) - set(PIECES))
     if unknown:
-        raise ValueError(f"unknown pieces {unknown}; choose from {list(PIECES)}")
+        raise InvalidValue(f"unknown pieces {unknown}; choose from {list(PIECES)}")
     written: list[Path] = []
     with tempfile.TemporaryDirectory(prefix="adtrack-doc-images-") as tmp:
         for piece in pieces:

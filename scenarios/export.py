@@ -66,6 +66,7 @@ import cv2
 import numpy as np
 
 from adtrack.arguments import image_size_within, integer_at_least, integer_between
+from adtrack.errors import InvalidValue
 from adtrack.eval.datasets import UAV123_ATTRIBUTES
 from adtrack.files import current_umask
 
@@ -125,9 +126,10 @@ class PilotConfig:
                   ("aim_wobble_period_s", self.aim_wobble_period_s > 0.0))
         for name, ok in checks:
             if not ok:
-                raise ValueError(f"PilotConfig.{name} out of range, got {getattr(self, name)!r}")
+                raise InvalidValue(f"PilotConfig.{name} out of range, got {getattr(self, name)!r}")
         if self.final_height_m is not None and not self.final_height_m > 0.0:
-            raise ValueError(f"PilotConfig.final_height_m must be > 0, got {self.final_height_m!r}")
+            raise InvalidValue(f"PilotConfig.final_height_m must be > 0, "
+                               f"got {self.final_height_m!r}")
 
     def height_at(self, progress: float) -> float:
         """Height above the target at ``progress`` in [0, 1] of the sequence, metres."""
@@ -165,11 +167,11 @@ class SequenceSpec:
 
     def __post_init__(self) -> None:
         if not self.name or any(c in self.name for c in "/\\"):
-            raise ValueError(f"SequenceSpec.name must be a plain folder name, got {self.name!r}")
+            raise InvalidValue(f"SequenceSpec.name must be a plain folder name, got {self.name!r}")
         if isinstance(self.frames, bool) or not isinstance(self.frames, int) or self.frames < 2:
-            raise ValueError(f"SequenceSpec.frames must be an integer >= 2, got {self.frames!r}")
+            raise InvalidValue(f"SequenceSpec.frames must be an integer >= 2, got {self.frames!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"SequenceSpec.seed must be an integer >= 0, got {self.seed!r}")
+            raise InvalidValue(f"SequenceSpec.seed must be an integer >= 0, got {self.seed!r}")
 
 
 def _camera_for(pilot: PilotConfig, width: int, height: int, hfov_deg: float) -> CameraConfig:
@@ -519,7 +521,7 @@ def benchmark_specs(sequences: int, frames: int, seed: int, width: int = 320,
                     height: int = 240) -> list[SequenceSpec]:
     """The first ``sequences`` of the presets x variants grid (cycled with new seeds)."""
     if sequences < 1:
-        raise ValueError(f"sequences must be >= 1, got {sequences!r}")
+        raise InvalidValue(f"sequences must be >= 1, got {sequences!r}")
     from sim.presets import PRESET_NAMES
 
     grid = [(preset, variant) for variant in BENCHMARK_VARIANTS for preset in PRESET_NAMES]
@@ -544,7 +546,7 @@ def run_export(args: argparse.Namespace) -> int:
                            name=args.sequence_name)
     else:
         if args.target is not None:
-            raise ValueError("--target applies to world presets only; a scenario names its "
+            raise InvalidValue("--target applies to world presets only; a scenario names its "
                              "own target")
         spec = scenario_spec(args.name, frames=args.frames, seed=args.seed,
                              name=args.sequence_name)

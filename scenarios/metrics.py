@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from adtrack.eval.metrics import score_sequence
 from envs.loss import TrackStatus, ground_truth_lost, score_loss_detection
 from scenarios.records import STAGES, FrameRecord
@@ -145,7 +146,7 @@ def summarise(records: Sequence[FrameRecord], frame_period_s: float, success: Su
         :data:`STAGES`, the extra stages and their ``loop_total``); ``success``.
     """
     if not records:
-        raise ValueError("a run needs at least one scored frame")
+        raise InvalidValue("a run needs at least one scored frame")
     ious = np.array([r.iou for r in records])
     scored = np.nan_to_num(ious, nan=0.0)
     lost = ground_truth_lost(ious, frame_period_s, LOSS_IOU, LOSS_MIN_S)

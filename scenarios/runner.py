@@ -56,6 +56,7 @@ from tqdm import tqdm
 
 import adtrack
 from adtrack.arguments import image_size, integer_at_least
+from adtrack.errors import InvalidValue
 from adtrack.files import current_umask
 from adtrack.interface import check_spec
 from envs.hud import overlay_of
@@ -185,7 +186,7 @@ def staged_directory(destination: Path) -> Iterator[tuple[Path, list[Path]]]:
     """
     destination = Path(destination)
     if destination.name in ("", ".", ".."):
-        raise ValueError(f"the run directory {str(destination)!r} names no new directory: "
+        raise InvalidValue(f"the run directory {str(destination)!r} names no new directory: "
                          f"give a path such as runs/mine")
     try:
         destination.parent.mkdir(parents=True, exist_ok=True)
@@ -281,7 +282,7 @@ class RunOptions:
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
+            raise InvalidValue(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
         if self.tracker is not None:
             check_spec(self.tracker)
 
@@ -373,14 +374,14 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
     period = 1.0 / scenario.camera.fps
     settings = bridge_settings(scenario, options)
     if options.realtime and settings is None:
-        raise ValueError("realtime pacing is for a MAVLink peer: give a MAVLink url "
+        raise InvalidValue("realtime pacing is for a MAVLink peer: give a MAVLink url "
                          "(--mavlink URL or the scenario's mavlink.url)")
     if options.mavlink_options and settings is None:
-        raise ValueError(f"--mavlink-option {', '.join(sorted(options.mavlink_options))} "
+        raise InvalidValue(f"--mavlink-option {', '.join(sorted(options.mavlink_options))} "
                          f"is for a MAVLink bridge: give a MAVLink url (--mavlink URL or the "
                          f"scenario's mavlink.url)")
     if destination.name in ("", ".", ".."):
-        raise ValueError(f"--out {str(destination)!r} names no new run directory: give a "
+        raise InvalidValue(f"--out {str(destination)!r} names no new run directory: give a "
                          f"path such as runs/mine")
     with contextlib.ExitStack() as stack:
         if settings is not None:
@@ -482,7 +483,7 @@ def _tracker_spec(text: str) -> str:
 
 def _run_command(args: argparse.Namespace) -> int:
     if args.out is not None and not args.out.strip():
-        raise ValueError("--out is empty: give a run directory, e.g. --out runs/mine")
+        raise InvalidValue("--out is empty: give a run directory, e.g. --out runs/mine")
     options = RunOptions(scenario=args.scenario, tracker=args.tracker,
                          controller=args.controller, seed=args.seed,
                          out=None if args.out is None else Path(args.out), video=args.video,

@@ -24,6 +24,8 @@ from typing import Any
 
 import yaml
 
+from adtrack.errors import InvalidType, InvalidValue
+
 #: Largest scenario file read, bytes (refused before parsing). The built-in files are
 #: under 5 KiB; PyYAML's pure-Python parser reads about 100 KiB/s, so this bounds the
 #: parse to a few seconds.
@@ -37,7 +39,7 @@ MAX_NODES = 100_000
 MAX_EXCERPT_CHARS = 120
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InvalidValue):
     """A scenario file that does not match the schema.
 
     Attributes
@@ -289,7 +291,7 @@ class _Reader:
             except OverflowError:  # an integer beyond the float range
                 self.fail(path, f"got {_excerpt(data)}", allowed)
         else:
-            raise TypeError(f"unsupported schema type {hint!r} at {path}")
+            raise InvalidType(f"unsupported schema type {hint!r} at {path}")
         low, high = meta.get("low"), meta.get("high")
         bad = not math.isfinite(number)
         if low is not None:

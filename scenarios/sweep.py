@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 import adtrack
 from adtrack.arguments import EXIT_INTERRUPTED, image_size, integer_at_least
+from adtrack.errors import InvalidValue
 from envs.loop import CONTROLLERS
 from scenarios.sweep_plan import (
     MAX_SEEDS,
@@ -105,7 +106,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None,
 
     workers = available_cpus() if workers is None else workers
     if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+        raise InvalidValue(f"workers must be >= 1, got {workers}")
     if use_ray:
         _import_ray()  # fail before touching OUT when the extra is missing
     store = SweepStore(Path(out))
@@ -174,7 +175,7 @@ def _argument(parse: Any) -> Any:
 def _positive_float(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"must be > 0 seconds, got {text!r}")
+        raise InvalidValue(f"must be > 0 seconds, got {text!r}")
     return value
 
 
@@ -185,15 +186,15 @@ def _sweep_command(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.report_only:
         if args.scenarios or args.seeds is not None:
-            raise ValueError("--report-only rebuilds the report from the results in --out: "
+            raise InvalidValue("--report-only rebuilds the report from the results in --out: "
                              "give no SCENARIO or --seeds")
         print(f"report in {write_report(out)}")
         return 0
     if not args.scenarios:
-        raise ValueError("give at least one SCENARIO (a built-in name, see 'adtrack "
+        raise InvalidValue("give at least one SCENARIO (a built-in name, see 'adtrack "
                          "scenarios', or a .yaml path)")
     if args.seeds is None:
-        raise ValueError("--seeds is required, e.g. --seeds 0-99, 0,3,7 or 0-4,10")
+        raise InvalidValue("--seeds is required, e.g. --seeds 0-99, 0,3,7 or 0-4,10")
     spec = SweepSpec(scenarios=tuple(args.scenarios), seeds=args.seeds, trackers=args.trackers,
                      controller=args.controller, resolution=args.resolution,
                      duration_s=args.duration)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from adtrack.errors import InvalidValue
 from adtrack.interface import check_spec
 from envs.loop import CONTROLLERS
 
@@ -43,16 +44,16 @@ def parse_seeds(text: str) -> tuple[int, ...]:
             first = int(low)
             last = int(high) if dash else first
         except ValueError:
-            raise ValueError(f"seeds: {item!r} in {text!r} is neither a seed (an integer >= 0) "
+            raise InvalidValue(f"seeds: {item!r} in {text!r} is neither a seed (an integer >= 0) "
                              f"nor a range A-B; e.g. 0-99, 0,3,7 or 0-4,10") from None
         if last < first:
-            raise ValueError(f"seeds: range {item!r} runs backwards ({first} > {last})")
+            raise InvalidValue(f"seeds: range {item!r} runs backwards ({first} > {last})")
         if len(seeds) + last - first + 1 > MAX_SEEDS:
-            raise ValueError(f"seeds: {text!r} gives more than {MAX_SEEDS} seeds")
+            raise InvalidValue(f"seeds: {text!r} gives more than {MAX_SEEDS} seeds")
         seeds.extend(range(first, last + 1))
     repeated = sorted({s for s, n in collections.Counter(seeds).items() if n > 1})
     if repeated:
-        raise ValueError(f"seeds: {text!r} repeats seed {', '.join(map(str, repeated[:5]))}")
+        raise InvalidValue(f"seeds: {text!r} repeats seed {', '.join(map(str, repeated[:5]))}")
     return tuple(seeds)
 
 
@@ -72,9 +73,9 @@ def parse_trackers(text: str) -> tuple[str, ...]:
         try:
             check_spec(name)
         except ValueError as exc:
-            raise ValueError(f"trackers: {exc} (in {text!r})") from None
+            raise InvalidValue(f"trackers: {exc} (in {text!r})") from None
     if len(set(names)) != len(names):
-        raise ValueError(f"trackers: {text!r} names a tracker twice")
+        raise InvalidValue(f"trackers: {text!r} names a tracker twice")
     return names
 
 
@@ -111,24 +112,24 @@ class SweepSpec:
         for name in ("scenarios", "seeds", "trackers"):
             values = getattr(self, name)
             if not values:
-                raise ValueError(f"SweepSpec.{name} must not be empty")
+                raise InvalidValue(f"SweepSpec.{name} must not be empty")
             if len(set(values)) != len(values):
-                raise ValueError(f"SweepSpec.{name} must not repeat a value, got {values!r}")
+                raise InvalidValue(f"SweepSpec.{name} must not repeat a value, got {values!r}")
         bad = [s for s in self.seeds if not isinstance(s, int) or isinstance(s, bool) or s < 0]
         if bad:
-            raise ValueError(f"SweepSpec.seeds must be integers >= 0, got {bad[0]!r}")
+            raise InvalidValue(f"SweepSpec.seeds must be integers >= 0, got {bad[0]!r}")
         parse_trackers(",".join(self.trackers))
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"SweepSpec.controller must be one of {CONTROLLERS}, "
+            raise InvalidValue(f"SweepSpec.controller must be one of {CONTROLLERS}, "
                              f"got {self.controller!r}")
         if self.resolution is not None and (
                 len(self.resolution) != 2 or any(int(v) != v or v <= 0
                                                  for v in self.resolution)):
-            raise ValueError(f"SweepSpec.resolution must be (width, height) > 0 pixels, "
+            raise InvalidValue(f"SweepSpec.resolution must be (width, height) > 0 pixels, "
                              f"got {self.resolution!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s)
                                                 and self.duration_s > 0):
-            raise ValueError(f"SweepSpec.duration_s must be > 0 seconds, got {self.duration_s!r}")
+            raise InvalidValue(f"SweepSpec.duration_s must be > 0 seconds, got {self.duration_s!r}")
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,7 @@ def plan(spec: SweepSpec, scratch: Path | None = None
     names = collections.Counter(s.name for s in scenarios)
     twice = [name for name, n in names.items() if n > 1]
     if twice:
-        raise ValueError(f"scenarios: two scenarios are named {twice[0]!r} (a file's name is "
+        raise InvalidValue(f"scenarios: two scenarios are named {twice[0]!r} (a file's name is "
                          f"its stem): rename one")
     tasks = [RunTask(scenario=s.name, scenario_file=s.source, scenario_text=s.text,
                      tracker=tracker, controller=spec.controller, seed=seed,

@@ -25,6 +25,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from adtrack.errors import InvalidValue
 from adtrack.files import atomic_write
 
 #: Record statuses of a finished run.
@@ -38,7 +39,7 @@ SCRATCH_DIR = ".scratch"
 LOCK_FILE = ".lock"
 
 
-class SweepStoreError(ValueError):
+class SweepStoreError(InvalidValue):
     """An output directory that cannot take this sweep (other settings, another sweep writing)."""
 
 

@@ -22,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from envs.hud import Overlay, compose
 
 #: Codecs of run videos: H.264 when its encoder is available, else MPEG-4 Part 2.
@@ -118,9 +119,9 @@ class RunVideo:
 
     def __init__(self, path: Path, fps: float, title: str, codec: str | None = None) -> None:
         if not fps > 0:
-            raise ValueError(f"fps must be > 0, got {fps!r}")
+            raise InvalidValue(f"fps must be > 0, got {fps!r}")
         if codec is not None and codec not in CODECS:
-            raise ValueError(f"codec must be one of {CODECS} or None, got {codec!r}")
+            raise InvalidValue(f"codec must be one of {CODECS} or None, got {codec!r}")
         self.path = Path(path)
         self.fps = float(fps)
         self.title = title
@@ -137,7 +138,7 @@ class RunVideo:
         if self._writer is None:
             self._open(frame, size)
         elif size != self._size:
-            raise ValueError(f"frame size {size[0]}x{size[1]} differs from the video's "
+            raise InvalidValue(f"frame size {size[0]}x{size[1]} differs from the video's "
                              f"{self._size[0]}x{self._size[1]}")
         else:
             self._writer.write(frame)

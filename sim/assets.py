@@ -27,6 +27,8 @@ import cv2
 import numpy as np
 import pybullet as p
 
+from adtrack.errors import InvalidValue
+
 Colour = tuple[float, float, float]
 
 @dataclass(frozen=True)
@@ -317,11 +319,11 @@ class Palette:
         """
         glow = tuple(float(c) for c in emission_cd_m2)
         if len(glow) != 3 or not all(math.isfinite(c) and c >= 0.0 for c in glow):
-            raise ValueError(f"Palette.uv: emission_cd_m2 must be 3 finite numbers >= 0, "
+            raise InvalidValue(f"Palette.uv: emission_cd_m2 must be 3 finite numbers >= 0, "
                              f"got {emission_cd_m2!r}")
         key = tuple(float(np.clip(c, 0.0, 1.0)) for c in colour) + glow
         if key not in self._colours and len(self._colours) == self.SIDE**2:
-            raise ValueError(f"palette is full ({self.SIDE**2} colours)")
+            raise InvalidValue(f"palette is full ({self.SIDE**2} colours)")
         index = self._colours.setdefault(key, len(self._colours))
         col, row = index % self.SIDE, index // self.SIDE
         # PyBullet puts v = 1 at the first image row.

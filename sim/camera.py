@@ -27,6 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from sim import glrender
 from sim.quadrotor import rotation_from_quaternion
 from sim.render import (
@@ -65,10 +66,10 @@ class Intrinsics:
         for name in ("width", "height"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
-                raise ValueError(f"Intrinsics.{name} must be an integer >= 2, got {value!r}")
+                raise InvalidValue(f"Intrinsics.{name} must be an integer >= 2, got {value!r}")
             object.__setattr__(self, name, int(value))
         if not (isinstance(self.hfov_rad, (int, float)) and 0.0 < self.hfov_rad < math.pi):
-            raise ValueError(f"Intrinsics.hfov_rad must be in (0, pi), got {self.hfov_rad!r}")
+            raise InvalidValue(f"Intrinsics.hfov_rad must be in (0, pi), got {self.hfov_rad!r}")
 
     @property
     def fx(self) -> float:
@@ -128,11 +129,12 @@ class CameraPose:
         rotation = np.asarray(self.rotation, dtype=np.float64)
         position = np.asarray(self.position, dtype=np.float64)
         if rotation.shape != (3, 3) or not np.all(np.isfinite(rotation)):
-            raise ValueError(f"CameraPose.rotation must be a finite (3, 3) array, got {rotation!r}")
+            raise InvalidValue(f"CameraPose.rotation must be a finite (3, 3) array, "
+                               f"got {rotation!r}")
         if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6):
-            raise ValueError("CameraPose.rotation must be orthonormal")
+            raise InvalidValue("CameraPose.rotation must be orthonormal")
         if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise ValueError(f"CameraPose.position must be 3 finite numbers, got {position!r}")
+            raise InvalidValue(f"CameraPose.position must be 3 finite numbers, got {position!r}")
         object.__setattr__(self, "rotation", rotation)
         object.__setattr__(self, "position", position)
 
@@ -251,16 +253,16 @@ class GimbalConfig:
         for name in ("pitch_limits_rad", "yaw_limits_rad"):
             lo, hi = (float(v) for v in getattr(self, name))
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ValueError(f"GimbalConfig.{name} must be (low, high) with low < high, "
+                raise InvalidValue(f"GimbalConfig.{name} must be (low, high) with low < high, "
                                  f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, (lo, hi))
         for name in ("max_pitch_rate_rad_s", "max_yaw_rate_rad_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ValueError(f"GimbalConfig.{name} must be > 0, got {value!r}")
+                raise InvalidValue(f"GimbalConfig.{name} must be > 0, got {value!r}")
         offset = tuple(float(v) for v in self.mount_offset_m)
         if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
-            raise ValueError(f"GimbalConfig.mount_offset_m must be 3 finite numbers, "
+            raise InvalidValue(f"GimbalConfig.mount_offset_m must be 3 finite numbers, "
                              f"got {self.mount_offset_m!r}")
         object.__setattr__(self, "mount_offset_m", offset)
 
@@ -288,7 +290,7 @@ class Gimbal:
     def set_angles(self, pitch_rad: float, yaw_rad: float) -> None:
         """Command target angles (rad); the gimbal slews there at its rate limits."""
         if not (math.isfinite(pitch_rad) and math.isfinite(yaw_rad)):
-            raise ValueError(f"gimbal angles must be finite, got {(pitch_rad, yaw_rad)!r}")
+            raise InvalidValue(f"gimbal angles must be finite, got {(pitch_rad, yaw_rad)!r}")
         cfg = self.config
         self._target = (
             float(np.clip(pitch_rad, *cfg.pitch_limits_rad)),
@@ -299,7 +301,7 @@ class Gimbal:
     def set_rates(self, pitch_rate_rad_s: float, yaw_rate_rad_s: float) -> None:
         """Command angular rates (rad/s), clipped to the limits, held until the next command."""
         if not (math.isfinite(pitch_rate_rad_s) and math.isfinite(yaw_rate_rad_s)):
-            raise ValueError(
+            raise InvalidValue(
                 f"gimbal rates must be finite, got {(pitch_rate_rad_s, yaw_rate_rad_s)!r}"
             )
         cfg = self.config
@@ -311,7 +313,7 @@ class Gimbal:
     def step(self, dt_s: float) -> None:
         """Advance the gimbal by ``dt_s`` seconds (> 0)."""
         if not dt_s > 0.0:
-            raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
+            raise InvalidValue(f"dt_s must be > 0, got {dt_s!r}")
         cfg = self.config
         if self._rates is not None:
             pitch = self.pitch_rad + self._rates[0] * dt_s
@@ -380,13 +382,13 @@ class CameraConfig:
     def __post_init__(self) -> None:
         Intrinsics(self.width, self.height, self.hfov_rad)
         if not (isinstance(self.near_m, (int, float)) and self.near_m > 0.0):
-            raise ValueError(f"CameraConfig.near_m must be > 0, got {self.near_m!r}")
+            raise InvalidValue(f"CameraConfig.near_m must be > 0, got {self.near_m!r}")
         if not (isinstance(self.far_m, (int, float)) and self.far_m > self.near_m):
-            raise ValueError(
+            raise InvalidValue(
                 f"CameraConfig.far_m must be > near_m ({self.near_m!r}), got {self.far_m!r}"
             )
         if self.renderer not in ("auto", "tiny", "egl", "gl"):
-            raise ValueError(f"CameraConfig.renderer must be 'auto', 'tiny', 'egl' or 'gl', "
+            raise InvalidValue(f"CameraConfig.renderer must be 'auto', 'tiny', 'egl' or 'gl', "
                              f"got {self.renderer!r}")
 
     @property

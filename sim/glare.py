@@ -19,6 +19,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from sim.camera import CameraPose, Intrinsics
 from sim.illumination import LightingConfig, _spot_factor, _to_camera, vignetting_map
 from sim.lights import LocalLight
@@ -65,7 +66,7 @@ def add_emission(rate: np.ndarray, emission: np.ndarray, intrinsics: Intrinsics,
     config : LightingConfig
     """
     if emission.shape != rate.shape:
-        raise ValueError(f"emission must have the shape of the rate image {rate.shape}, "
+        raise InvalidValue(f"emission must have the shape of the rate image {rate.shape}, "
                          f"got {emission.shape}")
     if not emission.any():
         return

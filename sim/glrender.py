@@ -48,6 +48,7 @@ import numba
 import numpy as np
 import pybullet as p
 
+from adtrack.errors import InvalidValue
 from sim.assets import AssetRegistry, Mesh, box_mesh, cylinder_mesh, ellipsoid_mesh
 from sim.render import RenderBuffers, SurfaceGeometry
 
@@ -433,7 +434,7 @@ class GLRenderer:
         if mesh is None and Path(name).is_file():
             mesh = _read_obj(name)
         if mesh is None:
-            raise ValueError(f"GLRenderer: no mesh data for the visual shape file {name!r}")
+            raise InvalidValue(f"GLRenderer: no mesh data for the visual shape file {name!r}")
         scale = np.asarray(dimensions[:3], dtype=float)
         if np.any(scale != 1.0):
             mesh = Mesh(mesh.vertices * scale, mesh.normals / scale, mesh.uvs, mesh.indices)
@@ -510,7 +511,7 @@ class GLRenderer:
             normals from the meshes.
         """
         if (intrinsics.width, intrinsics.height) != (self.width, self.height):
-            raise ValueError(f"GLRenderer renders {self.width}x{self.height}, intrinsics are "
+            raise InvalidValue(f"GLRenderer renders {self.width}x{self.height}, intrinsics are "
                              f"{intrinsics.width}x{intrinsics.height}")
         with self._ctx:
             self._ctx.gc()

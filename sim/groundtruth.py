@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from sim.camera import CameraPose, Intrinsics
 
 NAN_BOX: tuple[float, float, float, float] = (math.nan, math.nan, math.nan, math.nan)
@@ -60,7 +61,7 @@ class OrientedBox:
         object.__setattr__(self, "rotation", np.asarray(self.rotation, dtype=np.float64))
         half = np.asarray(self.half_extents, dtype=np.float64)
         if half.shape != (3,) or not np.all(half > 0):
-            raise ValueError(f"OrientedBox.half_extents must be 3 positive numbers, got {half!r}")
+            raise InvalidValue(f"OrientedBox.half_extents must be 3 positive numbers, got {half!r}")
         object.__setattr__(self, "half_extents", half)
 
     def corners(self) -> np.ndarray:

@@ -44,6 +44,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from sim.camera import CameraPose, Intrinsics
 from sim.kernels import VECTOR_KERNEL
 from sim.lights import (
@@ -84,15 +85,16 @@ class Environment:
 
     def __post_init__(self) -> None:
         if not isinstance(self.ambient, AmbientLight):
-            raise TypeError(f"Environment.ambient must be an AmbientLight, got {self.ambient!r}")
+            raise InvalidType(f"Environment.ambient must be an AmbientLight, got {self.ambient!r}")
         value = self.sky_luminance_cd_m2
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-            raise ValueError(f"Environment.sky_luminance_cd_m2 must be >= 0, got {value!r}")
+            raise InvalidValue(f"Environment.sky_luminance_cd_m2 must be >= 0, got {value!r}")
         # Normalise the colour through the same validation as the lights.
         object.__setattr__(self, "sky_colour", AmbientLight(1.0, self.sky_colour).colour)
         for light in self.celestial:
             if not isinstance(light, DirectionalLight):
-                raise TypeError(f"Environment.celestial must hold DirectionalLight, got {light!r}")
+                raise InvalidType(f"Environment.celestial must hold DirectionalLight, "
+                                  f"got {light!r}")
         object.__setattr__(self, "celestial", tuple(self.celestial))
 
     def to_dict(self) -> dict[str, object]:
@@ -132,7 +134,7 @@ ENVIRONMENT_PRESETS: dict[str, Environment] = {
 def environment_preset(name: str) -> Environment:
     """Return the named :data:`ENVIRONMENT_PRESETS` entry (ValueError for unknown names)."""
     if name not in ENVIRONMENT_PRESETS:
-        raise ValueError(f"unknown environment preset {name!r}; known: "
+        raise InvalidValue(f"unknown environment preset {name!r}; known: "
                          f"{sorted(ENVIRONMENT_PRESETS)}")
     return ENVIRONMENT_PRESETS[name]
 
@@ -198,7 +200,7 @@ class LightingConfig:
         for name, ok in checks:
             value = getattr(self, name)
             if not ok or (value is not None and not math.isfinite(value)):
-                raise ValueError(f"LightingConfig.{name} out of range, got {value!r}")
+                raise InvalidValue(f"LightingConfig.{name} out of range, got {value!r}")
 
     def glare_sigma_for(self, intrinsics: Intrinsics) -> float:
         """Standard deviation of the glare halo in pixels for this lens.
@@ -238,7 +240,7 @@ def _to_camera(light: LocalLight, pose: CameraPose) -> _CameraLight:
                             math.cos(light.inner_angle_rad), math.cos(light.outer_angle_rad))
     if isinstance(light, PointLight):
         return _CameraLight(position, light.intensity_cd, light.colour, None, -1.0, -1.0)
-    raise TypeError(f"lights must be PointLight or SpotLight, got {light!r}")
+    raise InvalidType(f"lights must be PointLight or SpotLight, got {light!r}")
 
 
 def _spot_factor(cos_angle: np.ndarray, cos_inner: float, cos_outer: float) -> np.ndarray:
@@ -455,7 +457,7 @@ def illuminance(
         ``E`` in each channel).
     """
     if not (math.isfinite(cull_floor_lux) and cull_floor_lux >= 0.0):
-        raise ValueError(f"cull_floor_lux must be >= 0, got {cull_floor_lux!r}")
+        raise InvalidValue(f"cull_floor_lux must be >= 0, got {cull_floor_lux!r}")
     h, w = geometry.sky.shape
     up = pose.rotation.T @ np.array([0.0, 0.0, 1.0])
     ambient = environment.ambient

@@ -37,6 +37,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
+
 #: Width every frame is resized to before measuring, pixels.
 MATCHED_WIDTH = 640
 #: Luma below which a pixel counts as dark, 8-bit levels.
@@ -68,7 +70,7 @@ class FrameStats:
 def matched(image: np.ndarray, width: int = MATCHED_WIDTH) -> np.ndarray:
     """Resize an (H, W, 3) uint8 frame to ``width`` pixels wide with area averaging."""
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"expected an (H, W, 3) uint8 image, got {image.shape} {image.dtype}")
+        raise InvalidValue(f"expected an (H, W, 3) uint8 image, got {image.shape} {image.dtype}")
     h, w = image.shape[:2]
     if w == width:
         return image

@@ -49,6 +49,8 @@ from dataclasses import asdict, dataclass, fields, replace
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
+
 #: Spatial denoise filters.
 DENOISE_KINDS = ("none", "gaussian", "bilateral")
 
@@ -60,7 +62,7 @@ def _number(name: str, value: object, low: float, high: float, *, high_open: boo
         ok = math.isfinite(v) and low <= v and (v < high if high_open else v <= high)
     if not ok:
         bracket = ")" if high_open else "]"
-        raise ValueError(f"IspConfig.{name} must be in [{low}, {high}{bracket}, got {value!r}")
+        raise InvalidValue(f"IspConfig.{name} must be in [{low}, {high}{bracket}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -104,7 +106,7 @@ class IspConfig:
 
     def __post_init__(self) -> None:
         if self.denoise not in DENOISE_KINDS:
-            raise ValueError(f"IspConfig.denoise must be one of {DENOISE_KINDS}, "
+            raise InvalidValue(f"IspConfig.denoise must be one of {DENOISE_KINDS}, "
                              f"got {self.denoise!r}")
         _number("denoise_sigma_px", self.denoise_sigma_px, 0.3, 5.0)
         _number("denoise_sigma_levels", self.denoise_sigma_levels, 1e-3, 255.0)
@@ -117,7 +119,7 @@ class IspConfig:
         q = self.jpeg_quality
         if q is not None and (isinstance(q, bool) or not isinstance(q, (int, np.integer))
                               or not 1 <= q <= 100):
-            raise ValueError(f"IspConfig.jpeg_quality must be an integer in [1, 100] or null, "
+            raise InvalidValue(f"IspConfig.jpeg_quality must be an integer in [1, 100] or null, "
                              f"got {q!r}")
 
     @property
@@ -157,10 +159,10 @@ def isp_preset(name: str, **overrides: object) -> IspConfig:
         For an unknown preset or field name.
     """
     if name not in ISP_PRESETS:
-        raise ValueError(f"unknown ISP preset {name!r}; known: {sorted(ISP_PRESETS)}")
+        raise InvalidValue(f"unknown ISP preset {name!r}; known: {sorted(ISP_PRESETS)}")
     unknown = sorted(set(overrides) - {f.name for f in fields(IspConfig)})
     if unknown:
-        raise ValueError(f"unknown IspConfig field(s) {unknown}")
+        raise InvalidValue(f"unknown IspConfig field(s) {unknown}")
     return replace(ISP_PRESETS[name], **overrides)  # type: ignore[arg-type]
 
 
@@ -188,7 +190,7 @@ def spatial_weights(sigma_px: float, kind: str) -> np.ndarray:
         r = np.arange(-radius, radius + 1, dtype=np.float64)
         r2 = r[:, None] ** 2 + r[None, :] ** 2
         return np.where(r2 <= radius * radius, np.exp(-r2 / (2.0 * sigma_px**2)), 0.0)
-    raise ValueError(f"spatial_weights: kind must be 'gaussian' or 'bilateral', got {kind!r}")
+    raise InvalidValue(f"spatial_weights: kind must be 'gaussian' or 'bilateral', got {kind!r}")
 
 
 def noise_reduction(sigma_px: float, kind: str) -> float:

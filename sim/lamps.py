@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from sim import validation as check
 from sim.lights import SpotLight
 
@@ -110,7 +111,7 @@ class LampConfig:
         self.light_at((0.0, 0.0, self.height_m), "LampConfig")
         check.choice(owner, "flicker", self.flicker, FLICKER_MODES)
         if isinstance(self.mains_hz, bool) or self.mains_hz not in MAINS_HZ:
-            raise ValueError(f"{owner}.mains_hz must be one of {MAINS_HZ}, got {self.mains_hz!r}")
+            raise InvalidValue(f"{owner}.mains_hz must be one of {MAINS_HZ}, got {self.mains_hz!r}")
         object.__setattr__(self, "mains_hz", int(self.mains_hz))
         check.number(owner, "modulation_depth", self.modulation_depth, low=0.0, high=1.0)
         check.positive(owner, "mean_on_s", self.mean_on_s)
@@ -121,17 +122,17 @@ class LampConfig:
             try:
                 indices = tuple(self.flicker_lamps)
             except TypeError:
-                raise ValueError(f"{owner}.flicker_lamps must be a sequence of lamp indices "
+                raise InvalidValue(f"{owner}.flicker_lamps must be a sequence of lamp indices "
                                  f"or None, got {self.flicker_lamps!r}") from None
             if not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= 0
                        for i in indices):
-                raise ValueError(f"{owner}.flicker_lamps must hold integers >= 0, "
+                raise InvalidValue(f"{owner}.flicker_lamps must hold integers >= 0, "
                                  f"got {self.flicker_lamps!r}")
             if len(set(indices)) != len(indices):
-                raise ValueError(f"{owner}.flicker_lamps must not repeat a lamp, "
+                raise InvalidValue(f"{owner}.flicker_lamps must not repeat a lamp, "
                                  f"got {self.flicker_lamps!r}")
             if self.flicker_fraction != 1.0:
-                raise ValueError(f"{owner}.flicker_fraction must stay 1 when flicker_lamps "
+                raise InvalidValue(f"{owner}.flicker_fraction must stay 1 when flicker_lamps "
                                  f"is given, got {self.flicker_fraction!r}")
             object.__setattr__(self, "flicker_lamps", tuple(int(i) for i in indices))
 
@@ -148,7 +149,7 @@ class LampConfig:
         if self.flicker_lamps is not None:
             bad = [i for i in self.flicker_lamps if i >= count]
             if bad:
-                raise ValueError(f"LampConfig.flicker_lamps must index the {count} lamps of "
+                raise InvalidValue(f"LampConfig.flicker_lamps must index the {count} lamps of "
                                  f"the layout (0..{count - 1}), got {self.flicker_lamps!r}")
             return tuple(sorted(self.flicker_lamps))
         chosen = round(self.flicker_fraction * count)
@@ -192,7 +193,7 @@ class LampFlicker:
     def __init__(self, config: LampConfig, phase_rad: float, rng: np.random.Generator,
                  start_s: float = 0.0) -> None:
         if config.flicker == "none":
-            raise ValueError("LampFlicker needs LampConfig.flicker 'mains' or 'failing', "
+            raise InvalidValue("LampFlicker needs LampConfig.flicker 'mains' or 'failing', "
                              "got 'none'")
         self.depth = config.modulation_depth
         self.omega = 4.0 * math.pi * config.mains_hz
@@ -237,7 +238,7 @@ class LampFlicker:
             For a reversed window or one starting before the process.
         """
         if not self.start_s <= start_s <= end_s:
-            raise ValueError(f"LampFlicker.factor needs {self.start_s} <= start_s <= end_s, "
+            raise InvalidValue(f"LampFlicker.factor needs {self.start_s} <= start_s <= end_s, "
                              f"got start_s={start_s!r}, end_s={end_s!r}")
         self._cover(end_s)
         if end_s == start_s:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from sim import assets
 from sim import validation as check
 from sim.assets import Obstacle
@@ -76,22 +77,22 @@ class LayoutConfig:
         owner = "LayoutConfig"
         check.choice(owner, "kind", self.kind, LAYOUT_KINDS)
         if len(self.blocks) != 2:
-            raise ValueError(f"{owner}.blocks must be (nx, ny), got {self.blocks!r}")
+            raise InvalidValue(f"{owner}.blocks must be (nx, ny), got {self.blocks!r}")
         for k in self.blocks:
             check.integer(owner, "blocks", k, low=1)
         check.positive(owner, "road_width_m", self.road_width_m)
         check.number(owner, "block_m", self.block_m, low=self.road_width_m + 2 * PAVEMENT_M + 14)
         lo, hi = check.vector(owner, "building_height_m", self.building_height_m, 2, low=2.0)
         if lo > hi:
-            raise ValueError(f"{owner}.building_height_m must be (low, high) with low <= high, "
+            raise InvalidValue(f"{owner}.building_height_m must be (low, high) with low <= high, "
                              f"got {self.building_height_m!r}")
         check.integer(owner, "trees", self.trees)
         check.number(owner, "margin_m", self.margin_m, low=10.0)
         check.integer(owner, "layout_seed", self.layout_seed)
         if self.lamps is not None and not isinstance(self.lamps, LampConfig):
-            raise TypeError(f"{owner}.lamps must be a LampConfig or None, got {self.lamps!r}")
+            raise InvalidType(f"{owner}.lamps must be a LampConfig or None, got {self.lamps!r}")
         if self.emissive is not None and not isinstance(self.emissive, EmissiveConfig):
-            raise TypeError(f"{owner}.emissive must be an EmissiveConfig or None, "
+            raise InvalidType(f"{owner}.emissive must be an EmissiveConfig or None, "
                             f"got {self.emissive!r}")
 
 

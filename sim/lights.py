@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from adtrack.errors import InvalidValue
 from sim import validation as check
 
 Vec3 = tuple[float, float, float]
@@ -42,7 +43,7 @@ def _unit(owner: str, name: str, value: object) -> Vec3:
     x, y, z = _vec3(owner, name, value)
     norm = math.sqrt(x * x + y * y + z * z)
     if norm < 1e-12:
-        raise ValueError(f"{owner}.{name} must be a non-zero 3-vector, got {value!r}")
+        raise InvalidValue(f"{owner}.{name} must be a non-zero 3-vector, got {value!r}")
     return (x / norm, y / norm, z / norm)
 
 
@@ -50,7 +51,7 @@ def _colour(owner: str, value: object) -> Vec3:
     """Return colour weights normalised to sum 1; raise on negative or all-zero weights."""
     r, g, b = _vec3(owner, "colour", value)
     if min(r, g, b) < 0.0 or r + g + b <= 0.0:
-        raise ValueError(
+        raise InvalidValue(
             f"{owner}.colour must be non-negative weights with a positive sum, got {value!r}"
         )
     total = r + g + b
@@ -104,7 +105,7 @@ class PointLight:
     def range_m(self, min_lux: float) -> float:
         """Distance in metres beyond which the illuminance is below ``min_lux`` (> 0)."""
         if not min_lux > 0.0:
-            raise ValueError(f"min_lux must be > 0, got {min_lux!r}")
+            raise InvalidValue(f"min_lux must be > 0, got {min_lux!r}")
         return math.sqrt(self.intensity_cd / min_lux)
 
 
@@ -156,9 +157,9 @@ class SpotLight:
         inner = _non_negative(owner, "inner_angle_rad", self.inner_angle_rad)
         outer = _non_negative(owner, "outer_angle_rad", self.outer_angle_rad)
         if not 0.0 < outer < math.pi:
-            raise ValueError(f"{owner}.outer_angle_rad must be in (0, pi), got {outer!r}")
+            raise InvalidValue(f"{owner}.outer_angle_rad must be in (0, pi), got {outer!r}")
         if inner > outer:
-            raise ValueError(
+            raise InvalidValue(
                 f"{owner}.inner_angle_rad must be <= outer_angle_rad ({outer!r}), got {inner!r}"
             )
         object.__setattr__(self, "inner_angle_rad", inner)
@@ -174,7 +175,7 @@ class SpotLight:
     def range_m(self, min_lux: float) -> float:
         """Distance in metres beyond which the on-axis illuminance is below ``min_lux`` (> 0)."""
         if not min_lux > 0.0:
-            raise ValueError(f"min_lux must be > 0, got {min_lux!r}")
+            raise InvalidValue(f"min_lux must be > 0, got {min_lux!r}")
         return math.sqrt(self.intensity_cd / min_lux)
 
 

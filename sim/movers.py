@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from sim import assets
 from sim.roads import LaneStyle, RoadGraph, lane_segment, ramp_speeds, turn_curve
 from sim.target_specs import EvasiveFlight, MotionSpec, RoadMotion, Vec3, WaypointMotion
@@ -196,7 +197,7 @@ class RoadDriver:
 
     def __init__(self, spec: RoadMotion, graph: RoadGraph, ground_z: float) -> None:
         if spec.start_edge is not None and spec.start_edge >= len(graph.edges):
-            raise ValueError(f"RoadMotion.start_edge must be < {len(graph.edges)} (edges in the "
+            raise InvalidValue(f"RoadMotion.start_edge must be < {len(graph.edges)} (edges in the "
                              f"road graph), got {spec.start_edge}")
         self.spec = spec
         self.graph = graph

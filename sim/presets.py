@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from adtrack.errors import InvalidValue
 from sim.lights import AmbientLight, DirectionalLight
 from sim.targets import EvasiveFlight, RoadMotion, TargetSpec
 from sim.wind import WindConfig
@@ -122,10 +123,11 @@ def world_config(name: str, target: str | None = None) -> WorldConfig:
         For an unknown preset or target kind (the message lists the known ones).
     """
     if name not in WORLD_PRESETS:
-        raise ValueError(f"unknown world preset {name!r}; known presets: {', '.join(PRESET_NAMES)}")
+        raise InvalidValue(f"unknown world preset {name!r};"
+                           f" known presets: {', '.join(PRESET_NAMES)}")
     config = WORLD_PRESETS[name]
     if target is None:
         return config
     if target not in TARGETS:
-        raise ValueError(f"unknown target kind {target!r}; known kinds: {', '.join(TARGETS)}")
+        raise InvalidValue(f"unknown target kind {target!r}; known kinds: {', '.join(TARGETS)}")
     return replace(config, target=replace(TARGETS[target], lights_on=config.target.lights_on))

@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
+from adtrack.errors import InvalidType, InvalidValue
 from sim import assets
 from sim import validation as check
 from sim.control import GRAVITY, ControllerGains, VelocityController, VelocitySetpoint
@@ -191,7 +192,7 @@ class QuadrotorParams:
         )
         hover = self.hover_omega_rad_s
         if not self.omega_min_rad_s < hover < self.omega_max_rad_s:
-            raise ValueError(
+            raise InvalidValue(
                 f"QuadrotorParams: hover rotor speed {hover:.1f} rad/s (mass_kg={self.mass_kg}, "
                 f"k_f={self.k_f}) must lie inside [omega_min_rad_s, omega_max_rad_s] = "
                 f"[{self.omega_min_rad_s}, {self.omega_max_rad_s}]"
@@ -337,7 +338,7 @@ class Quadrotor:
     def set_velocity_setpoint(self, setpoint: VelocitySetpoint) -> None:
         """Track ``setpoint`` (body-yaw frame, see :mod:`sim.control`) from the next step on."""
         if not isinstance(setpoint, VelocitySetpoint):
-            raise TypeError(f"setpoint must be a VelocitySetpoint, got {type(setpoint).__name__}")
+            raise InvalidType(f"setpoint must be a VelocitySetpoint, got {type(setpoint).__name__}")
         if self.mode != "velocity":
             self.controller.reset(self._yaw_enu())
         self.setpoint = setpoint

@@ -34,6 +34,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from sim.kernels import VECTOR_KERNEL
 from sim.sensor_config import Exposure, SensorConfig
 
@@ -341,7 +342,7 @@ def _read_out(rate: np.ndarray, exposure: Exposure, config: SensorConfig,
               lut: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
     """:func:`expose` and, with a :func:`tone_lut` table, the (H, W, 3) uint8 frame, in one pass."""
     if rate.shape != pattern.prnu_gain.shape:
-        raise ValueError(f"rate shape {rate.shape} does not match the sensor "
+        raise InvalidValue(f"rate shape {rate.shape} does not match the sensor "
                          f"{pattern.prnu_gain.shape}")
     _, height, width = rate.shape
     n = rate.size

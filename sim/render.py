@@ -40,6 +40,8 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 import pybullet as p
 
+from adtrack.errors import InvalidValue
+
 if TYPE_CHECKING:
     from sim.camera import CameraPose, Intrinsics
 
@@ -90,28 +92,28 @@ def choose_renderer(policy: RendererPolicy, width: int, height: int, egl_loaded:
     fits_egl = width <= EGL_MAX_SIZE[0] and height <= EGL_MAX_SIZE[1]
     if policy == "gl":
         if not gl_available:
-            raise ValueError("renderer 'gl' requested but OpenGL over EGL is unavailable in "
+            raise InvalidValue("renderer 'gl' requested but OpenGL over EGL is unavailable in "
                              "this process (see the logged reason)")
         return "gl"
     if policy == "tiny":
         if egl_loaded:
-            raise ValueError("renderer 'tiny' requested but the EGL plugin is loaded in this "
+            raise InvalidValue("renderer 'tiny' requested but the EGL plugin is loaded in this "
                              "client; PyBullet would render with EGL")
         return "tiny"
     if policy == "egl":
         if not egl_loaded:
-            raise ValueError("renderer 'egl' requested but the EGL plugin is not loaded")
+            raise InvalidValue("renderer 'egl' requested but the EGL plugin is not loaded")
         if not fits_egl:
-            raise ValueError(f"renderer 'egl' supports at most {EGL_MAX_SIZE[0]}x"
+            raise InvalidValue(f"renderer 'egl' supports at most {EGL_MAX_SIZE[0]}x"
                              f"{EGL_MAX_SIZE[1]}, got {width}x{height}")
         return "egl"
     if policy != "auto":
-        raise ValueError(f"renderer policy must be 'auto', 'tiny', 'egl' or 'gl', got {policy!r}")
+        raise InvalidValue(f"renderer policy must be 'auto', 'tiny', 'egl' or 'gl', got {policy!r}")
     if gl_available:
         return "gl"
     if egl_loaded:
         if not fits_egl:
-            raise ValueError(f"EGL is loaded and serves every request, but {width}x{height} "
+            raise InvalidValue(f"EGL is loaded and serves every request, but {width}x{height} "
                              f"exceeds its {EGL_MAX_SIZE[0]}x{EGL_MAX_SIZE[1]} limit")
         return "egl"
     return "tiny"
@@ -258,7 +260,7 @@ def surface_geometry(depth_m: np.ndarray, intrinsics: Intrinsics,
     exactly; it faces the camera for visible surfaces.
     """
     if depth_m.shape != (intrinsics.height, intrinsics.width):
-        raise ValueError(f"depth shape {depth_m.shape} does not match intrinsics "
+        raise InvalidValue(f"depth shape {depth_m.shape} does not match intrinsics "
                          f"{(intrinsics.height, intrinsics.width)}")
     gx, gy = intrinsics.rays
     z = depth_m.astype(np.float32, copy=False)
@@ -321,7 +323,7 @@ def render_raw(
         kwargs = dict(renderer=p.ER_BULLET_HARDWARE_OPENGL, shadow=0,
                       lightDirection=(-pose.forward).tolist())
     else:
-        raise ValueError(f"renderer must be 'tiny' or 'egl', got {renderer!r}")
+        raise InvalidValue(f"renderer must be 'tiny' or 'egl', got {renderer!r}")
     _, _, rgba, depth, seg = p.getCameraImage(
         w, h, view_matrix(pose), projection_matrix(intrinsics, near_m, far_m, offset),
         flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX, physicsClientId=client, **kwargs,

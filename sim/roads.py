@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from sim import validation as check
 
 
@@ -40,15 +41,15 @@ class RoadGraph:
     def __post_init__(self) -> None:
         nodes = np.asarray(self.nodes, dtype=float)
         if nodes.ndim != 2 or nodes.shape[1] != 2 or len(nodes) < 2:
-            raise ValueError(f"RoadGraph.nodes must be (N >= 2, 2), got shape {nodes.shape}")
+            raise InvalidValue(f"RoadGraph.nodes must be (N >= 2, 2), got shape {nodes.shape}")
         object.__setattr__(self, "nodes", nodes)
         check.positive("RoadGraph", "width_m", self.width_m)
         seen = set()
         for a, b in self.edges:
             if not (0 <= a < len(nodes) and 0 <= b < len(nodes)) or a == b:
-                raise ValueError(f"RoadGraph.edges has an invalid edge {(a, b)!r}")
+                raise InvalidValue(f"RoadGraph.edges has an invalid edge {(a, b)!r}")
             if frozenset((a, b)) in seen:
-                raise ValueError(f"RoadGraph.edges repeats the edge {(a, b)!r}")
+                raise InvalidValue(f"RoadGraph.edges repeats the edge {(a, b)!r}")
             seen.add(frozenset((a, b)))
         adjacency: list[list[int]] = [[] for _ in nodes]
         for a, b in self.edges:

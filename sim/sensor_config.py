@@ -20,6 +20,8 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
+
 #: Rec. 709 luminance weights used for metering.
 LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 
@@ -36,7 +38,7 @@ def _check(owner: str, name: str, value: object, low: float, high: float,
     if not ok:
         lo = "(" if low_open else "["
         hi = ")" if high_open else "]"
-        raise ValueError(f"{owner}.{name} must be in {lo}{low}, {high}{hi}, got {value!r}")
+        raise InvalidValue(f"{owner}.{name} must be in {lo}{low}, {high}{hi}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -156,7 +158,7 @@ class SensorConfig:
         if isinstance(self.adc_bits, bool) or not isinstance(self.adc_bits, int) or not (
             8 <= self.adc_bits <= 16
         ):
-            raise ValueError(f"{o}.adc_bits must be an integer in [8, 16], got {self.adc_bits!r}")
+            raise InvalidValue(f"{o}.adc_bits must be an integer in [8, 16], got {self.adc_bits!r}")
         _check(o, "black_level_dn", self.black_level_dn, 0.0, 2.0**self.adc_bits - 1.0,
                high_open=True)
         _check(o, "exposure_s", self.exposure_s, 0.0, inf, low_open=True, high_open=True)
@@ -171,7 +173,7 @@ class SensorConfig:
         _check(o, "gamma", self.gamma, 0.0, inf, low_open=True, high_open=True)
         wb = tuple(self.white_balance)
         if len(wb) != 3:
-            raise ValueError(f"{o}.white_balance must be 3 positive numbers, got {wb!r}")
+            raise InvalidValue(f"{o}.white_balance must be 3 positive numbers, got {wb!r}")
         for value in wb:
             _check(o, "white_balance", value, 0.0, inf, low_open=True, high_open=True)
         object.__setattr__(self, "white_balance", tuple(float(v) for v in wb))
@@ -179,7 +181,7 @@ class SensorConfig:
         for name, low in (("motion_blur_max_samples", 2), ("noise_bank_size", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"{o}.{name} must be an integer >= {low}, got {value!r}")
+                raise InvalidValue(f"{o}.{name} must be an integer >= {low}, got {value!r}")
 
     @property
     def adc_max_dn(self) -> int:
@@ -231,11 +233,11 @@ def sensor_preset(name: str, **overrides: object) -> SensorConfig:
         For an unknown preset name or field name.
     """
     if name not in SENSOR_PRESETS:
-        raise ValueError(f"unknown sensor preset {name!r}; known: {sorted(SENSOR_PRESETS)}")
+        raise InvalidValue(f"unknown sensor preset {name!r}; known: {sorted(SENSOR_PRESETS)}")
     known = {f.name for f in fields(SensorConfig)}
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise ValueError(f"unknown SensorConfig field(s) {unknown}")
+        raise InvalidValue(f"unknown SensorConfig field(s) {unknown}")
     return replace(SENSOR_PRESETS[name], **overrides)  # type: ignore[arg-type]
 
 
@@ -263,7 +265,7 @@ def longest_exposure_s(config: SensorConfig, frame_period_s: float | None) -> fl
     if frame_period_s is None:
         return config.exposure_max_s
     if not (math.isfinite(frame_period_s) and frame_period_s > 0.0):
-        raise ValueError(f"frame_period_s must be a positive number of seconds, "
+        raise InvalidValue(f"frame_period_s must be a positive number of seconds, "
                          f"got {frame_period_s!r}")
     return max(min(config.exposure_max_s, frame_period_s), config.exposure_min_s)
 

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from sim import glrender
 from sim.camera import CameraConfig, CameraPose, GimbalCamera
 from sim.groundtruth import GroundTruth, OrientedBox, ground_truth, target_masks
@@ -55,12 +56,13 @@ class SessionConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera, CameraConfig):
-            raise TypeError(f"SessionConfig.camera must be a CameraConfig, got {self.camera!r}")
+            raise InvalidType(f"SessionConfig.camera must be a CameraConfig, got {self.camera!r}")
         if not isinstance(self.night, NightCameraConfig):
-            raise TypeError(f"SessionConfig.night must be a NightCameraConfig, got {self.night!r}")
+            raise InvalidType(f"SessionConfig.night must be a NightCameraConfig, "
+                              f"got {self.night!r}")
         hz = self.camera_hz
         if not (isinstance(hz, (int, float)) and math.isfinite(hz) and hz > 0.0):
-            raise ValueError(f"SessionConfig.camera_hz must be > 0, got {hz!r}")
+            raise InvalidValue(f"SessionConfig.camera_hz must be > 0, got {hz!r}")
 
     @classmethod
     def preset(cls, name: str, **camera: object) -> SessionConfig:
@@ -152,7 +154,7 @@ class Session:
     def __init__(self, world: World, config: SessionConfig = SessionConfig(),
                  seed: int = 0) -> None:
         if config.camera_hz > world.physics_hz:
-            raise ValueError(f"SessionConfig.camera_hz ({config.camera_hz}) exceeds the physics "
+            raise InvalidValue(f"SessionConfig.camera_hz ({config.camera_hz}) exceeds the physics "
                              f"rate ({world.physics_hz} Hz)")
         self.world = world
         self.config = config

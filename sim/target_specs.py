@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from sim import validation as check
 
 TARGET_KINDS = ("car", "pedestrian", "drone")
@@ -46,15 +47,15 @@ class WaypointMotion:
             check.vector(owner, f"waypoints[{i}]", w, 3) for i, w in enumerate(self.waypoints)
         )
         if len(points) < 2:
-            raise ValueError(f"{owner}.waypoints needs at least 2 points, got {len(points)}")
+            raise InvalidValue(f"{owner}.waypoints needs at least 2 points, got {len(points)}")
         for i in range(1, len(points)):
             if np.allclose(points[i], points[i - 1]):
-                raise ValueError(f"{owner}.waypoints[{i}] repeats the previous point {points[i]}")
+                raise InvalidValue(f"{owner}.waypoints[{i}] repeats the previous point {points[i]}")
         speeds = tuple(
             check.positive(owner, f"speeds_mps[{i}]", v) for i, v in enumerate(self.speeds_mps)
         )
         if len(speeds) != len(points):
-            raise ValueError(
+            raise InvalidValue(
                 f"{owner}.speeds_mps needs one speed per waypoint ({len(points)}), "
                 f"got {len(speeds)}"
             )
@@ -155,7 +156,7 @@ class EvasiveFlight:
             check.number(owner, name, getattr(self, name), low=0.0)
         lo, hi = check.vector(owner, "altitude_m", self.altitude_m, 2, low=0.0)
         if lo > hi:
-            raise ValueError(f"{owner}.altitude_m must be (low, high) with low <= high, "
+            raise InvalidValue(f"{owner}.altitude_m must be (low, high) with low <= high, "
                              f"got {self.altitude_m!r}")
 
 
@@ -190,17 +191,17 @@ class TargetSpec:
         owner = f"TargetSpec({self.name or self.kind!r})"
         check.choice(owner, "kind", self.kind, TARGET_KINDS)
         if not isinstance(self.motion, (WaypointMotion, RoadMotion, EvasiveFlight)):
-            raise TypeError(f"{owner}.motion must be WaypointMotion, RoadMotion or "
+            raise InvalidType(f"{owner}.motion must be WaypointMotion, RoadMotion or "
                             f"EvasiveFlight, got {type(self.motion).__name__}")
         if isinstance(self.motion, RoadMotion) and self.kind not in GROUND_KINDS:
-            raise ValueError(f"{owner}.motion RoadMotion needs a ground kind {GROUND_KINDS}, "
+            raise InvalidValue(f"{owner}.motion RoadMotion needs a ground kind {GROUND_KINDS}, "
                              f"got kind {self.kind!r}")
         if isinstance(self.motion, EvasiveFlight) and self.kind != "drone":
-            raise ValueError(f"{owner}.motion EvasiveFlight needs kind 'drone', "
+            raise InvalidValue(f"{owner}.motion EvasiveFlight needs kind 'drone', "
                              f"got kind {self.kind!r}")
         colour = check.vector(owner, "colour", self.colour, 3, low=0.0)
         if max(colour) > 1.0:
-            raise ValueError(f"{owner}.colour must be albedo in [0, 1], got {self.colour!r}")
+            raise InvalidValue(f"{owner}.colour must be albedo in [0, 1], got {self.colour!r}")
         object.__setattr__(self, "colour", colour)
         if not self.name:
             object.__setattr__(self, "name", self.kind)

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
+
 
 def number(owner: str, name: str, value: object, *, low: float = -math.inf,
            high: float = math.inf, low_open: bool = False, high_open: bool = False) -> float:
@@ -33,15 +35,16 @@ def number(owner: str, name: str, value: object, *, low: float = -math.inf,
     hi = ")" if high_open else "]"
     span = f"in {lo}{low:g}, {high:g}{hi}"
     if isinstance(value, bool):
-        raise ValueError(f"{owner}.{name} must be a finite number {span}, got {value!r}")
+        raise InvalidValue(f"{owner}.{name} must be a finite number {span}, got {value!r}")
     try:
         x = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} must be a finite number {span}, got {value!r}") from None
+        raise InvalidValue(f"{owner}.{name} must be a finite number {span}, "
+                           f"got {value!r}") from None
     below = x <= low if low_open else x < low
     above = x >= high if high_open else x > high
     if not math.isfinite(x) or below or above:
-        raise ValueError(f"{owner}.{name} must be a finite number {span}, got {value!r}")
+        raise InvalidValue(f"{owner}.{name} must be a finite number {span}, got {value!r}")
     return x
 
 
@@ -53,7 +56,7 @@ def positive(owner: str, name: str, value: object) -> float:
 def integer(owner: str, name: str, value: object, *, low: int = 0) -> int:
     """Return ``value`` as an int >= ``low``; floats with a fraction and bools are rejected."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{owner}.{name} must be an integer >= {low}, got {value!r}")
+        raise InvalidValue(f"{owner}.{name} must be an integer >= {low}, got {value!r}")
     return int(value)
 
 
@@ -78,19 +81,19 @@ def vector(owner: str, name: str, value: object, size: int, *, low: float = -mat
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(message()) from None
+            raise InvalidValue(message()) from None
         if arr.shape != (size,):
-            raise ValueError(message())
+            raise InvalidValue(message())
         items = tuple(float(v) for v in arr)
     if len(items) != size or not all(math.isfinite(v) for v in items):
-        raise ValueError(message())
+        raise InvalidValue(message())
     if any(v <= low for v in items) if low_open else any(v < low for v in items):
-        raise ValueError(message())
+        raise InvalidValue(message())
     return items
 
 
 def choice(owner: str, name: str, value: object, allowed: tuple[str, ...]) -> str:
     """Return ``value`` when it is one of ``allowed`` strings, else raise listing them."""
     if value not in allowed:
-        raise ValueError(f"{owner}.{name} must be one of {allowed}, got {value!r}")
+        raise InvalidValue(f"{owner}.{name} must be one of {allowed}, got {value!r}")
     return str(value)

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from adtrack.errors import InvalidType, InvalidValue
 from sim import assets
 from sim import validation as check
 from sim.assets import Mesh, Obstacle
@@ -186,20 +187,20 @@ class WorldConfig:
         )
         for name, kind in typed:
             if not isinstance(getattr(self, name), kind):
-                raise TypeError(f"{owner}.{name} must be a {kind.__name__}, "
+                raise InvalidType(f"{owner}.{name} must be a {kind.__name__}, "
                                 f"got {getattr(self, name)!r}")
         object.__setattr__(self, "distractors", tuple(self.distractors))
         for i, spec in enumerate(self.distractors):
             if not isinstance(spec, TargetSpec):
-                raise TypeError(f"{owner}.distractors[{i}] must be a TargetSpec, got {spec!r}")
+                raise InvalidType(f"{owner}.distractors[{i}] must be a TargetSpec, got {spec!r}")
         if self.sun is not None and not isinstance(self.sun, DirectionalLight):
-            raise TypeError(f"{owner}.sun must be a DirectionalLight or None, got {self.sun!r}")
+            raise InvalidType(f"{owner}.sun must be a DirectionalLight or None, got {self.sun!r}")
         if self.drone_spotlight is not None and not isinstance(self.drone_spotlight, SpotLight):
-            raise TypeError(f"{owner}.drone_spotlight must be a SpotLight or None, "
+            raise InvalidType(f"{owner}.drone_spotlight must be a SpotLight or None, "
                             f"got {self.drone_spotlight!r}")
         check.integer(owner, "physics_hz", self.physics_hz, low=100)
         if self.physics_hz > 2000:
-            raise ValueError(f"{owner}.physics_hz must be an integer in [100, 2000], "
+            raise InvalidValue(f"{owner}.physics_hz must be an integer in [100, 2000], "
                              f"got {self.physics_hz!r}")
 
 
@@ -208,7 +209,7 @@ class WorldConfig:
 
 def _seed_sequence(seed: object) -> np.random.SeedSequence:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"World seed must be a non-negative integer, got {seed!r}")
+        raise InvalidValue(f"World seed must be a non-negative integer, got {seed!r}")
     return np.random.SeedSequence(int(seed))
 
 
@@ -263,7 +264,7 @@ class World:
 
     def __init__(self, config: WorldConfig, seed: int = 0, egl: bool = False) -> None:
         if not isinstance(config, WorldConfig):
-            raise TypeError(f"config must be a WorldConfig, got {type(config).__name__}")
+            raise InvalidType(f"config must be a WorldConfig, got {type(config).__name__}")
         self._episodes = _seed_sequence(seed)
         self.config = config
         self.physics_hz = config.physics_hz
@@ -370,7 +371,7 @@ class World:
                     verb: str) -> None:
         obstacle = self._obstacles.first_overlap(centre - half, centre + half)
         if obstacle is not None:
-            raise ValueError(
+            raise InvalidValue(
                 f"target {spec.name!r} ({spec.kind}) {verb} {obstacle.name} at position "
                 f"{_fmt(centre)} m; {obstacle.name} spans {_fmt(obstacle.lower)} to "
                 f"{_fmt(obstacle.upper)} m"
@@ -432,7 +433,7 @@ class World:
     def _check_spawn(self, target: Target) -> None:
         obstacle = self._obstacles.first_overlap(*target.aabb())
         if obstacle is not None:
-            raise ValueError(
+            raise InvalidValue(
                 f"target {target.name!r} ({target.kind}) spawned inside {obstacle.name} at "
                 f"position {_fmt(target.position)} m; {obstacle.name} spans "
                 f"{_fmt(obstacle.lower)} to {_fmt(obstacle.upper)} m"
@@ -452,13 +453,13 @@ class World:
         half = np.asarray(self.config.quadrotor.half_extents_m)
         obstacle = self._obstacles.first_overlap(position - half, position + half)
         if obstacle is not None:
-            raise ValueError(
+            raise InvalidValue(
                 f"drone start at position {_fmt(position)} m is inside {obstacle.name} (spans "
                 f"{_fmt(obstacle.lower)} to {_fmt(obstacle.upper)} m); change "
                 f"WorldConfig.drone_start"
             )
         if position[2] - half[2] <= 0.0:
-            raise ValueError(f"drone start at height {position[2]:.2f} m is below ground; "
+            raise InvalidValue(f"drone start at height {position[2]:.2f} m is below ground; "
                              f"change WorldConfig.drone_start")
         self.drone.reset(position, yaw_ned)
 

@@ -288,7 +288,7 @@ def test_reference_sweep(reference: Path) -> None:
     assert not any(w.endswith(f":{os.getpid()}") for w in workers)  # ran in worker processes
     text = (reference / "results.md").read_text()
     assert "| urban_night_car | bacf | 2 | 0 |" in text
-    assert "| lamp_index_error | adtrack | 0 | ValueError: LampConfig.flicker_lamps" in text
+    assert "| lamp_index_error | adtrack | 0 | InvalidValue: LampConfig.flicker_lamps" in text
     assert sorted(p.name for p in reference.iterdir()) == [
         ".lock", "plots", "results", "results.md", "runs", "summary.csv", "summary.json",
         "sweep.json"]

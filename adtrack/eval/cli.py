@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from adtrack.arguments import EXIT_INTERRUPTED, integer_at_least
+from adtrack.errors import InvalidValue
 from adtrack.eval.darken import LOWLIGHT_PRESETS, parse_darken, preset_label
 from adtrack.eval.datasets import DatasetError, Problem, discover
 from adtrack.eval.report import evaluate, read_summary, score_tracker, write_report
@@ -69,7 +70,7 @@ def _bench(args: argparse.Namespace) -> int:
         print("\n".join(available_trackers()))
         return 0
     if args.dataset is None:
-        raise ValueError("bench needs a DATASET folder")
+        raise InvalidValue("bench needs a DATASET folder")
     params, seed = parse_darken(args.darken) if args.darken else (None, 0)
     config = BenchConfig(
         dataset=args.dataset,

@@ -49,6 +49,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.datasets import Sequence, read_frame
 from adtrack.files import atomic_write
 
@@ -90,13 +91,13 @@ class LowLightParams:
         )
         for name, value, ok, rule in checks:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise TypeError(f"LowLightParams.{name} must be a number; got {value!r}")
+                raise InvalidType(f"LowLightParams.{name} must be a number; got {value!r}")
             if not math.isfinite(value) or not ok(value):
-                raise ValueError(f"LowLightParams.{name} must be {rule}; got {value!r}")
+                raise InvalidValue(f"LowLightParams.{name} must be {rule}; got {value!r}")
         if isinstance(self.adc_bits, bool) or not isinstance(self.adc_bits, int):
-            raise TypeError(f"LowLightParams.adc_bits must be an integer; got {self.adc_bits!r}")
+            raise InvalidType(f"LowLightParams.adc_bits must be an integer; got {self.adc_bits!r}")
         if not 1 <= self.adc_bits <= 16:
-            raise ValueError(f"LowLightParams.adc_bits must be in 1..16; got {self.adc_bits}")
+            raise InvalidValue(f"LowLightParams.adc_bits must be in 1..16; got {self.adc_bits}")
 
 
 #: Named settings, from a lit street at night to a scene barely above the noise floor
@@ -147,7 +148,7 @@ def frame_rng(seed: int, frame_index: int, sequence: str = "") -> np.random.Gene
     """
     for name, value in (("seed", seed), ("frame_index", frame_index)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise ValueError(f"{name} must be a non-negative integer; got {value!r}")
+            raise InvalidValue(f"{name} must be a non-negative integer; got {value!r}")
     key = zlib.crc32(sequence.encode("utf-8"))
     return np.random.default_rng(np.random.SeedSequence([int(seed), key, int(frame_index)]))
 
@@ -226,12 +227,12 @@ def darken_frame(
         If ``rgb`` has the wrong shape or the seed/index is negative.
     """
     if not isinstance(params, LowLightParams):
-        raise TypeError(f"params must be LowLightParams; got {type(params).__name__}")
+        raise InvalidType(f"params must be LowLightParams; got {type(params).__name__}")
     rgb = np.asarray(rgb)
     if rgb.dtype != np.uint8:
-        raise TypeError(f"rgb must be uint8; got {rgb.dtype}")
+        raise InvalidType(f"rgb must be uint8; got {rgb.dtype}")
     if not (rgb.ndim == 2 or (rgb.ndim == 3 and rgb.shape[2] == 3)):
-        raise ValueError(f"rgb must have shape (H, W, 3) or (H, W); got {rgb.shape}")
+        raise InvalidValue(f"rgb must have shape (H, W, 3) or (H, W); got {rgb.shape}")
     rng = frame_rng(seed, frame_index, sequence)
     return _encode_lut(params.adc_bits)[_adc_codes(_DECODE_LUT[rgb], params, rng)]
 
@@ -324,10 +325,10 @@ def parse_darken(spec: str) -> tuple[LowLightParams, int]:
     if not seed_text and name.isdigit():
         name, seed_text = "night", name
     if name not in LOWLIGHT_PRESETS:
-        raise ValueError(
+        raise InvalidValue(
             f"unknown low-light preset {name!r}; choose from {', '.join(LOWLIGHT_PRESETS)}"
         )
     seed_text = seed_text or "0"
     if not seed_text.isdigit():
-        raise ValueError(f"darken seed must be a non-negative integer; got {seed_text!r}")
+        raise InvalidValue(f"darken seed must be a non-negative integer; got {seed_text!r}")
     return LOWLIGHT_PRESETS[name], int(seed_text)

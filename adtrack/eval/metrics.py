@@ -43,6 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
+
 #: Overlap thresholds of the success plot: ``0:0.05:1`` (21 values).
 OVERLAP_THRESHOLDS: np.ndarray = np.round(np.arange(21) * 0.05, 10)
 #: Centre-error thresholds of the precision plot, pixels: ``0:1:50`` (51 values).
@@ -78,7 +80,7 @@ def as_boxes(boxes: np.ndarray | Sequence[Sequence[float]], name: str = "boxes")
     if arr.ndim == 1 and arr.shape[0] == 4:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 4:
-        raise ValueError(f"{name} must have shape (N, 4) as (x, y, w, h); got shape {arr.shape}")
+        raise InvalidValue(f"{name} must have shape (N, 4) as (x, y, w, h); got shape {arr.shape}")
     return arr
 
 
@@ -86,7 +88,7 @@ def _pair(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     pred = as_boxes(pred, "pred")
     gt = as_boxes(gt, "gt")
     if pred.shape[0] != gt.shape[0]:
-        raise ValueError(
+        raise InvalidValue(
             f"pred and gt must have the same number of rows; got {pred.shape[0]} and {gt.shape[0]}"
         )
     return pred, gt
@@ -238,10 +240,10 @@ def precision_curve(errors: np.ndarray, thresholds: np.ndarray = CENTER_THRESHOL
 
 def _rate(values: np.ndarray, thresholds: np.ndarray, *, above: bool) -> np.ndarray:
     if values.ndim != 1:
-        raise ValueError(f"per-frame values must be one-dimensional; got shape {values.shape}")
+        raise InvalidValue(f"per-frame values must be one-dimensional; got shape {values.shape}")
     values = values[~np.isnan(values)]
     if values.size == 0:
-        raise ValueError("no frame with valid ground truth: the curve is undefined")
+        raise InvalidValue("no frame with valid ground truth: the curve is undefined")
     thr = np.asarray(thresholds, dtype=np.float64)[None, :]
     hits = values[:, None] > thr if above else values[:, None] <= thr
     return hits.mean(axis=0)
@@ -257,7 +259,7 @@ def curve_value(curve: np.ndarray, thresholds: np.ndarray, at: float) -> float:
     """
     idx = np.flatnonzero(np.isclose(thresholds, at, rtol=0.0, atol=1e-9))
     if idx.size == 0:
-        raise ValueError(f"threshold {at} is not among the curve's thresholds")
+        raise InvalidValue(f"threshold {at} is not among the curve's thresholds")
     return float(curve[idx[0]])
 
 
@@ -339,7 +341,7 @@ def average_scores(scores: Sequence[Scores]) -> Scores:
         If ``scores`` is empty.
     """
     if len(scores) == 0:
-        raise ValueError("cannot average the scores of zero sequences")
+        raise InvalidValue("cannot average the scores of zero sequences")
     weights = [s.sequences for s in scores]
     return Scores(
         success=np.average([s.success for s in scores], axis=0, weights=weights),

@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.darken import MODEL_VERSION, LowLightParams, darken_sequence
 from adtrack.eval.datasets import DatasetError, Problem, Sequence, discover, read_frame
 from adtrack.eval.trackers import resolve_tracker
@@ -99,22 +100,22 @@ class BenchConfig:
         object.__setattr__(self, "out", Path(self.out))
         trackers = tuple(self.trackers)
         if not trackers or any(not isinstance(t, str) or not t for t in trackers):
-            raise ValueError(f"trackers must be a non-empty list of names; got {self.trackers!r}")
+            raise InvalidValue(f"trackers must be a non-empty list of names; got {self.trackers!r}")
         if len(set(trackers)) != len(trackers):
-            raise ValueError(f"trackers must not repeat; got {', '.join(trackers)}")
+            raise InvalidValue(f"trackers must not repeat; got {', '.join(trackers)}")
         object.__setattr__(self, "trackers", trackers)
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 0:
-            raise ValueError(f"workers must be a non-negative integer; got {self.workers!r}")
+            raise InvalidValue(f"workers must be a non-negative integer; got {self.workers!r}")
         if self.max_frames is not None and (
             isinstance(self.max_frames, bool)
             or not isinstance(self.max_frames, int)
             or self.max_frames < 1
         ):
-            raise ValueError(
+            raise InvalidValue(
                 f"max_frames must be a positive integer or None; got {self.max_frames!r}"
             )
         if self.darken is not None and not isinstance(self.darken, LowLightParams):
-            raise TypeError(
+            raise InvalidType(
                 f"darken must be LowLightParams or None; got {type(self.darken).__name__}"
             )
         if (
@@ -122,7 +123,7 @@ class BenchConfig:
             or not isinstance(self.darken_seed, int)
             or (self.darken_seed < 0)
         ):
-            raise ValueError(
+            raise InvalidValue(
                 f"darken_seed must be a non-negative integer; got {self.darken_seed!r}"
             )
 
@@ -184,7 +185,8 @@ def write_result(
     boxes = np.asarray(boxes, dtype=np.float64)
     seconds = np.asarray(seconds, dtype=np.float64)
     if boxes.ndim != 2 or boxes.shape[1] != 4 or seconds.shape != (boxes.shape[0],):
-        raise ValueError(f"need (N, 4) boxes and (N,) seconds; got {boxes.shape}, {seconds.shape}")
+        raise InvalidValue(f"need (N, 4) boxes and (N,) seconds; "
+                           f"got {boxes.shape}, {seconds.shape}")
     one_based = boxes + np.array([1.0, 1.0, 0.0, 0.0])
     box_path, time_path = result_paths(results_dir, tracker, sequence)
     atomic_write(time_path, "".join(f"{s:.9f}\n" for s in seconds))
@@ -208,12 +210,12 @@ class JobOutcome:
 def _box_of(result: object, tracker: str, frame: int) -> tuple[float, ...]:
     box = getattr(result, "box", None)
     if box is None:
-        raise TypeError(
+        raise InvalidType(
             f"{tracker}.update returned {type(result).__name__} without .box at frame {frame}"
         )
     values = tuple(float(v) for v in box)
     if len(values) != 4:
-        raise TypeError(f"{tracker}.update gave a box of {len(values)} values at frame {frame}")
+        raise InvalidType(f"{tracker}.update gave a box of {len(values)} values at frame {frame}")
     return values
 
 
@@ -241,7 +243,7 @@ def track_sequence(
     """
     init_box = sequence.ground_truth[0]
     if not (np.isfinite(init_box).all() and init_box[2] > 0 and init_box[3] > 0):
-        raise ValueError(
+        raise InvalidValue(
             f"sequence {sequence.name}: the first frame has no valid ground-truth box to "
             "initialise from"
         )
@@ -366,7 +368,7 @@ def _check_conditions(config: BenchConfig) -> None:
     if record.is_file():
         stored = json.loads(record.read_text())
         if stored != wanted:
-            raise ValueError(
+            raise InvalidValue(
                 f"{config.out} holds results made under other conditions ({stored}); this run "
                 f"asks for {wanted}: choose another --out or delete {config.out / RESULTS_DIR}"
             )

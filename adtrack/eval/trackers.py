@@ -30,6 +30,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from adtrack.errors import InvalidValue
 from adtrack.interface import (
     Box,
     BoxResult,
@@ -98,12 +99,12 @@ class OpenCVTracker:
         if make is None:
             hint = f"; install {OPENCV_CONTRIB} in place of opencv-python-headless" \
                 if kind in CONTRIB_KINDS else ""
-            raise ValueError(f"this OpenCV build ({cv2.__version__}) has no {kind} "
+            raise InvalidValue(f"this OpenCV build ({cv2.__version__}) has no {kind} "
                              f"tracker{hint}")
         try:
             tracker = make()
         except cv2.error as exc:
-            raise ValueError(f"OpenCV's {kind} tracker cannot be constructed (it needs model "
+            raise InvalidValue(f"OpenCV's {kind} tracker cannot be constructed (it needs model "
                              f"files this project does not download): "
                              f"{str(exc).strip().splitlines()[-1]}") from None
         self.kind = kind

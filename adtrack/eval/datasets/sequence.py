@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from adtrack.errors import InvalidValue
+
 __all__ = ["DatasetError", "DatasetScan", "Loader", "Problem", "Sequence"]
 
 
-class DatasetError(ValueError):
+class DatasetError(InvalidValue):
     """A dataset file that cannot be used; the message names the file and line.
 
     Parameters
@@ -70,13 +72,13 @@ class Sequence:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or "/" in self.name:
-            raise ValueError(
+            raise InvalidValue(
                 f"Sequence.name must be a non-empty string without '/'; got {self.name!r}"
             )
         frames = tuple(Path(p) for p in self.frames)
         gt = np.array(self.ground_truth, dtype=np.float64)
         if gt.ndim != 2 or gt.shape[1] != 4:
-            raise ValueError(
+            raise InvalidValue(
                 f"sequence {self.name}: ground_truth must have shape (N, 4); got {gt.shape}"
             )
         if len(frames) != gt.shape[0]:
@@ -106,7 +108,7 @@ class Sequence:
         if n is None or n >= len(self):
             return self
         if not isinstance(n, int) or n < 1:
-            raise ValueError(f"frame limit must be a positive integer; got {n!r}")
+            raise InvalidValue(f"frame limit must be a positive integer; got {n!r}")
         return Sequence(
             self.name, self.frames[:n], self.ground_truth[:n], self.attributes, self.annotation_path
         )

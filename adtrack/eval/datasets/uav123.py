@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from adtrack.errors import InvalidValue
 from adtrack.eval.datasets.files import (
     NAMES_FILES,
     find_frame_dir,
@@ -55,7 +56,7 @@ class SubSequence:
         if not (isinstance(self.start, int) and isinstance(self.end, int)) or not (
             1 <= self.start <= self.end
         ):
-            raise ValueError(
+            raise InvalidValue(
                 f"sub-sequence {self.name}: need 1 <= start <= end; got start={self.start}, "
                 f"end={self.end}"
             )
