@@ -10,8 +10,8 @@ Model (one update per camera frame; ``s = sqrt(w h)`` the side of the target's v
 box in pixels, ``L`` the light level at the target in lux, :func:`light_level_lux`,
 ``V`` its visibility in [0, 1]):
 
-* two states, *held* (the track overlaps the target, IoU >= 0.1, the env's loss rule)
-  and *lost*;
+* two states, *held* and *lost* (the project's loss rule: lost is a run of IoU < 0.1
+  lasting at least 0.5 s; the fit counts shorter dips as held frames);
 * held -> lost with probability ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V))``
   per frame (``L0`` = :data:`LUX_FLOOR`); the target leaving the image or becoming
   invisible is a loss too; lost -> held with probability ``recover_prob`` per frame
@@ -48,6 +48,7 @@ import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
 from adtrack.tracker import TrackResult
+from envs.loss import ground_truth_lost
 from sim import validation as check
 from sim.lights import PointLight, SpotLight
 
@@ -63,6 +64,12 @@ _LOG_CHI2_2 = math.log(2.0) - 0.5772156649015329
 LOSS_JUMP = 1.5
 #: IoU below which a frame counts as lost (the env's rule, :class:`NightPursuitEnv`).
 LOST_IOU = 0.1
+#: Shortest run of IoU < :data:`LOST_IOU` that is a loss, seconds (the project's rule,
+#: ``scenarios.metrics.LOSS_MIN_S``); the fit counts shorter dips as held.
+LOSS_MIN_S = 0.5
+#: Frame period the fit assumes by default, seconds (``sim.session.SessionConfig``'s
+#: 30 Hz camera, the rate of every shipped scenario).
+FRAME_PERIOD_S = 1.0 / 30.0
 
 
 def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> float:
@@ -420,17 +427,34 @@ def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1.0,
     return raw
 
 
-def _transitions(sample: ErrorSample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """held (bool), and per frame t >= 1 of an episode: whether t-1 exists (same episode)."""
-    held = np.asarray(sample.iou) >= LOST_IOU  # NaN -> False
-    same = np.zeros(len(held), bool)
+def _transitions(sample: ErrorSample, frame_period_s: float,
+                 min_loss_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """held (bool), whether frame t-1 is of the same episode, and target visible.
+
+    A frame is lost when it is in a run of IoU < :data:`LOST_IOU` (NaN: not visible)
+    of at least ``min_loss_s`` seconds within its episode
+    (:func:`envs.loss.ground_truth_lost`); shorter dips are held frames.
+    """
+    iou = np.asarray(sample.iou, float)
+    same = np.zeros(len(iou), bool)
     same[1:] = sample.episode[1:] == sample.episode[:-1]
+    held = np.ones(len(iou), bool)
+    starts = np.flatnonzero(~same)
+    for start, stop in zip(starts, np.append(starts[1:], len(iou)), strict=True):
+        held[start:stop] = ~ground_truth_lost(iou[start:stop], frame_period_s, LOST_IOU,
+                                              min_loss_s)
     visible = np.all(np.isfinite(sample.visible_box), axis=1) & (sample.visible_box[:, 2] > 0)
     return held, same, visible
 
 
-def fit_error_model(sample: ErrorSample) -> TrackerErrorModel:
+def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
+                    min_loss_s: float = LOSS_MIN_S) -> TrackerErrorModel:
     """Fit every parameter of :class:`TrackerErrorModel` to measured frames.
+
+    Held and lost are the project's loss rule: lost frames are runs of IoU
+    < :data:`LOST_IOU` lasting at least ``min_loss_s`` seconds (``frame_period_s``
+    the camera frame period, seconds); shorter dips are held frames, their errors
+    part of the centre/size noise and dropouts, not loss onsets.
 
     Centre noise: least squares of ``ln |e|^2`` on ``[1, ln s, ln(L + L0)]`` over held
     frames, corrected by ``E[ln chi^2_2]``; AR(1) coefficients: lag-1 correlations
@@ -444,7 +468,7 @@ def fit_error_model(sample: ErrorSample) -> TrackerErrorModel:
     ValueError
         With too few held frames (< 50) to fit.
     """
-    held, same, visible = _transitions(sample)
+    held, same, visible = _transitions(sample, frame_period_s, min_loss_s)
     vis, track = sample.visible_box, sample.track_box
     conf = np.asarray(sample.confidence, float)
     good = held & visible & np.all(np.isfinite(track), axis=1)
@@ -509,8 +533,9 @@ def fit_error_model(sample: ErrorSample) -> TrackerErrorModel:
         silhouette_fill=fill, frames=len(held))
 
 
-def error_residuals(model: TrackerErrorModel, sample: ErrorSample,
-                    bins: int = 6) -> dict[str, Any]:
+def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6,
+                    frame_period_s: float = FRAME_PERIOD_S,
+                    min_loss_s: float = LOSS_MIN_S) -> dict[str, Any]:
     """How well ``model`` describes ``sample``: standardised errors and binned rates.
 
     Returns
@@ -521,8 +546,9 @@ def error_residuals(model: TrackerErrorModel, sample: ErrorSample,
         and model per-axis sigma per quantile bin of the side); ``lux_bins`` (light
         level, measured and model loss onsets per held frame); ``onsets_measured``,
         ``onsets_model`` (total, model: the sum of its hazards on the same frames).
+        Held and lost as in :func:`fit_error_model`.
     """
-    held, same, visible = _transitions(sample)
+    held, same, visible = _transitions(sample, frame_period_s, min_loss_s)
     vis, track = np.nan_to_num(sample.visible_box, nan=1.0), sample.track_box
     good = held & visible & np.all(np.isfinite(track), axis=1) & (sample.confidence > 0)
     side = _side(vis)

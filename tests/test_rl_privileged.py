@@ -25,6 +25,7 @@ from envs.tracker_model import (
     ErrorSample,
     ModelTracker,
     TrackerErrorModel,
+    error_residuals,
     fit_error_model,
 )
 
@@ -138,7 +139,8 @@ def test_fit_recovers_known_parameters_from_synthetic_data():
                               loss_logit=(-3.0, -0.6, -0.2, 0.0), recover_prob=0.1,
                               dropout_prob=0.03, confidence_held=(-0.1, 0.3),
                               confidence_lost=(-0.9, 0.5))
-    fitted = fit_error_model(synthetic_sample(truth, episodes=60, frames=400))
+    # the model's own states have no minimum duration: fit them frame by frame
+    fitted = fit_error_model(synthetic_sample(truth, episodes=60, frames=400), min_loss_s=0.0)
     assert fitted.centre_log_sigma == pytest.approx(truth.centre_log_sigma, abs=0.08)
     assert fitted.centre_rho == pytest.approx(0.7, abs=0.05)
     assert fitted.size_mean == pytest.approx(-0.05, abs=0.01)
@@ -151,6 +153,29 @@ def test_fit_recovers_known_parameters_from_synthetic_data():
     for side, lux in ((8.0, 0.1), (20.0, 3.0), (50.0, 40.0)):
         assert float(fitted.loss_hazard(side, lux, 1.0)) == pytest.approx(
             float(truth.loss_hazard(side, lux, 1.0)), rel=0.35)
+
+
+def test_fit_counts_only_losses_of_half_a_second_as_onsets():
+    # one episode at 30 Hz, IoU 0.8 except three 5-frame dips (< 0.5 s) and one
+    # 30-frame loss (1 s): one onset, and the loss recovers once in 30 lost frames
+    frames = 600
+    iou = np.full(frames, 0.8)
+    for start in (50, 150, 250):
+        iou[start:start + 5] = 0.0
+    iou[400:430] = 0.0
+    vis = np.tile([100.0, 80.0, 20.0, 20.0], (frames, 1))
+    track = vis + np.random.default_rng(1).normal(0.0, 1.0, (frames, 4))
+    sample = ErrorSample(
+        episode=np.zeros(frames, int), visible_box=vis, projected_box=vis,
+        visibility=np.ones(frames), lux=np.full(frames, 2.0), track_box=track,
+        confidence=np.full(frames, 0.9), iou=iou, distractor_iou=np.zeros(frames),
+        distractor_visible=np.zeros(frames, bool))
+    fitted = fit_error_model(sample, frame_period_s=1.0 / 30.0)
+    assert fitted.recover_prob == pytest.approx(1.0 / 30.0)
+    residuals = error_residuals(fitted, sample, frame_period_s=1.0 / 30.0)
+    assert residuals["onsets_measured"] == 1.0
+    # frame by frame every dip is an onset
+    assert error_residuals(fitted, sample, min_loss_s=0.0)["onsets_measured"] == 4.0
 
 
 def test_model_parameters_round_trip_and_bad_files_name_the_key(tmp_path):
