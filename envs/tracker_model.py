@@ -67,9 +67,9 @@ LOST_IOU = 0.1
 #: Shortest run of IoU < :data:`LOST_IOU` that is a loss, seconds (the project's rule,
 #: ``scenarios.metrics.LOSS_MIN_S``); the fit counts shorter dips as held.
 LOSS_MIN_S = 0.5
-#: Frame period the fit assumes by default, seconds (``sim.session.SessionConfig``'s
-#: 30 Hz camera, the rate of every shipped scenario).
-FRAME_PERIOD_S = 1.0 / 30.0
+#: Frame period the fit assumes by default, seconds: the 25 Hz camera of every shipped
+#: scenario (a scenario file's ``camera.fps`` default; the collected rows carry no times).
+FRAME_PERIOD_S = 1.0 / 25.0
 
 
 def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> float:
