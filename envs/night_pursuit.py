@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, cast
 
 import cv2
 import gymnasium as gym
@@ -72,7 +72,7 @@ class RewardConfig:
             check.positive(owner, "desired_range_m", self.desired_range_m)
 
 
-class NightPursuitEnv(gym.Env):
+class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
     """Chase a target at night with a gimbal camera, the tracker in the loop.
 
     ## Description
@@ -241,7 +241,11 @@ class NightPursuitEnv(gym.Env):
       added later (defaults unchanged).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    # gymnasium declares ``metadata`` an instance attribute with a class-level default (read
+    # before construction); __init__ replaces it with a copy, so the class dict is never changed.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
+    observation_space: spaces.Dict
+    action_space: spaces.Box
 
     def __init__(self, scenario: Any = "urban_night_car", tracker: str | None = "adtrack",
                  resolution: tuple[int, int] | None = None, render_mode: str | None = None,
@@ -350,9 +354,7 @@ class NightPursuitEnv(gym.Env):
                 f"at step {self._episode_steps}): call reset() first")
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
                     -1.0, 1.0)
-        command = a * self._scale
-        setpoint = VelocitySetpoint(*(float(v) for v in command[:4]))
-        gimbal = (float(command[4]), float(command[5])) if self.agent_gimbal else None
+        setpoint, gimbal = self.command_of(a)
         step = self.loop.step(setpoint, gimbal)
         self.last_step = step
         self._episode_steps += 1
@@ -391,6 +393,19 @@ class NightPursuitEnv(gym.Env):
         if self.agent_gimbal:
             command += list(self.last_step.gimbal_rates)
         return np.clip(np.array(command) / self._scale, -1.0, 1.0).astype(np.float32)
+
+    def command_of(self, action: Any) -> tuple[VelocitySetpoint, tuple[float, float] | None]:
+        """What a normalised action commands (clipped to [-1, 1], times the action scales).
+
+        Returns the velocity setpoint (m/s forward, right, down; yaw rate rad/s) and,
+        with ``agent_gimbal``, the gimbal (pitch, yaw) rates in rad/s (None without).
+        """
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
+                    -1.0, 1.0)
+        command = a * self._scale
+        setpoint = VelocitySetpoint(*(float(v) for v in command[:4]))
+        gimbal = (float(command[4]), float(command[5])) if self.agent_gimbal else None
+        return setpoint, gimbal
 
     def render(self) -> np.ndarray | None:
         """The HUD frame (``render_mode="rgb_array"``): (H', W', 3) uint8 RGB, else None.
@@ -439,8 +454,7 @@ class NightPursuitEnv(gym.Env):
     def _observation(self, step: LoopStep) -> dict[str, Any]:
         w, h = self.loop.width, self.loop.height
         obs: dict[str, Any] = {}
-        space = self.observation_space
-        if step.track is None and isinstance(space, spaces.Dict) and "box" in space.spaces:
+        if step.track is None and "box" in self.observation_space.spaces:
             # a frame without a track (the tracker failed on it, or was stopped)
             obs["box"] = np.zeros(4, np.float32)
             obs["confidence"] = np.zeros(1, np.float32)
@@ -460,7 +474,7 @@ class NightPursuitEnv(gym.Env):
         obs["velocity"] = np.clip(velocity, -MAX_OBS_SPEED_MPS, MAX_OBS_SPEED_MPS).astype(
             np.float32)
         obs["attitude"] = np.clip(drone.euler, -math.pi, math.pi).astype(np.float32)
-        space = self.observation_space["gimbal"]
+        space = cast(spaces.Box, self.observation_space["gimbal"])
         obs["gimbal"] = np.clip(np.array([step.gimbal_pitch_rad, step.gimbal_yaw_rad],
                                          np.float32), space.low, space.high)
         if self.include_image:

@@ -225,8 +225,10 @@ def box_mesh(half_extents: object, uv: tuple[float, float] = (0.5, 0.5),
         outward[axis] = sign
         if np.cross(corners[1] - corners[0], corners[2] - corners[0]) @ outward < 0:
             corners = corners[::-1]
-        if tile_m is None or (axis == 2 and top_uv is not None):
-            uvs = np.tile(uv if tile_m is None else top_uv, (4, 1))
+        if tile_m is None:
+            uvs = np.tile(uv, (4, 1))
+        elif axis == 2 and top_uv is not None:
+            uvs = np.tile(top_uv, (4, 1))
         elif axis == 2:
             uvs = corners[:, :2] / np.asarray(tile_m)
         else:
@@ -309,8 +311,11 @@ class Palette:
         self.patch_px = patch_px
         self._colours: dict[tuple[float, ...], int] = {}
 
-    def uv(self, colour: Colour, emission_cd_m2: Colour = (0.0, 0.0, 0.0)) -> tuple[float, float]:
+    def uv(self, colour: Colour | np.ndarray,
+           emission_cd_m2: Colour = (0.0, 0.0, 0.0)) -> tuple[float, float]:
         """UV of the patch centre for ``colour`` emitting ``emission_cd_m2`` (added on first use).
+
+        ``colour`` is a (3,) linear albedo (a tuple or an array), clipped to [0, 1].
 
         Raises
         ------
@@ -331,7 +336,7 @@ class Palette:
 
     def _fill(self, dtype: type, values) -> np.ndarray:
         size = self.patch_px
-        img = np.zeros((self.SIDE * size, self.SIDE * size, 3), dtype)
+        img: np.ndarray = np.zeros((self.SIDE * size, self.SIDE * size, 3), dtype)
         for key, index in self._colours.items():
             col, row = index % self.SIDE, index // self.SIDE
             img[row * size:(row + 1) * size, col * size:(col + 1) * size] = values(key)

@@ -39,10 +39,11 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numba
 import numpy as np
@@ -53,6 +54,8 @@ from sim.assets import AssetRegistry, Mesh, box_mesh, cylinder_mesh, ellipsoid_m
 from sim.render import RenderBuffers, SurfaceGeometry
 
 if TYPE_CHECKING:
+    import moderngl
+
     from sim.camera import CameraPose, Intrinsics
 
 LOG = logging.getLogger(__name__)
@@ -132,13 +135,15 @@ void main() {
 
 
 @lru_cache(maxsize=2)
-def _context_for(pid: int) -> tuple[object | None, str]:
+def _context_for(pid: int) -> tuple[moderngl.Context | None, str]:
     """Create process ``pid``'s EGL context; return ``(context, "")`` or ``(None, reason)``."""
     os.environ.setdefault("LP_NUM_THREADS", "0")
     try:
         import moderngl
 
-        ctx = moderngl.create_standalone_context(backend="egl", require=330)
+        # moderngl 5.13's stub types every ``**settings`` value as a dict; backend is a str.
+        ctx = moderngl.create_standalone_context(
+            backend="egl", require=330)  # type: ignore[arg-type]
         # Dropped GL objects are queued and freed by ctx.gc() while this context is
         # current (at each render), never from a finaliser under another context.
         ctx.gc_mode = "context_gc"
@@ -150,7 +155,7 @@ def _context_for(pid: int) -> tuple[object | None, str]:
     return ctx, ""
 
 
-def _context_or_error() -> tuple[object | None, str]:
+def _context_or_error() -> tuple[moderngl.Context | None, str]:
     """The context of this process (a forked child makes its own: none survives a fork)."""
     return _context_for(os.getpid())
 
@@ -160,7 +165,7 @@ def available() -> bool:
     return _context_or_error()[0] is not None
 
 
-def context():
+def context() -> moderngl.Context:
     """The process's moderngl context (RuntimeError naming the reason when unavailable)."""
     ctx, reason = _context_or_error()
     if ctx is None:
@@ -175,12 +180,12 @@ def device() -> str:
 
 
 @lru_cache(maxsize=4)
-def _program_for(pid: int, emissive: bool):
+def _program_for(pid: int, emissive: bool) -> moderngl.Program:
     source = _FRAGMENT.replace("#version 330", f"#version 330\n#define EMISSIVE {int(emissive)}", 1)
     return context().program(vertex_shader=_VERTEX, fragment_shader=source)
 
 
-def _program(emissive: bool):
+def _program(emissive: bool) -> moderngl.Program:
     """The G-buffer shader program of this process's context, with or without emission.
 
     Draws without an emission map use the program that packs an emission of 0
@@ -188,6 +193,11 @@ def _program(emissive: bool):
     at 320x240 where facades fill the view).
     """
     return _program_for(os.getpid(), emissive)
+
+
+def _uniform(program: moderngl.Program, name: str) -> moderngl.Uniform:
+    """``program``'s uniform ``name`` (moderngl types a member lookup as any kind of member)."""
+    return cast("moderngl.Uniform", program[name])
 
 
 def _primitive_mesh(geometry: int, dimensions: tuple[float, ...]) -> Mesh | None:
@@ -223,7 +233,7 @@ def _read_obj(path: str) -> Mesh:
     return Mesh(np.array(v), np.array(vn), np.array(vt), np.array(faces))
 
 
-def _matrix(position: object, quaternion: object) -> np.ndarray:
+def _matrix(position: Sequence[float], quaternion: Sequence[float]) -> np.ndarray:
     """(4, 4) float32 model matrix of a PyBullet pose, column-major ready (transposed)."""
     m = np.eye(4)
     m[:3, :3] = np.reshape(p.getMatrixFromQuaternion(quaternion), (3, 3))
@@ -329,9 +339,9 @@ _HALF_SCALE = np.ldexp(np.float32(1.0), np.arange(32) - 25).astype(np.float32)
 @dataclass
 class _Draw:
     body: int
-    vao: object
-    texture: object
-    emission: tuple[object, float] | None  # 8-bit emission texture and its scale, cd/m^2
+    vao: moderngl.VertexArray
+    texture: moderngl.Texture
+    emission: tuple[moderngl.Texture, float] | None  # 8-bit emission texture and its scale, cd/m^2
     colour: tuple[float, float, float, float]
     local: np.ndarray  # (4, 4) visual frame in the body frame
     buffers: tuple  # the vertex and index buffers the vertex array draws from
@@ -373,13 +383,13 @@ class GLRenderer:
         # Two targets: body id, albedo and emission packed in one RGBA32UI, normal and
         # depth in one RGBA32F (two read-backs a frame).
         self._targets = [ctx.texture(size, 4, dtype="u4"), ctx.texture(size, 4, dtype="f4")]
-        self._depth = ctx.depth_renderbuffer(size)
-        self._fbo = ctx.framebuffer(color_attachments=self._targets,
+        self._depth: moderngl.Renderbuffer | None = ctx.depth_renderbuffer(size)
+        self._fbo: moderngl.Framebuffer | None = ctx.framebuffer(color_attachments=self._targets,
                                     depth_attachment=self._depth)
         self._white = ctx.texture((1, 1), 4, data=bytes([255, 255, 255, 255]))
-        self._gl_emission: dict[int, tuple[object, float]] = {}
+        self._gl_emission: dict[int, tuple[moderngl.Texture, float]] = {}
         self._commands = ctx.buffer(reserve=20, dynamic=True)  # sized in _scan
-        self._gl_textures: dict[int, object] = {}
+        self._gl_textures: dict[int, moderngl.Texture] = {}
         self._draws: list[_Draw] = []
         self._bodies: tuple[int, ...] = ()
         self._buf_packed = np.empty((self.height, self.width, 4), np.uint32)
@@ -387,7 +397,7 @@ class GLRenderer:
 
     # -- scene
 
-    def _texture(self, texture_id: int):
+    def _texture(self, texture_id: int) -> moderngl.Texture:
         if texture_id < 0 or texture_id not in self.assets.textures:
             return self._white
         if texture_id not in self._gl_textures:
@@ -402,7 +412,7 @@ class GLRenderer:
             self._gl_textures[texture_id] = tex
         return self._gl_textures[texture_id]
 
-    def _emission_texture(self, texture_id: int) -> tuple[object, float] | None:
+    def _emission_texture(self, texture_id: int) -> tuple[moderngl.Texture, float] | None:
         """``texture_id``'s emission map as an 8-bit texture and its scale, or None.
 
         Texels hold ``round(255 L / L_max)`` (``L_max`` the map's largest luminance,
@@ -457,7 +467,7 @@ class GLRenderer:
                 mesh = self._mesh_of(shape)
                 if mesh is None or len(mesh.indices) == 0:
                     continue
-                rgba = tuple(float(c) for c in shape[7])
+                red, green, blue, alpha = (float(c) for c in shape[7])
                 if shape[2] == p.GEOM_SPHERE and shape[3][0] < 1e-3:
                     continue  # sim.assets.hidden_visual: collision-only bodies
                 texture_id = self.assets.body_textures.get(body, -1)
@@ -470,7 +480,7 @@ class GLRenderer:
                 vao = self._ctx.vertex_array(self._programs[emission is not None],
                                              [(vbo, "3f 3f 2f", "in_pos", "in_normal", "in_uv")],
                                              index_buffer=ibo, index_element_size=4)
-                self._draws.append(_Draw(body, vao, texture, emission, rgba,
+                self._draws.append(_Draw(body, vao, texture, emission, (red, green, blue, alpha),
                                          _matrix(shape[5], shape[6]),
                                          (vbo, ibo), ranges, corners, corners.mean(axis=1)))
         self._bodies = bodies
@@ -513,33 +523,38 @@ class GLRenderer:
         if (intrinsics.width, intrinsics.height) != (self.width, self.height):
             raise InvalidValue(f"GLRenderer renders {self.width}x{self.height}, intrinsics are "
                              f"{intrinsics.width}x{intrinsics.height}")
+        fbo = self._fbo
+        if fbo is None:
+            raise RuntimeError("GLRenderer.render() called after close()")
         with self._ctx:
             self._ctx.gc()
-            return self._draw(pose, intrinsics, near_m, far_m)
+            return self._draw(fbo, pose, intrinsics, near_m, far_m)
 
-    def _draw(self, pose: CameraPose, intrinsics: Intrinsics, near_m: float,
-              far_m: float) -> RenderBuffers:
+    def _draw(self, fbo: moderngl.Framebuffer, pose: CameraPose, intrinsics: Intrinsics,
+              near_m: float, far_m: float) -> RenderBuffers:
         self._scan()
         w, h = self.width, self.height
         for prog in self._programs:
-            prog["world_to_cam"].write(np.ascontiguousarray(pose.rotation, np.float32).tobytes())
-            prog["cam_pos"].value = tuple(float(x) for x in pose.position)
-            prog["proj"].value = (2.0 * intrinsics.fx / w, 2.0 * intrinsics.cx / w - 1.0,
+            _uniform(prog, "world_to_cam").write(
+                np.ascontiguousarray(pose.rotation, np.float32).tobytes())
+            _uniform(prog, "cam_pos").value = tuple(float(x) for x in pose.position)
+            _uniform(prog, "proj").value = (2.0 * intrinsics.fx / w, 2.0 * intrinsics.cx / w - 1.0,
                                   2.0 * intrinsics.fy / h, 2.0 * intrinsics.cy / h - 1.0)
-            prog["depth_ab"].value = ((far_m + near_m) / (far_m - near_m),
+            _uniform(prog, "depth_ab").value = ((far_m + near_m) / (far_m - near_m),
                                       -2.0 * far_m * near_m / (far_m - near_m))
-            prog["albedo_map"].value = 0
-        self._programs[1]["emission_map"].value = 1
+            _uniform(prog, "albedo_map").value = 0
+        _uniform(self._programs[1], "emission_map").value = 1
         ctx = self._ctx
-        self._fbo.use()
+        fbo.use()
         ctx.viewport = (0, 0, w, h)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)
         # Only the packed target (body id 0: sky) and the depth need clearing; _read
         # fills the normal-depth target's sky pixels.
-        self._fbo.color_mask = (_MASK_ON, _MASK_OFF)
-        self._fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self._fbo.color_mask = (_MASK_ON, _MASK_ON)
+        # (moderngl takes a mask per colour attachment; its stub knows only one mask)
+        fbo.color_mask = (_MASK_ON, _MASK_OFF)  # type: ignore[assignment]
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        fbo.color_mask = (_MASK_ON, _MASK_ON)  # type: ignore[assignment]
         # Bodies nearest first, and within each its visible chunks nearest first, so
         # that the depth test rejects hidden fragments before they are shaded; one
         # indirect multi-draw call per body.
@@ -556,24 +571,25 @@ class GLRenderer:
         batches.sort(key=lambda batch: batch[0])
         for _, draw, model, chunks in batches:
             prog = self._programs[draw.emission is not None]
-            prog["model"].write(np.ascontiguousarray(model.T, dtype=np.float32).tobytes())
-            prog["colour"].value = draw.colour
-            prog["body"].value = draw.body
+            _uniform(prog, "model").write(
+                np.ascontiguousarray(model.T, dtype=np.float32).tobytes())
+            _uniform(prog, "colour").value = draw.colour
+            _uniform(prog, "body").value = draw.body
             draw.texture.use(0)
             if draw.emission is not None:
                 draw.emission[0].use(1)
-                prog["emission_scale"].value = draw.emission[1]
+                _uniform(prog, "emission_scale").value = draw.emission[1]
             commands = np.zeros((chunks.size, 5), np.uint32)  # count, instances, first, 0, 0
             commands[:, 0] = draw.ranges[chunks, 1]
             commands[:, 1] = 1
             commands[:, 2] = draw.ranges[chunks, 0]
             self._commands.write(commands.tobytes())
             draw.vao.render_indirect(self._commands, count=chunks.size)
-        return self._read(intrinsics, far_m)
+        return self._read(fbo, intrinsics, far_m)
 
-    def _read(self, intrinsics: Intrinsics, far_m: float) -> RenderBuffers:
+    def _read(self, fbo: moderngl.Framebuffer, intrinsics: Intrinsics,
+              far_m: float) -> RenderBuffers:
         """Read the targets back and unpack them into planes (see :func:`_unpack`)."""
-        fbo = self._fbo
         fbo.read_into(self._buf_packed, components=4, attachment=0, dtype="u4")
         fbo.read_into(self._buf_nd, components=4, attachment=1, dtype="f4")
         h, w = self.height, self.width
@@ -592,10 +608,13 @@ class GLRenderer:
                              geometry=geometry, renderer="gl", emission=emission)
 
     def close(self) -> None:
-        """Drop this renderer's GL objects (freed at the context's next collection)."""
+        """Drop this renderer's GL objects (freed at the context's next collection).
+
+        The 1x1 white texture stays until the renderer itself is dropped.
+        """
         self._draws = []
         self._targets, self._gl_textures, self._gl_emission = [], {}, {}
-        self._depth = self._fbo = self._white = None
+        self._depth = self._fbo = None
 
 
 if __name__ == "__main__":

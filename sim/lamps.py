@@ -158,7 +158,8 @@ class LampConfig:
 
     def light_at(self, position: object, name: str) -> SpotLight:
         """The downward luminaire light at ``position`` (3,), metres."""
-        return SpotLight(position, (0.0, 0.0, -1.0), self.intensity_cd, self.inner_angle_rad,
+        x, y, z = check.vector("LampConfig.light_at", "position", position, 3)
+        return SpotLight((x, y, z), (0.0, 0.0, -1.0), self.intensity_cd, self.inner_angle_rad,
                          self.outer_angle_rad, self.colour, name)
 
 

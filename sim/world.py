@@ -32,6 +32,7 @@ from __future__ import annotations
 import itertools
 import math
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -533,6 +534,6 @@ class World:
         self.close()
 
 
-def _fmt(v: object) -> str:
-    x, y, z = v  # type: ignore[misc]
+def _fmt(v: Iterable[float]) -> str:
+    x, y, z = v
     return f"({x:.2f}, {y:.2f}, {z:.2f})"
