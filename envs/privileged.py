@@ -1,10 +1,20 @@
 """The privileged (fast) pursuit loop: same physics, targets and servo, no camera frame.
 
-:class:`PrivilegedLoop` steps exactly the world of :class:`envs.loop.PursuitLoop` (the
-same :class:`sim.world.World`, vehicle limits, gimbal and frame timing, so the same
+:class:`PrivilegedLoop` steps the world of :class:`envs.loop.PursuitLoop` (the same
+:class:`sim.world.World`, vehicle limits, gimbal and frame timing, so the same
 dynamics for the same setpoints and seeds), but instead of rendering a night frame
 and running the tracker on it, it makes the track from the ground truth through the
-fitted tracker-error model (:mod:`envs.tracker_model`). The confidence goes through
+fitted tracker-error model (:mod:`envs.tracker_model`).
+
+Physics (:meth:`GeometrySession.step`): in velocity mode the drone is flown over the
+whole frame by one compiled call (:class:`envs.drone_kernel.DroneIntegrator`: the same
+controller, motors, drag, wind draws and Bullet's integration, so PyBullet's
+trajectory to round-off), the targets step at the physics rate as in the world (their
+PyBullet bodies are placed once, at the frame's end), and then one PyBullet contact
+query gives the crash flag. There is no contact response: a drone that touches
+something in the middle of a frame and leaves it before the frame's end is not
+reported (the full loop reads its contacts after the frame's last step too, but
+bounces). With open-loop motor commands or the thrust cut, PyBullet steps the world. The confidence goes through
 the real loss detector (:class:`envs.loss.LossDetector`) and the visual servo runs
 on the modelled track (``"ibvs"``) or on the projected ground-truth box
 (``"oracle"``), as in the full loop.
@@ -32,6 +42,7 @@ import pybullet as p
 
 from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.metrics import iou as box_iou
+from envs.drone_kernel import DroneIntegrator
 from envs.loop import CONTROLLERS, LoopConfig, LoopStep, loop_config_of, overlaps_image
 from envs.loss import LossDetector, TrackStatus
 from envs.servo import ServoInput, VisualServo
@@ -71,6 +82,54 @@ class GeometrySession(Session):
         self._no_mask = np.zeros((intr.height, intr.width), bool)
         self._far = np.full((intr.height, intr.width), np.inf, np.float32)
         self._lux = math.nan
+        # No frame is exposed, so the exposure stays the sensor's starting one.
+        self._exposure_s = self.night.sensor.exposure.exposure_s
+        self.integrator = DroneIntegrator(world.config.quadrotor, world.config.controller,
+                                          world.dt)
+        self._flying = False  # whether the integrator holds the drone's state
+
+    def reset(self, seed: int | None = None) -> CameraFrame:
+        """Reset the world and the gimbal (not the sensor: nothing is exposed); frame 0."""
+        self.world.reset(seed)
+        self.camera.gimbal.reset()
+        self.index = 0
+        self._flying = False
+        return self._capture({"physics": 0.0})
+
+    def step(self) -> CameraFrame:
+        """Advance to the next camera frame (module docstring: the physics) and return it."""
+        world = self.world
+        drone = world.drone
+        t0 = time.thread_time()
+        self.index += 1
+        frame_time = self.index / self.config.camera_hz
+        dt = world.dt
+        steps, clock = 0, world.time_s
+        while clock < frame_time - 1e-9:  # the step count of Session.step
+            clock += dt
+            steps += 1
+        if drone.mode != "velocity":  # open-loop motors or thrust cut: PyBullet flies them
+            self._flying = False
+            for _ in range(steps):
+                world.step()
+                self.camera.gimbal.step(dt)
+            return self._capture({"physics": 1e3 * (time.thread_time() - t0)})
+        if not self._flying:
+            self.integrator.load(drone)
+            self._flying = True
+        chasers = self.integrator.fly(drone.setpoint, world.wind.steps(steps))
+        gimbal = self.camera.gimbal
+        for k in range(steps):
+            chaser = chasers[k]
+            for target in world.targets:
+                target.step(dt, chaser, place=False)
+            gimbal.step(dt)
+            world.time_s += dt
+        for target in world.targets:
+            target.place()
+        drone.set_body_state(self.integrator.body, self.integrator.motor_speeds)
+        p.performCollisionDetection(physicsClientId=world.client)
+        return self._capture({"physics": 1e3 * (time.thread_time() - t0)})
 
     def _capture(self, timing: dict[str, float]) -> CameraFrame:
         world = self.world
@@ -83,8 +142,7 @@ class GeometrySession(Session):
         truth = self._visible(ground_truth(self._no_mask, box, pose, intr, self._far))
         others = tuple(self._distractor(t, pose) for t in world.targets[1:])
         if self.index % LIGHT_PERIOD_FRAMES == 0:
-            exposure = self.night.sensor.exposure.exposure_s
-            self._lux = light_level_lux(world, target.position, exposure)
+            self._lux = light_level_lux(world, target.position, self._exposure_s)
         lux = self._lux
         self.last_timing_ms = {**timing, "render": 0.0, "night": 0.0,
                                "truth": 1e3 * (time.thread_time() - t0)}

@@ -370,6 +370,37 @@ class Quadrotor:
         """
         return p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
 
+    def body_state(self) -> tuple[tuple[float, ...], ...]:
+        """PyBullet's base state as it stores it, for an integrator that flies the body itself.
+
+        Returns
+        -------
+        position, quaternion, velocity, angular_velocity : tuple of float
+            Centre of mass (ENU m), ``(x, y, z, w)``, velocity (ENU m/s) and angular
+            velocity (world axes, rad/s).
+        """
+        position, quaternion = p.getBasePositionAndOrientation(self.body_id,
+                                                               physicsClientId=self.client)
+        velocity, angular = p.getBaseVelocity(self.body_id, physicsClientId=self.client)
+        return position, quaternion, velocity, angular
+
+    def set_body_state(self, body: np.ndarray, motor_speeds: np.ndarray) -> None:
+        """Put the body where an outside integrator flew it (:mod:`envs.drone_kernel`).
+
+        Parameters
+        ----------
+        body : (13,) float
+            Position (ENU m), quaternion ``(x, y, z, w)``, velocity (m/s), angular
+            velocity (world axes, rad/s), the layout of :meth:`body_state`.
+        motor_speeds : (4,) float
+            Rotor speeds, rad/s, rotor order.
+        """
+        values = np.asarray(body, dtype=np.float64).tolist()
+        p.resetBasePositionAndOrientation(self.body_id, values[0:3], values[3:7],
+                                          physicsClientId=self.client)
+        p.resetBaseVelocity(self.body_id, values[7:10], values[10:13], physicsClientId=self.client)
+        self.motor_speeds = np.array(motor_speeds, dtype=np.float64)
+
     def state(self) -> QuadState:
         """Current state (see :class:`QuadState`)."""
         pos, quat = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)

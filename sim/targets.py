@@ -236,18 +236,24 @@ class Target:
         self.state = self.mover.reset(rng)
         self.time_s = 0.0
         self.acceleration = np.zeros(3)
-        self._place()
+        self.place()
 
-    def step(self, dt: float, chaser_position: np.ndarray) -> None:
-        """Advance the motion by ``dt`` seconds given the chaser position (3,) and move the body."""
+    def step(self, dt: float, chaser_position: np.ndarray, place: bool = True) -> None:
+        """Advance the motion by ``dt`` seconds given the chaser position (3,) and move the body.
+
+        ``place=False`` leaves the PyBullet body where it was (a caller that steps no
+        PyBullet physics in between places it once, :meth:`place`).
+        """
         self.state = self.mover.advance(self.state, dt, chaser_position)
         self.time_s += dt
         blend = 1.0 - math.exp(-dt / ACCEL_FILTER_S)
         old, raw = self.acceleration.tolist(), self.state.acceleration.tolist()
         self.acceleration = np.array([old[i] + blend * (raw[i] - old[i]) for i in range(3)])
-        self._place()
+        if place:
+            self.place()
 
-    def _place(self) -> None:
+    def place(self) -> None:
+        """Move the PyBullet body to the motion's current pose."""
         centre = [x + o for x, o in zip(self.state.position.tolist(), self._offset, strict=True)]
         p.resetBasePositionAndOrientation(self.body_id, centre, self.quaternion,
                                           physicsClientId=self.client)

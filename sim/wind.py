@@ -102,3 +102,20 @@ class WindModel:
         """Advance the gusts by one ``dt`` and return the new wind velocity (3,) m/s."""
         self._gust = self._a * self._gust + self._drive * self._rng.standard_normal(3)
         return self.velocity
+
+    def steps(self, count: int) -> np.ndarray:
+        """Advance ``count`` steps at once; the wind of each, (count, 3) m/s.
+
+        The same values, bit for bit, as ``count`` calls of :meth:`step` (one draw of
+        ``(count, 3)`` normals is the stream of ``count`` draws of 3; the recursion is
+        the same float arithmetic), at a fraction of the cost.
+        """
+        noise = self._rng.standard_normal((count, 3)).tolist()
+        a, drive, mean = self._a, self._drive.tolist(), self._mean.tolist()
+        gust = self._gust.tolist()
+        out = []
+        for row in noise:
+            gust = [a * gust[i] + drive[i] * row[i] for i in range(3)]
+            out.append([mean[i] + gust[i] for i in range(3)])
+        self._gust = np.array(gust)
+        return np.array(out).reshape(count, 3)

@@ -56,7 +56,10 @@ def test_zero_noise_observation_is_the_ground_truth_box():
 
 
 def test_privileged_mode_flies_the_same_dynamics_as_the_full_loop():
-    # the agent drives the gimbal, so the track cannot feed back: same actions, same world
+    # the agent drives the gimbal, so the track cannot feed back: same actions, same world.
+    # The privileged drone is flown by envs.drone_kernel, the full loop's by PyBullet: the
+    # same arithmetic up to round-off (test_drone_kernel bounds it over 10 s), so the
+    # positions agree to a nanometre and the projected boxes to a millionth of a pixel.
     config = replace(straight_car_config(), duration_s=2.0)
     actions = np.random.default_rng(4).uniform(-0.6, 0.6, (25, 6)).astype(np.float32)
     states = []
@@ -75,8 +78,11 @@ def test_privileged_mode_flies_the_same_dynamics_as_the_full_loop():
         finally:
             env.close()
     for full, fast in zip(*states, strict=True):
-        assert np.array_equal(full[0], fast[0]) and np.array_equal(full[1], fast[1])
-        assert full[2] == fast[2] and full[3] == fast[3] and full[4] == fast[4]
+        assert np.allclose(full[0], fast[0], rtol=0.0, atol=1e-9)
+        assert np.array_equal(full[1], fast[1])
+        assert full[2] == pytest.approx(fast[2], rel=0.0, abs=1e-9)
+        assert np.allclose(full[3], fast[3], rtol=0.0, atol=1e-6)
+        assert np.allclose(full[4], fast[4], rtol=0.0, atol=1e-6)
 
 
 def test_dropout_rate_is_within_binomial_bounds():

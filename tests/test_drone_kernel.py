@@ -1,0 +1,92 @@
+"""The privileged mode's drone integrator against PyBullet, the batched wind, crashes."""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import replace
+
+import numpy as np
+import pybullet as p
+from test_envs_loop import straight_car_config
+
+from envs.drone_kernel import DroneIntegrator
+from envs.night_pursuit import NightPursuitEnv
+from sim.control import VelocitySetpoint
+from sim.wind import WindConfig
+from sim.world import World
+
+GUSTY = WindConfig(mean_mps=(2.0, -1.0, 0.0), gust_sigma_mps=(1.5, 1.5, 0.5))
+#: Setpoints flown for 1 s each: cruise, a hard reversal with climb and yaw (the tilt,
+#: rate and mixer limits saturate), a fast dash turning the other way.
+SETPOINTS = (VelocitySetpoint(3.0, 1.0, -0.5, 0.3), VelocitySetpoint(-6.0, 5.0, 2.0, -1.5),
+             VelocitySetpoint(12.0, 0.0, 0.0, 1.0))
+
+
+def test_wind_steps_are_the_steps_one_by_one():
+    world_a = World(replace(straight_car_config().world, wind=GUSTY), seed=3)
+    world_b = World(replace(straight_car_config().world, wind=GUSTY), seed=3)
+    try:
+        one_by_one = np.array([world_a.wind.step() for _ in range(25)])
+        assert np.array_equal(world_b.wind.steps(25), one_by_one)
+        assert np.array_equal(world_b.wind.velocity, world_a.wind.velocity)
+    finally:
+        world_a.close()
+        world_b.close()
+
+
+def test_integrator_flies_pybullets_trajectory_to_round_off():
+    # 10 s (2,400 steps) with gusts and saturating manoeuvres. The kernel does Bullet's
+    # floating-base arithmetic, so only the order of operations inside Bullet's solve
+    # differs (measured: 2e-13 m after 10 s); the bounds, a nanometre and a nanometre
+    # per second, leave room for other compilers and are 10^8 times below the drone's size.
+    world = World(replace(straight_car_config().world, wind=GUSTY), seed=1)
+    try:
+        drone, wind = world.drone, world.wind
+        integrator = DroneIntegrator(world.config.quadrotor, world.config.controller, world.dt)
+        integrator.load(drone)
+        gusts = copy.deepcopy(wind)
+        reference = []
+        for k in range(2400):
+            drone.set_velocity_setpoint(SETPOINTS[(k // 240) % 3])
+            drone.apply_forces(wind.step())
+            p.stepSimulation(physicsClientId=world.client)
+            reference.append(np.concatenate(drone.body_state()))
+        flown = []
+        for k in range(0, 2400, 10):
+            integrator.fly(SETPOINTS[(k // 240) % 3], gusts.steps(10))
+            flown.append(integrator.body)
+        reference = np.array(reference)[9::10]
+        flown = np.array(flown)
+        assert np.abs(flown[:, 0:3] - reference[:, 0:3]).max() < 1e-9
+        assert np.abs(flown[:, 3:7] - reference[:, 3:7]).max() < 1e-12
+        assert np.abs(flown[:, 7:13] - reference[:, 7:13]).max() < 1e-9
+        assert np.abs(integrator.motor_speeds - drone.motor_speeds).max() < 1e-9
+        travelled = np.linalg.norm(reference[-1, 0:3] - reference[0, 0:3])
+        assert travelled > 20.0  # it did fly the manoeuvres
+    finally:
+        world.close()
+
+
+def test_privileged_mode_crashes_into_the_ground_when_the_full_loop_does():
+    # the privileged mode has no contact response: it finds the crash by a contact query
+    # at the frame's end, as the full loop reads PyBullet's contacts after its last step
+    cfg = straight_car_config(pitch_rad=-math.atan2(1.5, 15.0))
+    low = replace(cfg, world=replace(cfg.world, drone_start=replace(cfg.world.drone_start,
+                                                                    height_m=1.5)))
+    ends = []
+    for source in ("tracker", "model"):
+        env = NightPursuitEnv(low, tracker=None if source == "tracker" else "adtrack",
+                              observation_source=source)
+        try:
+            env.reset(seed=0)
+            for frame in range(100):  # noqa: B007 (the frame it ended on)
+                _, _, terminated, _, info = env.step(np.array([0, 0, 1, 0], np.float32))
+                if terminated:
+                    break
+            ends.append((frame, info["crashed"]))
+        finally:
+            env.close()
+    (full_frame, full_crash), (fast_frame, fast_crash) = ends
+    assert full_crash and fast_crash
+    assert abs(full_frame - fast_frame) <= 1
