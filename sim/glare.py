@@ -21,9 +21,22 @@ import numpy as np
 
 from adtrack.errors import InvalidValue
 from sim.camera import CameraPose, Intrinsics
-from sim.illumination import LightingConfig, _spot_factor, _to_camera, vignetting_map
+from sim.illumination import LightingConfig, camera_light, vignetting_map
 from sim.lights import LocalLight
 from sim.sensor import SensorConfig
+
+
+def _spot_factor(cos_angle: np.ndarray, cos_inner: float, cos_outer: float) -> np.ndarray:
+    """Smoothstep from 0 at ``cos_outer`` to 1 at ``cos_inner`` (a step when they coincide).
+
+    The spot law of :func:`sim.illumination.illuminance`, for the sources in view.
+    """
+    if cos_inner - cos_outer < 1e-9:
+        return (cos_angle >= cos_outer).astype(np.float32)
+    t = cos_angle - np.float32(cos_outer)
+    t *= np.float32(1.0 / (cos_inner - cos_outer))
+    np.clip(t, 0.0, 1.0, out=t)
+    return t * t * (np.float32(3.0) - np.float32(2.0) * t)
 
 
 @lru_cache(maxsize=16)
@@ -141,7 +154,7 @@ def splat_emitters(
     rows = intrinsics.fy * ahead[:, 1] / depth + intrinsics.cy
     inside = (ahead[:, 2] > 0.0) & (cols >= 0.0) & (cols < w) & (rows >= 0.0) & (rows < h)
     for index in np.flatnonzero(inside):
-        cam = _to_camera(lights[index], pose)
+        cam = camera_light(lights[index], pose)
         x, y, z = cam.position
         if z <= 0.0:
             continue

@@ -221,8 +221,22 @@ def vignetting_map(intrinsics: Intrinsics, exponent: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _CameraLight:
-    """A local light expressed in the camera optical frame, ready for evaluation."""
+class CameraLight:
+    """A local light in the camera optical frame (:func:`camera_light`).
+
+    Attributes
+    ----------
+    position : (3,) float64
+        Optical-frame position (x right, y down, z forward), metres.
+    intensity_cd : float
+        Luminous intensity on the axis, candela.
+    colour : Vec3
+        The light's colour weights (sum 1).
+    axis : (3,) float64 or None
+        A spot's unit beam direction in the optical frame; None for a point light.
+    cos_inner, cos_outer : float
+        Cosines of a spot's full-intensity and cut-off half-angles; -1 for a point light.
+    """
 
     position: np.ndarray
     intensity_cd: float
@@ -232,25 +246,22 @@ class _CameraLight:
     cos_outer: float
 
 
-def _to_camera(light: LocalLight, pose: CameraPose) -> _CameraLight:
+def camera_light(light: LocalLight, pose: CameraPose) -> CameraLight:
+    """``light`` (a :class:`PointLight` or :class:`SpotLight`) seen from the camera at ``pose``.
+
+    Raises
+    ------
+    TypeError
+        When ``light`` is neither a point nor a spot light.
+    """
     position = pose.world_to_camera(np.asarray(light.position))
     if isinstance(light, SpotLight):
         axis = np.asarray(light.direction) @ pose.rotation
-        return _CameraLight(position, light.intensity_cd, light.colour, axis,
+        return CameraLight(position, light.intensity_cd, light.colour, axis,
                             math.cos(light.inner_angle_rad), math.cos(light.outer_angle_rad))
     if isinstance(light, PointLight):
-        return _CameraLight(position, light.intensity_cd, light.colour, None, -1.0, -1.0)
+        return CameraLight(position, light.intensity_cd, light.colour, None, -1.0, -1.0)
     raise InvalidType(f"lights must be PointLight or SpotLight, got {light!r}")
-
-
-def _spot_factor(cos_angle: np.ndarray, cos_inner: float, cos_outer: float) -> np.ndarray:
-    """Smoothstep from 0 at ``cos_outer`` to 1 at ``cos_inner`` (a step when they coincide)."""
-    if cos_inner - cos_outer < 1e-9:
-        return (cos_angle >= cos_outer).astype(np.float32)
-    t = cos_angle - np.float32(cos_outer)
-    t *= np.float32(1.0 / (cos_inner - cos_outer))
-    np.clip(t, 0.0, 1.0, out=t)
-    return t * t * (np.float32(3.0) - np.float32(2.0) * t)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -469,7 +480,7 @@ def illuminance(
                  3.0 * np.asarray(sun.colour))
                 for sun in environment.celestial if sun.illuminance_lux > 0.0]
     suns = np.array(sun_rows, np.float32).reshape(-1, 2, 3)
-    cam_lights = sorted((_to_camera(light, pose) for light in lights
+    cam_lights = sorted((camera_light(light, pose) for light in lights
                          if light.intensity_cd > 0.0), key=lambda light: -light.intensity_cd)
     count = len(cam_lights)
     params = np.zeros((count, 12), np.float32)

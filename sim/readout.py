@@ -339,8 +339,11 @@ def _expose_kernel(rate, prnu, dark, t, bank_a, bank_b, rows, key,
 
 def _read_out(rate: np.ndarray, exposure: Exposure, config: SensorConfig,
               pattern: FixedPattern, noise: NoiseSource,
-              lut: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-    """:func:`expose` and, with a :func:`tone_lut` table, the (H, W, 3) uint8 frame, in one pass."""
+              lut: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`expose` and, with a :func:`tone_lut` table, the (H, W, 3) uint8 frame, in one pass.
+
+    Without a table the frame is an empty (0, 0, 3) array.
+    """
     if rate.shape != pattern.prnu_gain.shape:
         raise InvalidValue(f"rate shape {rate.shape} does not match the sensor "
                          f"{pattern.prnu_gain.shape}")
@@ -363,7 +366,7 @@ def _read_out(rate: np.ndarray, exposure: Exposure, config: SensorConfig,
                    np.float32(config.dn_per_electron(exposure.gain)),
                    np.float32(config.black_level_dn + 0.5), np.float32(config.adc_max_dn + 0.5),
                    cdf, guide, np.empty((3, 1), np.uint8) if lut is None else lut, raw, image)
-    return raw, (image if lut is not None else None)
+    return raw, image
 
 
 def expose(
@@ -399,6 +402,18 @@ def expose(
         Raw ADC codes in ``[0, 2**adc_bits - 1]``, black level included.
     """
     return _read_out(rate, exposure, config, pattern, noise, None)[0]
+
+
+def expose_frame(rate: np.ndarray, exposure: Exposure, config: SensorConfig,
+                 pattern: FixedPattern, noise: NoiseSource,
+                 lut: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`expose` and the display frame through ``lut``, in the same compiled pass.
+
+    Parameters are those of :func:`expose`, plus ``lut``, the (3, 2**adc_bits) uint8
+    table of :func:`tone_lut`. Returns the raw (3, H, W) uint16 codes and the (H, W, 3)
+    uint8 RGB frame; the raw codes (and the noise drawn) are those :func:`expose` gives.
+    """
+    return _read_out(rate, exposure, config, pattern, noise, lut)
 
 
 def tone_lut(config: SensorConfig) -> np.ndarray:

@@ -19,9 +19,9 @@ from sim.readout import (
     POISSON_GUIDE_CELLS,
     FixedPattern,
     NoiseSource,
-    _read_out,
     counter_uniforms,
     expose,
+    expose_frame,
     poisson_small,
     tone_lut,
 )
@@ -41,7 +41,7 @@ from sim.sensor_config import (
 __all__ = [
     "LUMA", "POISSON_GRID_E", "POISSON_GUIDE_CELLS", "SENSOR_PRESETS", "Exposure",
     "FixedPattern", "NoiseSource", "Sensor", "SensorConfig", "auto_exposure",
-    "counter_uniforms", "expose", "longest_exposure_s", "meter", "poisson_small",
+    "counter_uniforms", "expose", "expose_frame", "longest_exposure_s", "meter", "poisson_small",
     "sensor_preset", "tone_lut",
 ]
 
@@ -88,6 +88,4 @@ class Sensor:
 
     def read_out(self, rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Expose ``rate`` (3, H, W) e-/s -> ``(raw (3, H, W) uint16, rgb (H, W, 3) uint8)``."""
-        raw, image = _read_out(rate, self.exposure, self.config, self.pattern, self.noise,
-                               self._lut)
-        return raw, image  # type: ignore[return-value]
+        return expose_frame(rate, self.exposure, self.config, self.pattern, self.noise, self._lut)

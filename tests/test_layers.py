@@ -9,6 +9,10 @@ Plugins found through package metadata (entry points) are not seen. An edge
 that goes to a higher layer is an upward import. Edges that run when the module is
 imported (module and class level, outside ``if TYPE_CHECKING:``) form the import-time
 graph, which must have no circle. Tests, benchmarks and examples are outside the layers.
+
+No module takes another module's private names (a leading underscore, dunders aside):
+neither ``from sim.readout import _helper`` (absolute or relative, anywhere in the file)
+nor ``readout._helper`` through a name bound to a project module by an import.
 """
 
 from __future__ import annotations
@@ -26,6 +30,15 @@ LAYERS = ("adtrack", "sim", "envs", "scenarios")
 #: Upward imports that still exist, as (importing module, imported module). The list only
 #: shrinks: the test fails when an entry is no longer found, so remove it with its fix.
 KNOWN_UPWARD: frozenset[tuple[str, str]] = frozenset()
+
+#: Private names that one module still takes from another, as (importing module, module,
+#: name). Shrinks only, like KNOWN_UPWARD: a fixed entry fails the test until removed.
+KNOWN_PRIVATE: frozenset[tuple[str, str, str]] = frozenset({
+    ("scenarios.sweep", "scenarios.sweep_workers", "_import_ray"),
+    ("scenarios.sweep", "scenarios.sweep_workers", "_pool_outcomes"),
+    ("scenarios.sweep", "scenarios.sweep_workers", "_ray_outcomes"),
+    ("scenarios.sweep", "scenarios.sweep_workers", "_serial_outcomes"),
+})
 
 
 @dataclass(frozen=True)
@@ -54,6 +67,22 @@ def _is_type_checking(test: ast.expr) -> bool:
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
         isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
     )
+
+
+def _from_base(module: str, is_package: bool, node: ast.ImportFrom) -> str:
+    """The absolute module that ``node`` (``from ... import``) in ``module`` imports from."""
+    base = node.module or ""
+    if not node.level:
+        return base
+    package = module.split(".")
+    if not is_package:
+        package = package[:-1]
+    package = package[: len(package) - (node.level - 1)]
+    return ".".join([*package, base] if base else package)
+
+
+def _is_private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
 def _dynamic_import_call(node: ast.AST) -> ast.Call | None:
@@ -87,13 +116,7 @@ class _Reader(ast.NodeVisitor):
             self._add(alias.name, node.lineno)
 
     def visit_ImportFrom(self, node: ast.ImportFrom) -> None:
-        base = node.module or ""
-        if node.level:
-            package = self.module.split(".")
-            if not self.is_package:
-                package = package[:-1]
-            package = package[: len(package) - (node.level - 1)]
-            base = ".".join([*package, base] if base else package)
+        base = _from_base(self.module, self.is_package, node)
         for target in self._resolve(base, [a.name for a in node.names]):
             self._add(target, node.lineno)
 
@@ -145,6 +168,63 @@ def import_edges(root: Path, packages: tuple[str, ...] = LAYERS) -> list[Edge]:
             found += [Edge(name, s, line, False) for s, line, _ in reader.strings if s != name]
         edges += [e for e in found if e.target.split(".")[0] in packages and e.target != name]
     return edges
+
+
+def private_imports(root: Path, packages: tuple[str, ...] = LAYERS) -> dict[tuple[str, str, str],
+                                                                           int]:
+    """(module, other module, private name) -> first line, over the modules of ``packages``.
+
+    A private name is taken by ``from other import _name`` and by ``alias._name`` (or
+    ``package.module._name``) where ``alias`` is bound to a module of ``packages`` by an
+    import of the same file.
+    """
+    modules = module_names(root, packages)
+    found: dict[tuple[str, str, str], int] = {}
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        aliases: dict[str, str] = {}  # local name -> project module it is bound to
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.name in modules:
+                        local = alias.asname or alias.name.split(".")[0]
+                        aliases[local] = alias.name if alias.asname else local
+            elif isinstance(node, ast.ImportFrom):
+                base = _from_base(name, path.name == "__init__.py", node)
+                if base.split(".")[0] not in packages:
+                    continue
+                for alias in node.names:
+                    if _is_private(alias.name) and base != name:
+                        found.setdefault((name, base, alias.name), node.lineno)
+                    elif f"{base}.{alias.name}" in modules:
+                        aliases[alias.asname or alias.name] = f"{base}.{alias.name}"
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and _is_private(node.attr):
+                owner = _dotted(node.value, aliases)
+                if owner in modules and owner != name:
+                    found.setdefault((name, owner, node.attr), node.lineno)
+    return found
+
+
+def _dotted(node: ast.expr, aliases: dict[str, str]) -> str | None:
+    """``a.b.c`` with ``a`` replaced by the module it is bound to; None for other forms."""
+    if isinstance(node, ast.Name):
+        return aliases.get(node.id)
+    if isinstance(node, ast.Attribute):
+        base = _dotted(node.value, aliases)
+        return None if base is None else f"{base}.{node.attr}"
+    return None
+
+
+def private_problems(found: dict[tuple[str, str, str], int],
+                     known: frozenset[tuple[str, str, str]]) -> list[str]:
+    """Messages for private names taken that ``known`` does not list, and stale entries."""
+    problems = [f"{m} (line {found[m, other, n]}) takes {n} from {other}: make it public "
+                f"(a name, a docstring) or move it to the module that uses it"
+                for m, other, n in sorted(set(found) - known)]
+    problems += [f"{m} no longer takes {n} from {other}: remove it from the known list"
+                 for m, other, n in sorted(known - set(found))]
+    return problems
 
 
 def upward_imports(edges: list[Edge], layers: tuple[str, ...] = LAYERS) -> set[tuple[str, str]]:
@@ -317,3 +397,45 @@ def test_checker_finds_circles_at_import_time_only(tmp_path: Path):
 def test_checker_resolves_relative_and_absolute_forms(tmp_path: Path, line: str):
     root = _tree(tmp_path, {"adtrack/a.py": line + "\n", "adtrack/b.py": "thing = 1\n"})
     assert ("adtrack.a", "adtrack.b") in {(e.source, e.target) for e in import_edges(root)}
+
+
+def test_no_module_takes_another_modules_private_names_beyond_the_known_list():
+    problems = private_problems(private_imports(ROOT), KNOWN_PRIVATE)
+    assert not problems, "private names taken across modules:\n" + "\n".join(problems)
+
+
+def test_private_name_checker_sees_every_form(tmp_path: Path):
+    root = _tree(tmp_path, {
+        "sim/readout.py": "def _read_out():\n    pass\n\ndef expose():\n    pass\n",
+        "sim/sensor.py": "from sim.readout import _read_out, expose\n",
+        "sim/glare.py": "def f():\n    from .readout import _read_out\n",
+        "sim/camera.py": "from sim import readout\nx = readout._read_out\n",
+        "sim/world.py": "import sim.readout\nx = sim.readout._grid\n",
+        "sim/lamps.py": "import sim.readout as ro\nx = ro._lut\n",
+        "envs/loop.py": "from sim import _private_module\n",
+        "envs/clean.py": ("import numpy as np\nfrom numpy import _core\nfrom sim import readout\n"
+                          "from sim.readout import expose\nx = readout.__name__\n"
+                          "y = np._NoValue\n\ndef _own():\n    pass\n\nz = _own\n"),
+    })
+    assert private_imports(root) == {
+        ("sim.sensor", "sim.readout", "_read_out"): 1,
+        ("sim.glare", "sim.readout", "_read_out"): 2,
+        ("sim.camera", "sim.readout", "_read_out"): 2,
+        ("sim.world", "sim.readout", "_grid"): 2,
+        ("sim.lamps", "sim.readout", "_lut"): 2,
+        ("envs.loop", "sim", "_private_module"): 1,
+    }
+
+
+def test_private_known_list_names_new_takers_and_fixed_ones(tmp_path: Path):
+    root = _tree(tmp_path, {
+        "sim/readout.py": "def _a():\n    pass\n",
+        "sim/sensor.py": "from sim.readout import _a\n",
+        "sim/glare.py": "from sim.readout import _a\n",
+    })
+    known = frozenset({("sim.sensor", "sim.readout", "_a"), ("sim.isp", "sim.readout", "_b")})
+    assert private_problems(private_imports(root), known) == [
+        "sim.glare (line 1) takes _a from sim.readout: make it public (a name, a docstring) "
+        "or move it to the module that uses it",
+        "sim.isp no longer takes _b from sim.readout: remove it from the known list",
+    ]
