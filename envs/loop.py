@@ -42,8 +42,9 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pybullet as p
@@ -65,6 +66,8 @@ from sim.world import World, WorldConfig
 CONTROLLERS = ("ibvs", "oracle")
 #: Logger of tracker failures (one warning per run, :meth:`PursuitLoop.step`).
 LOG = logging.getLogger(__name__)
+#: A loop's own type (what ``with`` gives back).
+_Loop = TypeVar("_Loop", bound="LoopBase")
 #: Stages timed per frame, milliseconds, in :attr:`LoopStep.stage_ms`.
 STAGES = ("physics", "render", "night", "truth", "tracker", "controller")
 
@@ -268,7 +271,96 @@ def overlaps_image(box: np.ndarray, width: int, height: int) -> bool:
     return bool(x < width and y < height and x + w > 0 and y + h > 0)
 
 
-class PursuitLoop:
+class LoopBase:
+    """What both pursuit loops are built on: the world, a camera session, loss detector, servo.
+
+    :class:`PursuitLoop` (rendered frames, a real tracker) and
+    :class:`envs.privileged.PrivilegedLoop` (geometry only, the tracker's error model)
+    share this construction, the image size, the setpoint and gimbal overrides of a
+    step, the servo's command, the crash test and closing.
+
+    Parameters
+    ----------
+    config : LoopConfig
+    session : callable
+        Makes the camera session of the world (``session(world)``); the world is closed
+        when it raises.
+    with_servo : bool
+        Build the visual servo (False: setpoints come from :meth:`step`'s caller).
+    egl : bool
+        Load PyBullet's EGL plugin into the world (:func:`sim.camera.needs_egl_plugin`).
+    """
+
+    def __init__(self, config: LoopConfig, session: Callable[[World], Session],
+                 with_servo: bool = True, egl: bool = False) -> None:
+        self.config = config
+        self.world = World(config.vehicle_world(), seed=config.seed, egl=egl)
+        try:
+            self.session = session(self.world)
+        except BaseException:
+            self.world.close()
+            raise
+        self.intrinsics = self.session.camera.intrinsics
+        period = config.frame_period_s
+        self.loss = LossDetector(config.loss, period)
+        self.servo = VisualServo(config.servo, self.intrinsics, period) if with_servo else None
+        self._setpoint = VelocitySetpoint()
+        self._gimbal_rates = (0.0, 0.0)
+        self.last: LoopStep | None = None
+
+    @property
+    def width(self) -> int:
+        """Image width, pixels."""
+        return self.intrinsics.width
+
+    @property
+    def height(self) -> int:
+        """Image height, pixels."""
+        return self.intrinsics.height
+
+    def _hover(self) -> None:
+        """A new episode's commands: zero setpoint, gimbal still."""
+        self._setpoint = VelocitySetpoint()
+        self._gimbal_rates = (0.0, 0.0)
+        self.world.drone.set_velocity_setpoint(self._setpoint)
+
+    def _override(self, setpoint: VelocitySetpoint | None,
+                  gimbal_rates: tuple[float, float] | None) -> None:
+        """The caller's setpoint and gimbal (pitch, yaw) rates (rad/s) for the coming frame."""
+        if setpoint is not None:
+            if not isinstance(setpoint, VelocitySetpoint):
+                raise InvalidType(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
+            self._setpoint = setpoint
+            self.world.drone.set_velocity_setpoint(setpoint)
+        if gimbal_rates is not None:
+            pitch_rate, yaw_rate = (float(v) for v in gimbal_rates)
+            self._gimbal_rates = (pitch_rate, yaw_rate)
+            self.session.camera.gimbal.set_rates(pitch_rate, yaw_rate)
+
+    def _command(self, command: ServoCommand) -> None:
+        """Send the servo's setpoint and gimbal rates to the drone and the gimbal."""
+        self._setpoint = command.setpoint
+        self._gimbal_rates = (command.gimbal_pitch_rate, command.gimbal_yaw_rate)
+        self.world.drone.set_velocity_setpoint(command.setpoint)
+        self.session.camera.gimbal.set_rates(*self._gimbal_rates)
+
+    def _crashed(self, drone: QuadState) -> bool:
+        world = self.world
+        touching = p.getContactPoints(bodyA=world.drone.body_id, physicsClientId=world.client)
+        return bool(touching) or drone.position[2] <= 0.0
+
+    def close(self) -> None:
+        """Disconnect the simulator (idempotent)."""
+        self.world.close()
+
+    def __enter__(self: _Loop) -> _Loop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class PursuitLoop(LoopBase):
     """A chasing drone, its camera, a tracker and a visual-servo controller.
 
     Parameters
@@ -309,41 +401,17 @@ class PursuitLoop:
         if controller == "ibvs" and tracker is None:
             raise InvalidValue("controller 'ibvs' servoes on the tracked box and needs a tracker; "
                              "use controller='oracle' or None without a tracker")
-        self.config = config
+        super().__init__(config, lambda world: Session(world, config.session, seed=config.seed),
+                         with_servo=controller is not None,
+                         egl=needs_egl_plugin(config.session.camera))
         self.tracker_name = tracker
         self.controller_name = controller
-        camera = config.session.camera
-        self.world = World(config.vehicle_world(), seed=config.seed,
-                           egl=needs_egl_plugin(camera))
-        try:
-            self.session = Session(self.world, config.session, seed=config.seed)
-        except BaseException:
-            self.world.close()
-            raise
-        self.intrinsics = self.session.camera.intrinsics
-        period = config.frame_period_s
-        self.loss = LossDetector(config.loss, period)
-        self.servo = VisualServo(config.servo, self.intrinsics, period) \
-            if controller is not None else None
         self.tracker: Tracker | None = None
         #: Frames of this episode the tracker failed on, and the first failure
         #: (``{"frame": index, "error": reason}``) or None.
         self.tracker_errors = 0
         self.first_tracker_error: dict[str, Any] | None = None
         self._tracking = False
-        self._setpoint = VelocitySetpoint()
-        self._gimbal_rates = (0.0, 0.0)
-        self.last: LoopStep | None = None
-
-    @property
-    def width(self) -> int:
-        """Image width, pixels."""
-        return self.intrinsics.width
-
-    @property
-    def height(self) -> int:
-        """Image height, pixels."""
-        return self.intrinsics.height
 
     @property
     def tracking(self) -> bool:
@@ -384,12 +452,10 @@ class PursuitLoop:
         self._tracking = self.tracker is not None
         tracker_ms = 1e3 * (time.thread_time() - start)
         start = time.thread_time()
-        self._setpoint = VelocitySetpoint()
-        self._gimbal_rates = (0.0, 0.0)
         if self.servo is not None:
             self.servo.reset(box if self.controller_name == "ibvs" else
                              _finite_box(truth.projected_box))
-        self.world.drone.set_velocity_setpoint(self._setpoint)
+        self._hover()
         controller_ms = 1e3 * (time.thread_time() - start)
         status = TrackStatus.TRACKING
         iou = math.nan if track is None else self._iou(track.box, truth)
@@ -415,15 +481,7 @@ class PursuitLoop:
         """
         if self.last is None:
             raise RuntimeError("PursuitLoop.step() called before reset()")
-        if setpoint is not None:
-            if not isinstance(setpoint, VelocitySetpoint):
-                raise InvalidType(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
-            self._setpoint = setpoint
-            self.world.drone.set_velocity_setpoint(setpoint)
-        if gimbal_rates is not None:
-            pitch_rate, yaw_rate = (float(v) for v in gimbal_rates)
-            self._gimbal_rates = (pitch_rate, yaw_rate)
-            self.session.camera.gimbal.set_rates(pitch_rate, yaw_rate)
+        self._override(setpoint, gimbal_rates)
         frame = self.session.step()
         truth = frame.truth
 
@@ -445,10 +503,7 @@ class PursuitLoop:
         command = None
         if self.servo is not None:
             command = self.servo.update(self._servo_input(track, status, truth))
-            self._setpoint = command.setpoint
-            self._gimbal_rates = (command.gimbal_pitch_rate, command.gimbal_yaw_rate)
-            self.world.drone.set_velocity_setpoint(command.setpoint)
-            self.session.camera.gimbal.set_rates(*self._gimbal_rates)
+            self._command(command)
         controller_ms = 1e3 * (time.thread_time() - start)
         iou = math.nan if track is None else self._iou(track.box, truth)
         self.last = self._record(frame, track, status, iou, command, tracker_ms, controller_ms,
@@ -518,16 +573,6 @@ class PursuitLoop:
         if self.tracker_name is None:
             raise RuntimeError("PursuitLoop.stop_tracking() needs a tracker (tracker=None)")
         self._tracking = False
-
-    def close(self) -> None:
-        """Disconnect the simulator (idempotent)."""
-        self.world.close()
-
-    def __enter__(self) -> PursuitLoop:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # -- helpers
 
@@ -606,11 +651,6 @@ class PursuitLoop:
     def _iou(self, box: np.ndarray, truth: GroundTruth) -> float:
         gt = np.asarray(truth.visible_box, dtype=np.float64)
         return float(box_iou(np.asarray(box, dtype=np.float64)[None], gt[None])[0])
-
-    def _crashed(self, drone: QuadState) -> bool:
-        world = self.world
-        touching = p.getContactPoints(bodyA=world.drone.body_id, physicsClientId=world.client)
-        return bool(touching) or drone.position[2] <= 0.0
 
     def _record(self, frame: Any, track: TrackOutput | None, status: TrackStatus, iou: float,
                 command: ServoCommand | None, tracker_ms: float,

@@ -14,10 +14,11 @@ PyBullet bodies are placed once, at the frame's end), and then one PyBullet cont
 query gives the crash flag. There is no contact response: a drone that touches
 something in the middle of a frame and leaves it before the frame's end is not
 reported (the full loop reads its contacts after the frame's last step too, but
-bounces). With open-loop motor commands or the thrust cut, PyBullet steps the world. The confidence goes through
-the real loss detector (:class:`envs.loss.LossDetector`) and the visual servo runs
-on the modelled track (``"ibvs"``) or on the projected ground-truth box
-(``"oracle"``), as in the full loop.
+bounces). With open-loop motor commands or the thrust cut, PyBullet steps the world.
+
+The confidence goes through the real loss detector (:class:`envs.loss.LossDetector`)
+and the visual servo runs on the modelled track (``"ibvs"``) or on the projected
+ground-truth box (``"oracle"``), as in the full loop.
 
 Ground truth without a render (:class:`GeometrySession`): the projected 3-D box,
 centre, distance and in-frame fraction are computed exactly as in the full loop
@@ -43,8 +44,15 @@ import pybullet as p
 from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.metrics import iou as box_iou
 from envs.drone_kernel import DroneIntegrator
-from envs.loop import CONTROLLERS, LoopConfig, LoopStep, loop_config_of, overlaps_image
-from envs.loss import LossDetector, TrackStatus
+from envs.loop import (
+    CONTROLLERS,
+    LoopBase,
+    LoopConfig,
+    LoopStep,
+    loop_config_of,
+    overlaps_image,
+)
+from envs.loss import TrackStatus
 from envs.servo import ServoInput, VisualServo
 from envs.tracker_model import ModelTracker, TrackerErrorModel, light_level_lux
 from sim.control import VelocitySetpoint
@@ -197,7 +205,7 @@ def _finite_box(box: tuple[float, ...]) -> np.ndarray | None:
     return arr if np.all(np.isfinite(arr)) and arr[2] > 0 and arr[3] > 0 else None
 
 
-class PrivilegedLoop:
+class PrivilegedLoop(LoopBase):
     """The pursuit loop with the tracker replaced by its error model (module docstring).
 
     The interface the env uses of :class:`envs.loop.PursuitLoop`: ``config``,
@@ -228,34 +236,14 @@ class PrivilegedLoop:
         self.model = TrackerErrorModel.load() if model is None else model
         if not isinstance(self.model, TrackerErrorModel):
             raise InvalidType(f"model must be a TrackerErrorModel, got {type(model).__name__}")
-        self.config = config
+        fill = self.model.silhouette_fill
+        super().__init__(config, lambda world: GeometrySession(
+            world, config.session, seed=config.seed, silhouette_fill=fill))
+        self.session: GeometrySession
+        self.servo: VisualServo
         self.controller_name = controller
         self.tracker_name = f"model of {imitated}"
-        self.world = World(config.vehicle_world(), seed=config.seed)
-        try:
-            self.session = GeometrySession(self.world, config.session, seed=config.seed,
-                                           silhouette_fill=self.model.silhouette_fill)
-        except BaseException:
-            self.world.close()
-            raise
-        self.intrinsics = self.session.camera.intrinsics
-        period = config.frame_period_s
-        self.loss = LossDetector(config.loss, period)
-        self.servo = VisualServo(config.servo, self.intrinsics, period)
         self.tracker = ModelTracker(self.model, config.seed)
-        self._setpoint = VelocitySetpoint()
-        self._gimbal_rates = (0.0, 0.0)
-        self.last: LoopStep | None = None
-
-    @property
-    def width(self) -> int:
-        """Image width, pixels."""
-        return self.intrinsics.width
-
-    @property
-    def height(self) -> int:
-        """Image height, pixels."""
-        return self.intrinsics.height
 
     def reset(self, seed: int | None = None) -> LoopStep:
         """Start an episode (the world's episode ``seed``); the model starts on the truth.
@@ -276,11 +264,9 @@ class PrivilegedLoop:
         self.tracker = ModelTracker(self.model, np.random.SeedSequence([episode, 1]))
         track = self.tracker.init(box)
         self.loss.reset()
-        self._setpoint = VelocitySetpoint()
-        self._gimbal_rates = (0.0, 0.0)
         self.servo.reset(box if self.controller_name == "ibvs" else
                          _finite_box(frame.truth.projected_box))
-        self.world.drone.set_velocity_setpoint(self._setpoint)
+        self._hover()
         self.last = self._record(frame, track, TrackStatus.TRACKING, None, 0.0)
         return self.last
 
@@ -295,14 +281,7 @@ class PrivilegedLoop:
         """
         if self.last is None:
             raise RuntimeError("PrivilegedLoop.step() called before reset()")
-        if setpoint is not None:
-            if not isinstance(setpoint, VelocitySetpoint):
-                raise InvalidType(f"setpoint must be a VelocitySetpoint, got {setpoint!r}")
-            self._setpoint = setpoint
-            self.world.drone.set_velocity_setpoint(setpoint)
-        if gimbal_rates is not None:
-            self._gimbal_rates = (float(gimbal_rates[0]), float(gimbal_rates[1]))
-            self.session.camera.gimbal.set_rates(*self._gimbal_rates)
+        self._override(setpoint, gimbal_rates)
         frame = self.session.step()
         truth = frame.truth
         start = time.thread_time()
@@ -326,22 +305,9 @@ class PrivilegedLoop:
             box=servo_box, status=servo_status, gimbal_pitch_rad=gimbal.pitch_rad,
             gimbal_yaw_rad=gimbal.yaw_rad, height_m=float(drone.position[2]),
             heading_rad=float(drone.euler[2])))
-        self._setpoint = command.setpoint
-        self._gimbal_rates = (command.gimbal_pitch_rate, command.gimbal_yaw_rate)
-        self.world.drone.set_velocity_setpoint(command.setpoint)
-        gimbal.set_rates(*self._gimbal_rates)
+        self._command(command)
         self.last = self._record(frame, track, status, command.mode, tracker_ms)
         return self.last
-
-    def close(self) -> None:
-        """Disconnect the simulator (idempotent)."""
-        self.world.close()
-
-    def __enter__(self) -> PrivilegedLoop:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def _record(self, frame: CameraFrame, track: Any, status: TrackStatus,
                 mode: str | None, tracker_ms: float) -> LoopStep:
@@ -351,9 +317,7 @@ class PrivilegedLoop:
         truth = frame.truth
         gt = _finite_box(truth.visible_box)
         iou = math.nan if gt is None else float(box_iou(np.asarray(track.box)[None], gt[None])[0])
-        crashed = bool(p.getContactPoints(bodyA=world.drone.body_id,
-                                          physicsClientId=world.client)) or \
-            drone.position[2] <= 0.0
+        crashed = self._crashed(drone)
         stage = {**{k: 0.0 for k in ("physics", "render", "night", "truth", "controller")},
                  **self.session.last_timing_ms, "tracker": tracker_ms}
         return LoopStep(
