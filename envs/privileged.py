@@ -86,9 +86,6 @@ class GeometrySession(Session):
                  silhouette_fill: tuple[float, float] = (1.0, 1.0)) -> None:
         super().__init__(world, config, seed)
         self.silhouette_fill = np.asarray(silhouette_fill, dtype=np.float64)
-        intr = self.camera.intrinsics
-        self._no_mask = np.zeros((intr.height, intr.width), bool)
-        self._far = np.full((intr.height, intr.width), np.inf, np.float32)
         self._lux = math.nan
         # No frame is exposed, so the exposure stays the sensor's starting one.
         self._exposure_s = self.night.sensor.exposure.exposure_s
@@ -147,7 +144,7 @@ class GeometrySession(Session):
         target = world.targets[0]
         box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
                           target.half_extents)
-        truth = self._visible(ground_truth(self._no_mask, box, pose, intr, self._far))
+        truth = self._visible(ground_truth(None, box, pose, intr, None))
         others = tuple(self._distractor(t, pose) for t in world.targets[1:])
         if self.index % LIGHT_PERIOD_FRAMES == 0:
             self._lux = light_level_lux(world, target.position, self._exposure_s)

@@ -240,11 +240,11 @@ def _unoccluded_pixels(box: OrientedBox, pose: CameraPose, intrinsics: Intrinsic
 
 
 def ground_truth(
-    target_mask: np.ndarray,
+    target_mask: np.ndarray | None,
     box: OrientedBox,
     pose: CameraPose,
     intrinsics: Intrinsics,
-    depth_m: np.ndarray,
+    depth_m: np.ndarray | None,
     occlusion_tolerance_m: float = 0.05,
     occlusion_tolerance_rel: float = 0.003,
 ) -> GroundTruth:
@@ -252,14 +252,16 @@ def ground_truth(
 
     Parameters
     ----------
-    target_mask : (H, W) bool
-        Segmentation pixels of the target's bodies.
+    target_mask : (H, W) bool or None
+        Segmentation pixels of the target's bodies; None without a render (no visible
+        pixel, the image size from ``intrinsics``).
     box : OrientedBox
         The target's 3-D bounds, world frame.
     pose : CameraPose
     intrinsics : Intrinsics
-    depth_m : (H, W) float32
-        Metric depth of the same render (for the occlusion test).
+    depth_m : (H, W) float32 or None
+        Metric depth of the same render (for the occlusion test); None: no occlusion
+        test, the visibility is the in-frame fraction.
     occlusion_tolerance_m, occlusion_tolerance_rel : float
         A pixel is hidden when the scene is nearer than the box's entry depth by more
         than ``tol_m + tol_rel * depth``.
@@ -268,9 +270,14 @@ def ground_truth(
     -------
     GroundTruth
     """
-    h, w = target_mask.shape
-    visible_pixels = int(np.count_nonzero(target_mask))
-    visible_box = mask_box(target_mask) if visible_pixels else NAN_BOX
+    if target_mask is None:
+        h, w = intrinsics.height, intrinsics.width
+        visible_pixels = 0
+    else:
+        h, w = target_mask.shape
+        visible_pixels = int(np.count_nonzero(target_mask))
+    visible_box = mask_box(target_mask) if target_mask is not None and visible_pixels \
+        else NAN_BOX
     centre_cam = pose.world_to_camera(box.centre)
     distance = float(np.linalg.norm(centre_cam))
     if centre_cam[2] > 0.0:
@@ -294,7 +301,9 @@ def ground_truth(
             fraction = min(1.0, _polygon_area(_clip_to_rect(hull, w, h)) / area)
         rect = (max(math.floor(lo[0]), 0), max(math.floor(lo[1]), 0),
                 min(math.ceil(hi[0]), w), min(math.ceil(hi[1]), h))
-        if area > 0.0 and rect[0] < rect[2] and rect[1] < rect[3]:
+        if depth_m is None:
+            visibility = fraction
+        elif area > 0.0 and rect[0] < rect[2] and rect[1] < rect[3]:
             seen = _unoccluded_pixels(box, pose, intrinsics, depth_m, rect,
                                       occlusion_tolerance_m, occlusion_tolerance_rel)
             visibility = min(1.0, seen / area)
