@@ -156,6 +156,11 @@ class GeometrySession(Session):
                                      "light_lux": lux},
                            truth=truth, others=others)
 
+    @property
+    def light_lux(self) -> float:
+        """Light level at the target in the last frame, lux (:func:`light_level_lux`)."""
+        return self._lux
+
     def _distractor(self, target: Any, pose: Any) -> GroundTruth:
         """A distractor's truth from its projected box only (no occlusion test)."""
         intr = self.camera.intrinsics
@@ -284,7 +289,7 @@ class PrivilegedLoop(LoopBase):
         start = time.thread_time()
         others = [_finite_box(o.visible_box) for o in frame.others]
         track = self.tracker.update(_finite_box(truth.visible_box), truth.visibility,
-                                    float(frame.metadata["light_lux"]), others)
+                                    self.session.light_lux, others)
         tracker_ms = 1e3 * (time.thread_time() - start)
         status = self.loss.update(track.confidence,
                                   overlaps_image(track.box, self.width, self.height))

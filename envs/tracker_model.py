@@ -234,11 +234,11 @@ class ModelTracker:
     Parameters
     ----------
     model : TrackerErrorModel
-    seed : int
+    seed : int or numpy.random.SeedSequence
         Seeds its generator (deterministic episodes).
     """
 
-    def __init__(self, model: TrackerErrorModel, seed: int) -> None:
+    def __init__(self, model: TrackerErrorModel, seed: int | np.random.SeedSequence) -> None:
         if not isinstance(model, TrackerErrorModel):
             raise InvalidType(f"model must be a TrackerErrorModel, got {type(model).__name__}")
         self.model = model
@@ -311,11 +311,11 @@ class ModelTracker:
         self.lost = True
         self.lost_frames = 0
         self._distractor = None
-        seen = [i for i, b in enumerate(distractors) if b is not None]
+        seen = [(i, b) for i, b in enumerate(distractors) if b is not None]
         if seen and self.rng.random() < self.model.noise_scale * self.model.distractor_prob:
             centre = _centre(self.box)
-            self._distractor = min(seen, key=lambda i: float(np.hypot(
-                *(_centre(distractors[i]) - centre))))
+            self._distractor = min(seen, key=lambda item: float(np.hypot(
+                *(_centre(item[1]) - centre))))[0]
         else:
             angle = self.rng.uniform(0.0, 2.0 * math.pi)
             self.box[:2] += LOSS_JUMP * self.box[2:] * np.array([math.cos(angle),
@@ -480,7 +480,7 @@ def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     proj = sample.projected_box
     whole = visible & (sample.visibility > 0.95) & np.all(np.isfinite(proj), axis=1)
     ratios = vis[whole, 2:] / proj[whole, 2:]
-    fill = tuple(float(min(max(np.median(r), 0.05), 1.0)) for r in ratios.T) if whole.sum() \
+    fw, fh = (float(min(max(np.median(r), 0.05), 1.0)) for r in ratios.T) if whole.sum() \
         else (1.0, 1.0)
     # centre noise (frames with a real update: confidence > 0)
     update = good & (conf > 0)
@@ -524,13 +524,14 @@ def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     lost_conf = ~held & np.isfinite(conf) & (conf > 0)
     conf_lost = np.log(conf[lost_conf]) if lost_conf.any() else conf_held
     return TrackerErrorModel(
-        centre_log_sigma=tuple(float(v) for v in c), centre_rho=rho_c,
+        centre_log_sigma=(float(c[0]), float(c[1]), float(c[2])), centre_rho=rho_c,
         size_mean=size_mean, size_sigma=size_sigma, size_rho=rho_s,
-        loss_logit=tuple(float(v) for v in logit), recover_prob=recover, drift_px=drift,
+        loss_logit=(float(logit[0]), float(logit[1]), float(logit[2]), float(logit[3])),
+        recover_prob=recover, drift_px=drift,
         distractor_prob=distractor, dropout_prob=dropout,
         confidence_held=(float(conf_held.mean()), float(conf_held.std())),
         confidence_lost=(float(conf_lost.mean()), float(conf_lost.std())),
-        silhouette_fill=fill, frames=len(held))
+        silhouette_fill=(fw, fh), frames=len(held))
 
 
 def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6,
