@@ -11,10 +11,12 @@ episode of :class:`envs.night_pursuit.NightPursuitEnv` through
 (episode reward, lock fraction, first loss, steps, CPU seconds; or the error of an
 episode the world cannot start, left out of the table and counted); a second run with
 the same ``--out`` skips the episodes already there (resumable). Then it writes
-``OUT/table.md`` and ``OUT/table.json``: per scenario and controller the mean with its
-95 % t-interval (:func:`scenarios.sweep_report.estimate`) of the lock fraction, the
-episode reward and the first-loss time (over the episodes with a loss; their count
-beside it).
+``OUT/table.md``, ``OUT/table.json`` and ``OUT/paired.json``: per scenario and
+controller the mean with its 95 % t-interval (:func:`scenarios.sweep_report.estimate`)
+of the lock fraction, the episode reward and the first-loss time (over the episodes
+with a loss; their count beside it), and each controller minus ``ibvs`` paired over
+the episodes both ran (reward and lock-fraction differences with 95 % intervals,
+episodes better / worse; ``paired.json``).
 
 Controllers (``--controllers``): ``ppo`` (:class:`envs.controller.PolicyController`
 of ``--policy``), ``ibvs`` (the servo on the tracked box) and ``oracle`` (the same law
@@ -35,6 +37,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from adtrack.arguments import image_size
 from adtrack.workers import limit_threads
@@ -143,6 +147,33 @@ def table(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
+def paired(records: list[dict[str, Any]], baseline: str = "ibvs") -> list[dict[str, Any]]:
+    """Each controller minus ``baseline`` over the episodes both ran (same scenario and seed).
+
+    Per controller: the number of pairs, the mean difference of episode reward and of
+    lock fraction with 95 % t-intervals (:func:`scenarios.sweep_report.estimate`), and
+    how many episodes it scored more / less reward than the baseline.
+    """
+    done = {(r["scenario"], r["controller"], r["seed"]): r for r in records if "error" not in r}
+    rows = []
+    for controller in CONTROLLERS:
+        if controller == baseline:
+            continue
+        pairs = [(r, done[(s, baseline, seed)]) for (s, c, seed), r in sorted(done.items())
+                 if c == controller and (s, baseline, seed) in done]
+        if not pairs:
+            continue
+        reward = [a["reward"] - b["reward"] for a, b in pairs]
+        lock = [a["lock_fraction"] - b["lock_fraction"] for a, b in pairs]
+        rows.append({"controller": controller, "baseline": baseline, "pairs": len(pairs),
+                     "mean_reward": float(np.mean([a["reward"] for a, _ in pairs])),
+                     "baseline_mean_reward": float(np.mean([b["reward"] for _, b in pairs])),
+                     "reward_difference": estimate(reward, bounds=None).__dict__,
+                     "lock_fraction_difference": estimate(lock, bounds=(-1.0, 1.0)).__dict__,
+                     "better": sum(d > 0 for d in reward), "worse": sum(d < 0 for d in reward)})
+    return rows
+
+
 def _cell(est: dict[str, Any], digits: int) -> str:
     if est["mean"] is None:
         return "-"
@@ -151,7 +182,8 @@ def _cell(est: dict[str, Any], digits: int) -> str:
     return f"{est['mean']:.{digits}f} [{est['low']:.{digits}f}, {est['high']:.{digits}f}]"
 
 
-def markdown(rows: list[dict[str, Any]]) -> str:
+def markdown(rows: list[dict[str, Any]], pairs: Sequence[dict[str, Any]] = ()) -> str:
+    """The table of :func:`table` (and the paired differences of :func:`paired`) as Markdown."""
     lines = ["| scenario | controller | n (failed) | lock fraction | episode reward | "
              "first loss s (lost runs) |", "|---|---|---:|---|---|---|"]
     for row in rows:
@@ -159,16 +191,28 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                      f"({row['failed']}) | "
                      f"{_cell(row['lock_fraction'], 2)} | {_cell(row['reward'], 1)} | "
                      f"{_cell(row['first_loss_s'], 1)} ({row['lost_episodes']}) |")
+    if pairs:
+        lines += ["", "| controller - baseline | pairs | mean reward (baseline) | "
+                      "reward difference | lock fraction difference | better / worse |",
+                  "|---|---:|---|---|---|---|"]
+    for row in pairs:
+        lines.append(f"| {row['controller']} - {row['baseline']} | {row['pairs']} | "
+                     f"{row['mean_reward']:.1f} ({row['baseline_mean_reward']:.1f}) | "
+                     f"{_cell(row['reward_difference'], 1)} | "
+                     f"{_cell(row['lock_fraction_difference'], 3)} | "
+                     f"{row['better']} / {row['worse']} |")
     return "\n".join(lines) + "\n"
 
 
 def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     args = parse_args(argv)
     limit_threads()
-    rows = table(run(args))
+    records = run(args)
+    rows, pairs = table(records), paired(records)
     (args.out / "table.json").write_text(json.dumps(rows, indent=2) + "\n")
-    (args.out / "table.md").write_text(markdown(rows))
-    print(markdown(rows))
+    (args.out / "paired.json").write_text(json.dumps(pairs, indent=2) + "\n")
+    (args.out / "table.md").write_text(markdown(rows, pairs))
+    print(markdown(rows, pairs))
     return rows
 
 

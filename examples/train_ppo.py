@@ -9,7 +9,8 @@ Run (needs the ``rl`` extra: ``pip install -e ".[rl]"``)::
 What it does, in order:
 
 1. builds ``--envs`` sub-envs in worker processes (SB3's ``SubprocVecEnv``, one thread
-   each, :class:`envs.vector.EnvFactory`), sub-env ``i`` on scenario ``i mod k`` of
+   each, :class:`envs.vector.EnvFactory`; ``--in-process``: all in this process, SB3's
+   ``DummyVecEnv``), sub-env ``i`` on scenario ``i mod k`` of
    ``--scenarios`` (or ``--scenario``) and seeded ``--seed + i``; ``--mode privileged``
    (default) uses ``adtrack/NightPursuit-v0`` with ``observation_source="model"`` (no
    frame rendered, the track from the fitted tracker-error model), ``--mode full`` the
@@ -119,6 +120,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="env steps to train, over all sub-envs (default 20000)")
     parser.add_argument("--envs", type=int, default=2,
                         help="sub-envs, one worker process each (default 2; 1: no workers)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="step the --envs sub-envs one after another in this process "
+                             "(SB3's DummyVecEnv: one core, no worker processes)")
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"),
                         help="output folder (default runs/ppo)")
     parser.add_argument("--seed", type=int, default=0, help="seed (default 0)")
@@ -194,7 +198,7 @@ def train_env(args: argparse.Namespace, monitor: Path) -> VecNormalize:
     factories = [_MonitorFactory(ResidualFactory(EnvFactory(env_kwargs(args, i)),
                                                  args.residual or None),
                                  str(monitor / f"{i}")) for i in range(args.envs)]
-    if args.envs > 1:
+    if args.envs > 1 and not args.in_process:
         with one_thread_children():
             vec = SubprocVecEnv(factories, start_method="spawn")
     else:

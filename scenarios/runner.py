@@ -59,8 +59,14 @@ from adtrack.arguments import image_size, integer_at_least
 from adtrack.errors import InvalidValue
 from adtrack.files import current_umask
 from adtrack.interface import check_spec
+from envs.controller import (
+    ControlledLoop,
+    PolicyController,
+    check_controller_spec,
+    controller_label,
+    policy_folder,
+)
 from envs.hud import overlay_of
-from envs.loop import CONTROLLERS
 from scenarios import DEFAULT_SCENARIO
 from scenarios.metrics import LOCK_IOU, summarise
 from scenarios.records import CSV_COLUMNS, FrameRecord, csv_row, record_of
@@ -234,10 +240,14 @@ class RunOptions:
     tracker : str or None
         Tracker spec (:mod:`adtrack.interface`: a preset of :data:`adtrack.PRESETS`, an
         adapter, ``module:factory`` or a plugin name; docs/trackers.md).
-    controller : {"ibvs", "oracle"}
+    controller : str
+        ``"ibvs"``, ``"oracle"`` or ``"policy:PATH"``, PATH an ``examples/train_ppo.py``
+        output folder (:func:`envs.controller.check_controller_spec`; the policy flies
+        through :class:`envs.controller.ControlledLoop` on the ibvs servo's loop).
     seed : int or None
     out : Path or None
-        Run directory (default ``runs/<scenario>-<tracker>-<controller>-seed<N>``).
+        Run directory (default ``runs/<scenario>-<tracker>-<controller>-seed<N>``,
+        ``policy-<folder name>`` for a policy).
     video : bool
     resolution : (int, int) or None
         Camera ``(width, height)``, pixels.
@@ -281,8 +291,7 @@ class RunOptions:
     tracker_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise InvalidValue(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
+        check_controller_spec(self.controller)
         if self.tracker is not None:
             check_spec(self.tracker)
 
@@ -346,7 +355,8 @@ def scenario_record(scenario: Scenario) -> str:
 
 def default_run_dir(scenario: Scenario, controller: str) -> Path:
     """``runs/<scenario>-<tracker>-<controller>-seed<N>``."""
-    return RUNS_DIR / f"{scenario.name}-{scenario.tracker.preset}-{controller}-seed{scenario.seed}"
+    return RUNS_DIR / (f"{scenario.name}-{scenario.tracker.preset}-{controller_label(controller)}"
+                       f"-seed{scenario.seed}")
 
 
 @dataclass(frozen=True)
@@ -369,8 +379,8 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
     destination = Path(options.out) if options.out is not None else default_run_dir(
         scenario, options.controller)
     resolution = (scenario.camera.width, scenario.camera.height)
-    title = f"{scenario.name}  {scenario.tracker.preset}  {options.controller}  " \
-            f"seed {scenario.seed}"
+    title = f"{scenario.name}  {scenario.tracker.preset}  " \
+            f"{controller_label(options.controller)}  seed {scenario.seed}"
     period = 1.0 / scenario.camera.fps
     settings = bridge_settings(scenario, options)
     if options.realtime and settings is None:
@@ -390,11 +400,11 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
             bridge = MavlinkBridge(BridgeConfig.from_mapping(settings))
             observers = (*observers, stack.enter_context(bridge))
         with staged_directory(destination) as (tmp, final):
-            loop = PursuitLoop(scenario, tracker=scenario.tracker.preset,
-                               controller=options.controller, resolution=resolution)
+            driver = _driver(scenario, options.controller, resolution)
+            loop = driver if isinstance(driver, PursuitLoop) else driver.loop
             try:
-                records, loop_wall, video_ms = _drive(loop, scenario, tmp, title, options,
-                                                      observers)
+                records, loop_wall, video_ms = _drive(driver, loop, scenario, tmp, title,
+                                                      options, observers)
             finally:
                 loop.close()
             metrics = summarise(records, period, scenario.success, loop_wall,
@@ -421,9 +431,30 @@ def run(options: RunOptions, observers: Sequence[RunObserver] = ()) -> RunResult
     return RunResult(final[0], metrics)
 
 
-def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options: RunOptions,
+def _driver(scenario: Scenario, controller: str,
+            resolution: tuple[int, int]) -> PursuitLoop | ControlledLoop:
+    """The loop with its servo, or (``policy:PATH``) the policy flying the ibvs loop."""
+    from envs.loop import PursuitLoop
+    from envs.night_pursuit import NightPursuitEnv
+
+    folder = policy_folder(controller)
+    if folder is None:
+        return PursuitLoop(scenario, tracker=scenario.tracker.preset, controller=controller,
+                           resolution=resolution)
+    policy = PolicyController.load(folder)
+    # only a crash ends the run, as with the servo's loop: no loss lasts longer than the run
+    env = NightPursuitEnv(scenario, tracker=scenario.tracker.preset, resolution=resolution,
+                          lost_timeout_s=scenario.duration_s, servo="ibvs")
+    return ControlledLoop(env, policy)
+
+
+def _drive(driver: PursuitLoop | ControlledLoop, loop: PursuitLoop, scenario: Scenario,
+           tmp: Path, title: str, options: RunOptions,
            observers: Sequence[RunObserver]) -> tuple[list[FrameRecord], float, float]:
-    """Step the loop for the scenario's frames; write the CSV (and video) as it goes."""
+    """Step ``driver`` for the scenario's frames; write the CSV (and video) as it goes.
+
+    ``driver`` is ``loop`` itself or a :class:`~envs.controller.ControlledLoop` flying it.
+    """
     records: list[FrameRecord] = []
     loop_wall = 0.0
     video_wall = 0.0
@@ -435,10 +466,10 @@ def _drive(loop: PursuitLoop, scenario: Scenario, tmp: Path, title: str, options
             if options.video else None
         bar = stack.enter_context(tqdm(total=scenario.frames, unit="frame", mininterval=0.5,
                                        desc=scenario.name, disable=not options.progress))
-        loop.reset(seed=scenario.seed)
+        driver.reset(seed=scenario.seed)
         for _ in range(scenario.frames):
             t0 = time.perf_counter()
-            step = loop.step()
+            step = driver.step()
             loop_wall += time.perf_counter() - t0
             record = record_of(step)
             records.append(record)
@@ -471,6 +502,14 @@ def _option_pair(kind: str) -> Callable[[str], tuple[str, Any]]:
             raise argparse.ArgumentTypeError(f"{kind} option must be KEY=VALUE, got {text!r}")
         return key.strip(), yaml.safe_load(value)
     return parse
+
+
+def controller_argument(text: str) -> str:
+    """An argparse type: a controller spec (:func:`envs.controller.check_controller_spec`)."""
+    try:
+        return check_controller_spec(text)
+    except (ValueError, ImportError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _tracker_spec(text: str) -> str:
@@ -532,9 +571,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"tracker: a preset ({', '.join(adtrack.PRESETS)}), an adapter "
                              f"(cv2_mil, dlib, static), module:factory or an installed "
                              f"plugin (docs/trackers.md; default: the scenario's)")
-    parser.add_argument("--controller", choices=CONTROLLERS, default="ibvs",
+    parser.add_argument("--controller", type=controller_argument, default="ibvs",
                         help="ibvs: servo on the tracked box; oracle: the same servo on the "
-                             "ground-truth box (default: ibvs)")
+                             "ground-truth box; policy:PATH: a learned policy, an "
+                             "examples/train_ppo.py output folder (needs the rl extra) "
+                             "(default: ibvs)")
     parser.add_argument("--seed", type=integer_at_least(0), default=None,
                         help="episode seed (default: the scenario's)")
     parser.add_argument("--out", default=None,

@@ -34,7 +34,7 @@ from tqdm import tqdm
 import adtrack
 from adtrack.arguments import EXIT_INTERRUPTED, image_size, integer_at_least
 from adtrack.errors import InvalidValue
-from envs.loop import CONTROLLERS
+from scenarios.runner import controller_argument
 from scenarios.sweep_plan import (
     MAX_SEEDS,
     RunTask,
@@ -234,8 +234,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                               f"adapters (cv2_mil, dlib, static), "
                                               f"module:factory or plugin names "
                                               f"(docs/trackers.md; default: adtrack)")
-    parser.add_argument("--controller", choices=CONTROLLERS, default="ibvs",
-                        help="ibvs (servo on the tracked box) or oracle (on the ground truth)")
+    parser.add_argument("--controller", type=controller_argument, default="ibvs",
+                        help="ibvs (servo on the tracked box), oracle (on the ground truth) "
+                             "or policy:PATH (an examples/train_ppo.py output folder; needs "
+                             "the rl extra)")
     parser.add_argument("--resolution", type=image_size, default=None, metavar="WxH",
                         help="camera resolution of every run (default: each scenario's)")
     parser.add_argument("--duration", type=_argument(_positive_float), default=None,

@@ -18,7 +18,7 @@ from typing import Any
 
 from adtrack.errors import InvalidValue
 from adtrack.interface import check_spec
-from envs.loop import CONTROLLERS
+from envs.controller import check_controller_spec
 
 #: Most seeds one ``--seeds`` value may give.
 MAX_SEEDS = 100_000
@@ -94,7 +94,10 @@ class SweepSpec:
         Episode seeds, >= 0.
     trackers : tuple of str
         Tracker specs (:func:`parse_trackers`).
-    controller : {"ibvs", "oracle"}
+    controller : str
+        ``"ibvs"``, ``"oracle"`` or ``"policy:PATH"``
+        (:func:`envs.controller.check_controller_spec`); the spec string is what the
+        store's settings and the report record.
     resolution : (int, int) or None
         Camera ``(width, height)``, pixels (None: each scenario's).
     duration_s : float or None
@@ -119,9 +122,7 @@ class SweepSpec:
         if bad:
             raise InvalidValue(f"SweepSpec.seeds must be integers >= 0, got {bad[0]!r}")
         parse_trackers(",".join(self.trackers))
-        if self.controller not in CONTROLLERS:
-            raise InvalidValue(f"SweepSpec.controller must be one of {CONTROLLERS}, "
-                             f"got {self.controller!r}")
+        check_controller_spec(self.controller)
         if self.resolution is not None and (
                 len(self.resolution) != 2 or any(int(v) != v or v <= 0
                                                  for v in self.resolution)):
