@@ -21,167 +21,92 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 
 from adtrack.errors import InvalidValue
+from adtrack.fields import check_fields, invalid, spec
 
 #: Rec. 709 luminance weights used for metering.
 LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
-
-
-def _check(owner: str, name: str, value: object, low: float, high: float,
-           low_open: bool = False, high_open: bool = False) -> None:
-    """Raise ValueError naming ``owner.name`` unless ``value`` is a finite number in range."""
-    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
-    if ok:
-        v = float(value)  # type: ignore[arg-type]
-        ok = math.isfinite(v) and (v > low if low_open else v >= low) and (
-            v < high if high_open else v <= high
-        )
-    if not ok:
-        lo = "(" if low_open else "["
-        hi = ")" if high_open else "]"
-        raise InvalidValue(f"{owner}.{name} must be in {lo}{low}, {high}{hi}, got {value!r}")
 
 
 @dataclass(frozen=True)
 class SensorConfig:
     """Optics, sensor, ADC, auto-exposure and processing parameters (SI units).
 
-    Parameters
-    ----------
-    pixel_pitch_m : float
-        Pixel pitch, metres (the rendered pixel is one sensor pixel of this size).
-    f_number : float
-        Lens f-number ``N``.
-    lens_transmission : float
-        Optical transmission ``T`` in (0, 1].
-    vignetting_exponent : float
-        Relative illumination ``cos(theta)**k`` at off-axis angle ``theta``
-        (``k = 4`` natural vignetting, 0 none).
-    qe : float
-        Quantum efficiency of one colour channel including its filter, (0, 1].
-    photons_per_lumen : float
-        Photons per second per lumen reaching one colour channel (4.09e15 for
-        555 nm light: 1 lm = 1/683 W, 3.58e-19 J per photon).
-    full_well_e : float
-        Full-well capacity, electrons, > 0.
-    read_noise_e : float
-        Read-noise standard deviation, electrons rms, >= 0.
-    row_noise_e : float
-        Standard deviation of a per-row offset, electrons rms, >= 0.
-    dark_current_e_per_s : float
-        Mean dark current, e-/s per pixel, >= 0.
-    dsnu : float
-        Dark-signal non-uniformity: relative spread (lognormal sigma) of the
-        per-pixel dark current, >= 0.
-    prnu : float
-        Photo-response non-uniformity: relative standard deviation of the
-        per-pixel gain, in [0, 0.5).
-    adc_bits : int
-        ADC resolution, 8..16 bits.
-    black_level_dn : float
-        Black-level offset added before the ADC, DN, ``0 <= black < 2**adc_bits - 1``.
-    exposure_s : float
-        Exposure time (manual value, or the auto-exposure start), seconds, > 0.
-    gain : float
-        Analog gain (manual value, or the auto-exposure start), in ``[gain_min, gain_max]``.
-    gain_min, gain_max : float
-        Gain limits (the total analogue times digital gain), ``1 <= gain_min <= gain_max``.
-    auto_exposure : bool
-        Whether exposure and gain follow the metered scene.
-    ae_target : float
-        Target mean luminance as a fraction of the ADC range, (0, 1).
-    ae_speed : float
-        Fraction of the log-exposure error corrected per frame, (0, 1].
-    exposure_min_s, exposure_max_s : float
-        Exposure-time limits, seconds, ``0 < min <= max``.
-    gamma : float
-        Display encoding exponent: output ``x ** (1 / gamma)``, > 0.
-    white_balance : (3,) float
-        Digital per-channel gains applied before the tone curve, > 0.
-    poisson_exact_below_e : float
-        Mean charge below which shot noise is sampled exactly, electrons, >= 0.
-    motion_blur : bool
-        Whether camera and target motion during the exposure blur the image.
-    motion_blur_max_samples : int
-        Most sub-exposure samples along a motion path, >= 2.
-    noise_bank_size : int
-        Length of each of the two pre-generated standard-normal banks that the
-        temporal noise is drawn from (0: fresh draws every frame). See
-        :class:`NoiseSource`.
+    Every field carries its documentation, unit and range (:func:`adtrack.fields.spec`).
+    Between fields: ``black_level_dn < 2**adc_bits - 1``,
+    ``gain_min <= gain <= gain_max`` and ``exposure_min_s <= exposure_max_s``.
     """
 
-    pixel_pitch_m: float = 2.9e-6
-    f_number: float = 1.6
-    lens_transmission: float = 0.9
-    vignetting_exponent: float = 4.0
-    qe: float = 0.6
-    photons_per_lumen: float = 4.09e15
-    full_well_e: float = 11000.0
-    read_noise_e: float = 1.5
-    row_noise_e: float = 0.3
-    dark_current_e_per_s: float = 4.0
-    dsnu: float = 0.4
-    prnu: float = 0.01
-    adc_bits: int = 12
-    black_level_dn: float = 64.0
-    exposure_s: float = 1.0 / 60.0
-    gain: float = 1.0
-    gain_min: float = 1.0
-    gain_max: float = 64.0
-    auto_exposure: bool = True
-    ae_target: float = 0.18
-    ae_speed: float = 0.5
-    exposure_min_s: float = 2.0e-5
-    exposure_max_s: float = 1.0 / 30.0
-    gamma: float = 2.2
-    white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    poisson_exact_below_e: float = 8.0
-    motion_blur: bool = True
-    motion_blur_max_samples: int = 8
-    noise_bank_size: int = 1 << 21
+    pixel_pitch_m: float = spec(2.9e-6, "Pixel pitch (the rendered pixel is one sensor pixel "
+                                        "of this size).", unit="m", low=0.0, high=1e-3,
+                                low_open=True)
+    f_number: float = spec(1.6, "Lens f-number N.", low=0.5, high=64.0)
+    lens_transmission: float = spec(0.9, "Optical transmission T of the lens.", low=0.0,
+                                    high=1.0, low_open=True)
+    vignetting_exponent: float = spec(4.0, "Exponent k of the relative illumination "
+                                           "cos(theta)**k at off-axis angle theta (4: natural "
+                                           "vignetting, 0: none).", low=0.0, high=8.0)
+    qe: float = spec(0.6, "Quantum efficiency of one colour channel including its filter.",
+                     low=0.0, high=1.0, low_open=True)
+    photons_per_lumen: float = spec(4.09e15, "Photons per second per lumen reaching one colour "
+                                             "channel (4.09e15 for 555 nm light: 1 lm = 1/683 "
+                                             "W, 3.58e-19 J per photon).", unit="1/(s lm)",
+                                    low=0.0, low_open=True)
+    full_well_e: float = spec(11000.0, "Full-well capacity.", unit="e-", low=0.0, low_open=True)
+    read_noise_e: float = spec(1.5, "Read-noise standard deviation.", unit="e- rms", low=0.0)
+    row_noise_e: float = spec(0.3, "Standard deviation of a per-row offset.", unit="e- rms",
+                              low=0.0)
+    dark_current_e_per_s: float = spec(4.0, "Mean dark current per pixel.", unit="e-/s",
+                                       low=0.0)
+    dsnu: float = spec(0.4, "Dark-signal non-uniformity: relative spread (lognormal sigma) of "
+                            "the per-pixel dark current.", low=0.0, high=3.0)
+    prnu: float = spec(0.01, "Photo-response non-uniformity: relative standard deviation of "
+                             "the per-pixel gain.", low=0.0, high=0.5, high_open=True)
+    adc_bits: int = spec(12, "ADC resolution.", unit="bit", low=8, high=16)
+    black_level_dn: float = spec(64.0, "Black-level offset added before the ADC (below "
+                                       "2**adc_bits - 1).", unit="DN", low=0.0)
+    exposure_s: float = spec(1.0 / 60.0, "Exposure time (manual value, or the auto-exposure "
+                                         "start).", unit="s", low=0.0, low_open=True)
+    gain: float = spec(1.0, "Analog gain (manual value, or the auto-exposure start), in "
+                            "[gain_min, gain_max].", low=1.0)
+    gain_min: float = spec(1.0, "Least total analogue times digital gain.", low=1.0)
+    gain_max: float = spec(64.0, "Largest total analogue times digital gain (>= gain_min).",
+                           low=1.0)
+    auto_exposure: bool = spec(True, "Whether exposure and gain follow the metered scene.")
+    ae_target: float = spec(0.18, "Target mean luminance as a fraction of the ADC range.",
+                            low=0.0, high=1.0, low_open=True, high_open=True)
+    ae_speed: float = spec(0.5, "Fraction of the log-exposure error corrected per frame.",
+                           low=0.0, high=1.0, low_open=True)
+    exposure_min_s: float = spec(2.0e-5, "Shortest exposure time.", unit="s", low=0.0,
+                                 low_open=True)
+    exposure_max_s: float = spec(1.0 / 30.0, "Longest exposure time (>= exposure_min_s).",
+                                 unit="s", low=0.0, low_open=True)
+    gamma: float = spec(2.2, "Display encoding exponent: output x ** (1 / gamma).", low=0.0,
+                        low_open=True)
+    white_balance: tuple[float, float, float] = spec(
+        (1.0, 1.0, 1.0), "Digital per-channel gains applied before the tone curve.", low=0.0,
+        low_open=True)
+    poisson_exact_below_e: float = spec(8.0, "Mean charge below which shot noise is sampled "
+                                             "exactly.", unit="e-", low=0.0, high=1e4)
+    motion_blur: bool = spec(True, "Whether camera and target motion during the exposure blur "
+                                   "the image.")
+    motion_blur_max_samples: int = spec(8, "Most sub-exposure samples along a motion path.",
+                                        low=2)
+    noise_bank_size: int = spec(1 << 21, "Length of each of the two pre-generated "
+                                         "standard-normal banks the temporal noise is drawn "
+                                         "from (0: fresh draws every frame; see NoiseSource).",
+                                low=0)
 
     def __post_init__(self) -> None:
-        o = "SensorConfig"
-        inf = math.inf
-        _check(o, "pixel_pitch_m", self.pixel_pitch_m, 0.0, 1e-3, low_open=True)
-        _check(o, "f_number", self.f_number, 0.5, 64.0)
-        _check(o, "lens_transmission", self.lens_transmission, 0.0, 1.0, low_open=True)
-        _check(o, "vignetting_exponent", self.vignetting_exponent, 0.0, 8.0)
-        _check(o, "qe", self.qe, 0.0, 1.0, low_open=True)
-        _check(o, "photons_per_lumen", self.photons_per_lumen, 0.0, inf, low_open=True,
-               high_open=True)
-        _check(o, "full_well_e", self.full_well_e, 0.0, inf, low_open=True, high_open=True)
-        _check(o, "read_noise_e", self.read_noise_e, 0.0, inf, high_open=True)
-        _check(o, "row_noise_e", self.row_noise_e, 0.0, inf, high_open=True)
-        _check(o, "dark_current_e_per_s", self.dark_current_e_per_s, 0.0, inf, high_open=True)
-        _check(o, "dsnu", self.dsnu, 0.0, 3.0)
-        _check(o, "prnu", self.prnu, 0.0, 0.5, high_open=True)
-        if isinstance(self.adc_bits, bool) or not isinstance(self.adc_bits, int) or not (
-            8 <= self.adc_bits <= 16
-        ):
-            raise InvalidValue(f"{o}.adc_bits must be an integer in [8, 16], got {self.adc_bits!r}")
-        _check(o, "black_level_dn", self.black_level_dn, 0.0, 2.0**self.adc_bits - 1.0,
-               high_open=True)
-        _check(o, "exposure_s", self.exposure_s, 0.0, inf, low_open=True, high_open=True)
-        _check(o, "gain_min", self.gain_min, 1.0, inf, high_open=True)
-        _check(o, "gain_max", self.gain_max, self.gain_min, inf, high_open=True)
-        _check(o, "gain", self.gain, self.gain_min, self.gain_max)
-        _check(o, "ae_target", self.ae_target, 0.0, 1.0, low_open=True, high_open=True)
-        _check(o, "ae_speed", self.ae_speed, 0.0, 1.0, low_open=True)
-        _check(o, "exposure_min_s", self.exposure_min_s, 0.0, inf, low_open=True, high_open=True)
-        _check(o, "exposure_max_s", self.exposure_max_s, self.exposure_min_s, inf,
-               high_open=True)
-        _check(o, "gamma", self.gamma, 0.0, inf, low_open=True, high_open=True)
-        wb = tuple(self.white_balance)
-        if len(wb) != 3:
-            raise InvalidValue(f"{o}.white_balance must be 3 positive numbers, got {wb!r}")
-        for value in wb:
-            _check(o, "white_balance", value, 0.0, inf, low_open=True, high_open=True)
-        object.__setattr__(self, "white_balance", tuple(float(v) for v in wb))
-        _check(o, "poisson_exact_below_e", self.poisson_exact_below_e, 0.0, 1e4)
-        for name, low in (("motion_blur_max_samples", 2), ("noise_bank_size", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise InvalidValue(f"{o}.{name} must be an integer >= {low}, got {value!r}")
+        check_fields(self)
+        if self.black_level_dn >= self.adc_max_dn:
+            invalid(self, "black_level_dn", f"below 2**adc_bits - 1 ({self.adc_max_dn})")
+        if self.gain_max < self.gain_min:
+            invalid(self, "gain_max", f"at least gain_min ({self.gain_min:g})")
+        if not self.gain_min <= self.gain <= self.gain_max:
+            invalid(self, "gain", f"in [gain_min, gain_max] ([{self.gain_min:g}, "
+                                  f"{self.gain_max:g}])")
+        if self.exposure_max_s < self.exposure_min_s:
+            invalid(self, "exposure_max_s", f"at least exposure_min_s ({self.exposure_min_s:g})")
 
     @property
     def adc_max_dn(self) -> int:
