@@ -50,77 +50,36 @@ import cv2
 import numpy as np
 
 from adtrack.errors import InvalidValue
+from adtrack.fields import check_fields, spec
 
 #: Spatial denoise filters.
 DENOISE_KINDS = ("none", "gaussian", "bilateral")
 
 
-def _number(name: str, value: object, low: float, high: float, *, high_open: bool = False) -> None:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok:
-        v = float(value)  # type: ignore[arg-type]
-        ok = math.isfinite(v) and low <= v and (v < high if high_open else v <= high)
-    if not ok:
-        bracket = ")" if high_open else "]"
-        raise InvalidValue(f"IspConfig.{name} must be in [{low}, {high}{bracket}, got {value!r}")
-
-
 @dataclass(frozen=True)
 class IspConfig:
-    """Parameters of the ISP steps (see the module docstring for each step's law).
+    """Parameters of the ISP steps (see the module docstring for each step's law)."""
 
-    Parameters
-    ----------
-    denoise : {"none", "gaussian", "bilateral"}
-        Spatial denoise filter.
-    denoise_sigma_px : float
-        Standard deviation of the spatial weights, pixels, in [0.3, 5].
-    denoise_sigma_levels : float
-        Bilateral range standard deviation, 8-bit levels, in (0, 255].
-    temporal_strength : float
-        Weight ``a`` of the previous output in the recursive filter, [0, 0.95]; 0: off.
-    temporal_threshold_levels : float
-        Largest change (8-bit levels) still treated as static, [0, 255].
-    tone_black : float
-        Input level mapped to black, fraction of full scale, [0, 0.5).
-    tone_gamma : float
-        Exponent of the tone curve, [0.3, 4].
-    sharpen_amount : float
-        Unsharp-mask gain ``k``, [0, 4]; 0: off.
-    sharpen_sigma_px : float
-        Standard deviation of the unsharp mask's blur, pixels, [0.3, 5].
-    jpeg_quality : int or None
-        JPEG quality 1..100; None: no compression.
-    """
-
-    denoise: str = "none"
-    denoise_sigma_px: float = 1.0
-    denoise_sigma_levels: float = 20.0
-    temporal_strength: float = 0.0
-    temporal_threshold_levels: float = 12.0
-    tone_black: float = 0.0
-    tone_gamma: float = 1.0
-    sharpen_amount: float = 0.0
-    sharpen_sigma_px: float = 1.0
-    jpeg_quality: int | None = None
+    denoise: str = spec("none", "Spatial denoise filter.", choices=DENOISE_KINDS)
+    denoise_sigma_px: float = spec(1.0, "Standard deviation of the spatial weights.", unit="px",
+                                   low=0.3, high=5.0)
+    denoise_sigma_levels: float = spec(20.0, "Bilateral range standard deviation.",
+                                       unit="8-bit levels", low=1e-3, high=255.0)
+    temporal_strength: float = spec(0.0, "Weight a of the previous output in the recursive "
+                                         "filter (0: off).", low=0.0, high=0.95)
+    temporal_threshold_levels: float = spec(12.0, "Largest change still treated as static.",
+                                            unit="8-bit levels", low=0.0, high=255.0)
+    tone_black: float = spec(0.0, "Input level mapped to black, fraction of full scale.",
+                             low=0.0, high=0.5, high_open=True)
+    tone_gamma: float = spec(1.0, "Exponent of the tone curve.", low=0.3, high=4.0)
+    sharpen_amount: float = spec(0.0, "Unsharp-mask gain k (0: off).", low=0.0, high=4.0)
+    sharpen_sigma_px: float = spec(1.0, "Standard deviation of the unsharp mask's blur.",
+                                   unit="px", low=0.3, high=5.0)
+    jpeg_quality: int | None = spec(None, "JPEG quality (null: no compression).", low=1,
+                                    high=100)
 
     def __post_init__(self) -> None:
-        if self.denoise not in DENOISE_KINDS:
-            raise InvalidValue(f"IspConfig.denoise must be one of {DENOISE_KINDS}, "
-                             f"got {self.denoise!r}")
-        _number("denoise_sigma_px", self.denoise_sigma_px, 0.3, 5.0)
-        _number("denoise_sigma_levels", self.denoise_sigma_levels, 1e-3, 255.0)
-        _number("temporal_strength", self.temporal_strength, 0.0, 0.95)
-        _number("temporal_threshold_levels", self.temporal_threshold_levels, 0.0, 255.0)
-        _number("tone_black", self.tone_black, 0.0, 0.5, high_open=True)
-        _number("tone_gamma", self.tone_gamma, 0.3, 4.0)
-        _number("sharpen_amount", self.sharpen_amount, 0.0, 4.0)
-        _number("sharpen_sigma_px", self.sharpen_sigma_px, 0.3, 5.0)
-        q = self.jpeg_quality
-        if q is not None and (isinstance(q, bool) or not isinstance(q, (int, np.integer))
-                              or not 1 <= q <= 100):
-            raise InvalidValue(f"IspConfig.jpeg_quality must be an integer in [1, 100] or null, "
-                             f"got {q!r}")
+        check_fields(self)
 
     @property
     def identity(self) -> bool:

@@ -134,7 +134,8 @@ def test_identity_isp_returns_the_frame_itself_and_presets_validate() -> None:
         IspConfig(jpeg_quality=0)
     with pytest.raises(ValueError, match=r"IspConfig\.denoise must be one of"):
         IspConfig(denoise="nlmeans")
-    with pytest.raises(ValueError, match=r"IspConfig.tone_black must be in \[0.0, 0.5\)"):
+    with pytest.raises(ValueError,
+                       match=r"^IspConfig\.tone_black must be a number in \[0, 0\.5\), got 0\.5$"):
         IspConfig(tone_black=0.5)
 
 
