@@ -2,9 +2,12 @@
 
 Steps ``adtrack/NightPursuit-v0`` with the built-in servo's actions, in the privileged
 mode (``observation_source="model"``) and, with ``--full``, in the full loop (rendered
-frames, the real tracker), resets included, and prints steps per CPU second and the
-mean per-stage milliseconds of :attr:`envs.loop.LoopStep.stage_ms` (physics, truth,
-tracker or its model) plus the rest (servo, reward, observation, resets).
+frames, the real tracker), resets included (after a few warm-up steps), and prints steps
+per CPU second and the mean per-stage milliseconds of :attr:`envs.loop.LoopStep.stage_ms`
+(physics, truth, tracker or its model) plus the rest (servo, reward, observation, resets).
+
+``--profile N`` also prints the N costliest functions of the privileged run (cProfile on
+CPU time, by own time). ``--scenarios all`` runs every shipped scenario.
 
 Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_privileged.py --full``
 """
@@ -12,6 +15,8 @@ Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_privileged.py --full`
 from __future__ import annotations
 
 import argparse
+import cProfile
+import pstats
 import time
 
 import numpy as np
@@ -20,15 +25,26 @@ from adtrack.arguments import image_size
 from envs.loop import LoopConfig
 from envs.night_pursuit import NightPursuitEnv
 from scenarios.runner import RunOptions, configured_scenario
+from scenarios.schema import scenario_names
+
+#: Steps run before the timing (and a reset): numba loads its cached kernels on first use.
+WARM_UP_STEPS = 5
 
 
-def bench(scenario: str, source: str, steps: int, resolution: tuple[int, int]) -> None:
+def bench(scenario: str, source: str, steps: int, resolution: tuple[int, int],
+          profile: int = 0) -> None:
     config = configured_scenario(RunOptions(scenario=scenario, resolution=resolution))
     env = NightPursuitEnv(LoopConfig.from_scenario(config), tracker=config.tracker.preset,
                           observation_source=source)
     stages: dict[str, list[float]] = {}
+    profiler = cProfile.Profile(time.process_time) if profile else None
     try:
         env.reset(seed=0)
+        for _ in range(WARM_UP_STEPS):  # load the compiled kernels (once per process)
+            env.step(env.servo_action())
+        env.reset(seed=0)
+        if profiler is not None:
+            profiler.enable()
         start = time.process_time()
         for _ in range(steps):
             _, _, terminated, truncated, _ = env.step(env.servo_action())
@@ -37,6 +53,8 @@ def bench(scenario: str, source: str, steps: int, resolution: tuple[int, int]) -
             if terminated or truncated:
                 env.reset()
         cpu = time.process_time() - start
+        if profiler is not None:
+            profiler.disable()
     finally:
         env.close()
     means = {name: float(np.mean(v)) for name, v in stages.items() if np.mean(v) > 0.005}
@@ -44,17 +62,24 @@ def bench(scenario: str, source: str, steps: int, resolution: tuple[int, int]) -
     parts = ", ".join(f"{name} {ms:.2f}" for name, ms in means.items())
     print(f"{scenario:>24} {source:>8}: {steps / cpu:7.1f} steps per CPU s "
           f"({1e3 * cpu / steps:.2f} ms: {parts}, rest {rest:.2f})")
+    if profiler is not None:
+        print("  (times under cProfile, which slows the Python parts most)")
+        pstats.Stats(profiler).sort_stats("tottime").print_stats(profile)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenarios", nargs="+", default=["urban_night_car"])
+    parser.add_argument("--scenarios", nargs="+", default=["urban_night_car"],
+                        help="scenario names, or 'all' for every shipped one")
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--resolution", type=image_size, default=(160, 120), metavar="WxH")
     parser.add_argument("--full", action="store_true", help="also time the full loop")
+    parser.add_argument("--profile", type=int, default=0, metavar="N",
+                        help="print the N costliest functions of the privileged run")
     args = parser.parse_args()
-    for scenario in args.scenarios:
-        bench(scenario, "model", args.steps, args.resolution)
+    names = scenario_names() if args.scenarios == ["all"] else args.scenarios
+    for scenario in names:
+        bench(scenario, "model", args.steps, args.resolution, args.profile)
         if args.full:
             bench(scenario, "tracker", args.steps // 4, args.resolution)
 

@@ -9,7 +9,8 @@ fitted tracker-error model (:mod:`envs.tracker_model`).
 Physics (:meth:`GeometrySession.step`): in velocity mode the drone is flown over the
 whole frame by one compiled call (:class:`envs.drone_kernel.DroneIntegrator`: the same
 controller, motors, drag, wind draws and Bullet's integration, so PyBullet's
-trajectory to round-off), the targets step at the physics rate as in the world (their
+trajectory to round-off), the targets step at the physics rate as in the world
+(:meth:`sim.targets.Target.step_many`: compiled for path following, bit for bit; their
 PyBullet bodies are placed once, at the frame's end), and then one PyBullet contact
 query gives the crash flag. There is no contact response: a drone that touches
 something in the middle of a frame and leaves it before the frame's end is not
@@ -123,15 +124,13 @@ class GeometrySession(Session):
             self.integrator.load(drone)
             self._flying = True
         chasers = self.integrator.fly(drone.setpoint, world.wind.steps(steps))
+        for target in world.targets:
+            target.step_many(dt, chasers[:-1])
+            target.place()
         gimbal = self.camera.gimbal
-        for k in range(steps):
-            chaser = chasers[k]
-            for target in world.targets:
-                target.step(dt, chaser, place=False)
+        for _ in range(steps):
             gimbal.step(dt)
             world.time_s += dt
-        for target in world.targets:
-            target.place()
         drone.set_body_state(self.integrator.body, self.integrator.motor_speeds)
         p.performCollisionDetection(physicsClientId=world.client)
         return self._capture({"physics": 1e3 * (time.thread_time() - t0)})

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from adtrack.errors import InvalidValue
@@ -49,6 +50,13 @@ class PathFollower:
         self._points = [tuple(point) for point in points.tolist()]
         self._speeds = speeds.tolist()
         self._s = arc.tolist()
+        self._arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def knot_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Arc lengths (K,) m, speeds (K,) m/s and knots (K, 3) m as arrays (:func:`_follow`)."""
+        if self._arrays is None:
+            self._arrays = (np.array(self._s), np.array(self._speeds), np.array(self._points))
+        return self._arrays
 
     @property
     def remaining_m(self) -> float:
@@ -157,6 +165,138 @@ def _kinematics(position: Vec3, velocity: Vec3, yaw: float, previous: Kinematics
     return Kinematics(np.array(position), np.array(velocity), yaw, acc)
 
 
+# Layout of the state vector of :func:`_follow` (path, driver, kinematics, target filter).
+_DISTANCE, _SEGMENT, _FINISHED, _SCALE, _YAW, _TIME = 0, 1, 2, 3, 4, 5
+_POSITION, _VELOCITY, _RAW_ACCEL, _ACCEL = 6, 9, 12, 15
+
+
+@dataclass(frozen=True)
+class FollowState:
+    """What a target carries from step to step besides its mover (:meth:`sim.targets.Target.step`).
+
+    Attributes
+    ----------
+    time_s : float
+        Target time, seconds.
+    kinematics : Kinematics
+        The mover's last state.
+    acceleration : (3,) float
+        The low-pass filtered acceleration, m/s^2.
+    """
+
+    time_s: float
+    kinematics: Kinematics
+    acceleration: np.ndarray
+
+    def pack(self) -> np.ndarray:
+        """The state vector of :func:`_follow` with these values (path fields left 0)."""
+        state = np.zeros(18)
+        state[_TIME], state[_YAW] = self.time_s, self.kinematics.yaw
+        state[_VELOCITY:_VELOCITY + 3] = self.kinematics.velocity
+        state[_ACCEL:_ACCEL + 3] = self.acceleration
+        return state
+
+
+def _unpack(state: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
+    """Time (s), kinematics and filtered acceleration of a :func:`_follow` state vector."""
+    kinematics = Kinematics(state[_POSITION:_POSITION + 3].copy(),
+                            state[_VELOCITY:_VELOCITY + 3].copy(), float(state[_YAW]),
+                            state[_RAW_ACCEL:_RAW_ACCEL + 3].copy())
+    return float(state[_TIME]), kinematics, state[_ACCEL:_ACCEL + 3].copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def _follow(start: int, steps: int, dt: float, blend: float, rate: float, lookahead: float,
+            waypoint: bool, loop: bool, arc: np.ndarray, speeds: np.ndarray,
+            points: np.ndarray, state: np.ndarray) -> int:
+    """Steps ``start`` .. ``steps - 1`` of a path follower and its target, in place.
+
+    The arithmetic of :meth:`PathFollower.advance`, :meth:`PathFollower.sample_floats`,
+    ``_state`` and :func:`_kinematics` of :class:`WaypointMover` (``waypoint``) or of a
+    :class:`RoadDriver` without evasion (its speed scale approaching 1 by ``rate`` per
+    step), and the target's acceleration filter (``blend``, :meth:`sim.targets.Target.step`),
+    so bit for bit the Python steps. ``state`` holds (see ``_DISTANCE`` ...): distance,
+    segment, finished, scale, yaw, time, position (3), velocity (3), raw acceleration (3),
+    filtered acceleration (3). Returns the first step not taken: ``steps``, or the step
+    at which a road driver has less than ``lookahead`` metres of path left (its caller
+    plans more and calls again from there).
+    """
+    last = len(arc) - 1
+    distance, segment, finished = state[_DISTANCE], int(state[_SEGMENT]), state[_FINISHED] != 0.0
+    scale, yaw, time_s = state[_SCALE], state[_YAW], state[_TIME]
+    for k in range(start, steps):
+        if arc[last] - distance < lookahead:
+            state[_DISTANCE], state[_SEGMENT] = distance, segment
+            state[_FINISHED] = 1.0 if finished else 0.0
+            state[_SCALE], state[_YAW], state[_TIME] = scale, yaw, time_s
+            return k
+        if not waypoint:
+            scale += min(max(1.0 - scale, -rate), rate)
+        # PathFollower.advance(dt, scale)
+        remaining = dt
+        while remaining > 0.0 and not finished:
+            while segment < last - 1 and distance >= arc[segment + 1]:
+                segment += 1
+            j = segment
+            s0, s1 = arc[j], arc[j + 1]
+            length = s1 - s0
+            if length <= 0.0:
+                finished = not loop
+                if finished:
+                    distance, segment = s1, j
+                else:
+                    distance, segment = 0.0, 0
+                continue
+            v0, v1 = speeds[j] * scale, speeds[j + 1] * scale
+            g = (v1 - v0) / length
+            x = distance - s0
+            v = v0 + g * x
+            flat = abs(g) < 1e-12
+            t_end = (length - x) / v if flat else math.log((v0 + g * length) / v) / g
+            if t_end > remaining:
+                x_new = x + v * remaining if flat else (v * math.exp(g * remaining) - v0) / g
+                distance = s0 + min(x_new, length)
+                break
+            remaining -= t_end
+            distance = s1
+            if j + 1 >= last:
+                if loop:
+                    distance = 0.0
+                    segment = 0
+                else:
+                    finished = True
+        if finished:
+            distance = arc[last]
+        # PathFollower.sample_floats
+        while segment < last - 1 and distance >= arc[segment + 1]:
+            segment += 1
+        j = segment
+        s0, s1 = arc[j], arc[j + 1]
+        length = max(s1 - s0, 1e-12)
+        f = (distance - s0) / length
+        speed = 0.0 if finished else speeds[j] + f * (speeds[j + 1] - speeds[j])
+        for i in range(3):
+            ab = points[j + 1, i] - points[j, i]
+            tangent = ab / length
+            velocity = tangent * speed if waypoint else tangent * speed * scale
+            state[_POSITION + i] = points[j, i] + f * ab
+            state[_RAW_ACCEL + i] = (velocity - state[_VELOCITY + i]) / dt
+            state[_VELOCITY + i] = velocity
+        tx = (points[j + 1, 0] - points[j, 0]) / length
+        ty = (points[j + 1, 1] - points[j, 1]) / length
+        if not waypoint or math.hypot(tx, ty) > 1e-9:
+            yaw = math.atan2(ty, tx)
+        # sim.targets.Target.step: time and the acceleration filter
+        time_s += dt
+        for i in range(3):
+            old = state[_ACCEL + i]
+            state[_ACCEL + i] = old + blend * (state[_RAW_ACCEL + i] - old)
+    state[_DISTANCE], state[_SEGMENT] = distance, segment
+    state[_FINISHED] = 1.0 if finished else 0.0
+    state[_SCALE], state[_YAW], state[_TIME] = scale, yaw, time_s
+    return steps
+
+
 class WaypointMover:
     """Runtime of :class:`WaypointMotion`."""
 
@@ -180,6 +320,25 @@ class WaypointMover:
         """Advance by ``dt`` seconds (the chaser is ignored)."""
         self._path.advance(dt)
         return self._state(state, dt)
+
+    #: :meth:`advance_steps` can always run (the chaser plays no part).
+    compiled = True
+
+    def advance_steps(self, start: FollowState, dt: float, blend: float, steps: int,
+                      chaser: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
+        """``steps`` calls of :meth:`advance` and the target's filter, compiled (:func:`_follow`).
+
+        The chaser is ignored. Returns the target's time (s), kinematics and filtered
+        acceleration.
+        """
+        path, state = self._path, start.pack()
+        state[_DISTANCE], state[_SEGMENT], state[_SCALE] = path.distance, path._segment, 1.0
+        state[_FINISHED] = path.finished
+        arc, speeds, points = path.knot_arrays()
+        _follow(0, steps, dt, blend, 0.0, -math.inf, True, path.loop, arc, speeds, points, state)
+        path.distance, path._segment = float(state[_DISTANCE]), int(state[_SEGMENT])
+        path.finished = bool(state[_FINISHED])
+        return _unpack(state)
 
 
 class RoadDriver:
@@ -280,12 +439,47 @@ class RoadDriver:
         goal = self.spec.evade_speed_mps / self.spec.cruise_speed_mps if evading else 1.0
         rate = self.spec.accel_mps2 / self.spec.cruise_speed_mps * dt
         self._scale += min(max(goal - self._scale, -rate), rate)
+        self._plan_ahead()
+        self._path.advance(dt, self._scale)
+        return self._state(state, dt)
+
+    def _plan_ahead(self) -> None:
+        """Plan roads until :attr:`LOOKAHEAD_M` of path lies ahead."""
         while self._path.remaining_m < self.LOOKAHEAD_M:
             lane = lane_segment(self.graph, self._prev, self._node, self.style)
             points, speeds = self._plan(self._path.end_point[:2], lane[1], self._entry_speed)
             self._path.extend(self._lift(points), speeds)
-        self._path.advance(dt, self._scale)
-        return self._state(state, dt)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`advance_steps` can run (no evasion: the chaser plays no part)."""
+        return self.spec.evade_radius_m == 0.0
+
+    def advance_steps(self, start: FollowState, dt: float, blend: float, steps: int,
+                      chaser: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
+        """``steps`` calls of :meth:`advance` and the target's filter, compiled (:func:`_follow`).
+
+        Only without evasion (:attr:`compiled`); ``chaser`` is the last step's chaser
+        position (m). Returns the target's time (s), kinematics and filtered acceleration.
+        """
+        rate = self.spec.accel_mps2 / self.spec.cruise_speed_mps * dt
+        path, done, state = self._path, 0, start.pack()
+        state[_DISTANCE], state[_SEGMENT], state[_SCALE] = path.distance, path._segment, \
+            self._scale
+        state[_FINISHED] = path.finished
+        while True:
+            arc, speeds, points = path.knot_arrays()
+            done = _follow(done, steps, dt, blend, rate, self.LOOKAHEAD_M, False, path.loop,
+                           arc, speeds, points, state)
+            path.distance, path._segment = float(state[_DISTANCE]), int(state[_SEGMENT])
+            path.finished = bool(state[_FINISHED])
+            if done == steps:
+                break
+            self._plan_ahead()
+            state[_SEGMENT] = path._segment
+        self._scale = float(state[_SCALE])
+        self._chaser = np.asarray(chaser, dtype=float)
+        return _unpack(state)
 
 
 class EvasiveFlyer:

@@ -49,6 +49,7 @@ from sim.control import GRAVITY, attitude_from_thrust
 from sim.lights import PointLight, SpotLight
 from sim.movers import (
     EvasiveFlyer,
+    FollowState,
     Kinematics,
     Mover,
     PathFollower,
@@ -251,6 +252,25 @@ class Target:
         self.acceleration = np.array([old[i] + blend * (raw[i] - old[i]) for i in range(3)])
         if place:
             self.place()
+
+    def step_many(self, dt: float, chasers: np.ndarray) -> None:
+        """``len(chasers)`` calls of :meth:`step` (``place=False``), step ``k`` with ``chasers[k]``.
+
+        Path-following motions that ignore the chaser (waypoints, road driving without
+        evasion) run compiled (:func:`sim.movers._follow`), bit for bit the same; the
+        others step in Python.
+        """
+        mover = self.mover
+        steps = len(chasers)
+        if not getattr(mover, "compiled", False) or steps == 0:
+            for chaser in chasers:
+                self.step(dt, chaser, place=False)
+            return
+        blend = 1.0 - math.exp(-dt / ACCEL_FILTER_S)
+        assert isinstance(mover, (WaypointMover, RoadDriver))
+        self.time_s, self.state, self.acceleration = mover.advance_steps(
+            FollowState(self.time_s, self.state, self.acceleration), dt, blend, steps,
+            chasers[-1])
 
     def place(self) -> None:
         """Move the PyBullet body to the motion's current pose."""

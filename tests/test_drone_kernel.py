@@ -13,6 +13,7 @@ from test_envs_loop import straight_car_config
 from envs.drone_kernel import DroneIntegrator
 from envs.night_pursuit import NightPursuitEnv
 from sim.control import VelocitySetpoint
+from sim.target_specs import RoadMotion, TargetSpec, WaypointMotion
 from sim.wind import WindConfig
 from sim.world import World
 
@@ -90,3 +91,35 @@ def test_privileged_mode_crashes_into_the_ground_when_the_full_loop_does():
     (full_frame, full_crash), (fast_frame, fast_crash) = ends
     assert full_crash and fast_crash
     assert abs(full_frame - fast_frame) <= 1
+
+
+def test_compiled_target_steps_are_the_python_steps_bit_for_bit():
+    # road drivers (routes planned on the way: the compiled steps stop for planning) and a
+    # looping waypoint path with unequal speeds, 40 s in frames of 9 and 10 steps
+    base = straight_car_config().world
+    loop = WaypointMotion(((30.0, -20.0, 0.0), (30.0, 20.0, 0.0), (44.0, 20.0, 0.0)),
+                          (6.0, 11.0, 3.0), loop=True)
+    config = replace(base, target=TargetSpec("car", RoadMotion(), name="driver"),
+                     distractors=(TargetSpec("car", RoadMotion(cruise_speed_mps=14.0),
+                                             name="fast"),
+                                  TargetSpec("pedestrian", loop, name="walker")))
+    one, many = World(config, seed=7), World(config, seed=7)
+    try:
+        rng = np.random.default_rng(0)
+        for frame in range(1000):
+            steps = 9 + frame % 2
+            chasers = rng.uniform(-50.0, 50.0, (steps, 3))
+            for a, b in zip(one.targets, many.targets, strict=True):
+                for chaser in chasers:
+                    a.step(one.dt, chaser, place=False)
+                b.step_many(many.dt, chasers)
+        for a, b in zip(one.targets, many.targets, strict=True):
+            assert a.mover.compiled and b.time_s == a.time_s
+            for name in ("position", "velocity", "acceleration"):
+                assert np.array_equal(getattr(a.state, name), getattr(b.state, name)), name
+            assert a.state.yaw == b.state.yaw
+            assert np.array_equal(a.acceleration, b.acceleration)
+        assert len(one.targets[0].mover.route) > 5  # it planned new roads on the way
+    finally:
+        one.close()
+        many.close()
