@@ -45,6 +45,7 @@ import numba
 import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
+from adtrack.fields import check_fields, required, spec
 from sim.camera import CameraPose, Intrinsics
 from sim.kernels import VECTOR_KERNEL
 from sim.lights import (
@@ -64,38 +65,20 @@ TILE = 16
 
 @dataclass(frozen=True)
 class Environment:
-    """Light from the sky: ambient, sky luminance and celestial sources.
+    """Light from the sky: ambient, sky luminance and celestial sources."""
 
-    Parameters
-    ----------
-    ambient : AmbientLight
-        Sky/moon hemisphere ambient.
-    sky_luminance_cd_m2 : float
-        Luminance of the visible sky (pixels with no geometry), cd/m^2, >= 0.
-    sky_colour : (3,) float
-        Colour weights of the sky, normalised to sum 1.
-    celestial : tuple of DirectionalLight
-        Sun or moon as parallel light (no shadows).
-    """
-
-    ambient: AmbientLight
-    sky_luminance_cd_m2: float
-    sky_colour: Vec3 = WHITE
-    celestial: tuple[DirectionalLight, ...] = ()
+    ambient: AmbientLight = required("Sky/moon hemisphere ambient.")
+    sky_luminance_cd_m2: float = required("Luminance of the visible sky (pixels with no "
+                                          "geometry).", unit="cd/m^2", low=0.0)
+    sky_colour: Vec3 = spec(WHITE, "Colour weights of the sky (linear RGB), normalised to "
+                                   "sum 1.", low=0.0)
+    celestial: tuple[DirectionalLight, ...] = spec((), "Sun or moon as parallel light (no "
+                                                       "shadows).")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.ambient, AmbientLight):
-            raise InvalidType(f"Environment.ambient must be an AmbientLight, got {self.ambient!r}")
-        value = self.sky_luminance_cd_m2
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-            raise InvalidValue(f"Environment.sky_luminance_cd_m2 must be >= 0, got {value!r}")
-        # Normalise the colour through the same validation as the lights.
+        check_fields(self)
+        # Normalise the colour through the same rule as the lights' colours.
         object.__setattr__(self, "sky_colour", AmbientLight(1.0, self.sky_colour).colour)
-        for light in self.celestial:
-            if not isinstance(light, DirectionalLight):
-                raise InvalidType(f"Environment.celestial must hold DirectionalLight, "
-                                  f"got {light!r}")
-        object.__setattr__(self, "celestial", tuple(self.celestial))
 
     def to_dict(self) -> dict[str, object]:
         """Every parameter, JSON-ready."""
@@ -143,64 +126,48 @@ def environment_preset(name: str) -> Environment:
 class LightingConfig:
     """Numerical settings of the lighting model.
 
-    Parameters
-    ----------
-    cull_lux : float
-        A light is skipped on a 16x16 tile where its upper-bound illuminance is
-        below this, lux, >= 0.
-    cull_fraction : float
-        ... or below this fraction of the tile's smallest illuminance from the
-        ambient, celestial and brighter local lights, in [0, 1). Lights are
-        evaluated in decreasing intensity and the tile minima are refreshed each
-        time the intensity has fallen tenfold, so a culled light adds less than
-        ``cull_fraction`` of what is already there.
-    cull_noise_fraction : float
-        :class:`NightCamera` also skips a light on a tile where its upper-bound
-        illuminance would add less than this fraction of the sensor's smallest
-        temporal noise, ``sqrt(read_noise_e^2 + row_noise_e^2)`` electrons, to a
-        white pixel (albedo 1, no vignetting, the largest PRNU gain) at the
-        longest possible exposure (see :meth:`NightCamera.noise_floor_lux`), in [0, 1).
-    min_distance_m : float
-        Light-to-surface distances are floored at this, metres, > 0.
-    glare_fraction : float
-        Fraction of a visible source's flux (point sources and emissive surfaces)
-        spread as a halo, in [0, 1).
-    glare_sigma_deg : float
-        Standard deviation of the glare halo as a field angle, degrees, > 0: the
-        lens's veiling-glare spread (scatter in the elements and at the barrel), a
-        property of the lens measured in angle (ISO 9358 measures veiling glare as a
-        function of field angle), so its size in pixels follows the focal length:
-        ``sigma_px = fx * radians(glare_sigma_deg)`` (:meth:`glare_sigma_for`). The
-        default 0.5 deg is 2.0 px at 320x240 with a 70 deg lens and 4.0 px at 640x480.
-        The diffraction core (Airy radius ``1.22 lambda N`` = 1.1 um at f/1.6, 555 nm)
-        is well inside a 2.9 um pixel and is not modelled.
-    glare_sigma_px : float or None
-        A fixed halo standard deviation in pixels instead (> 0); None: from
-        ``glare_sigma_deg`` and the lens.
+    Lights are evaluated on 16x16-pixel tiles in decreasing intensity; the tile minima
+    behind ``cull_fraction`` are refreshed each time the intensity has fallen tenfold,
+    so a culled light adds less than ``cull_fraction`` of what is already there.
+    ``cull_noise_fraction`` applies in :class:`NightCamera` (see
+    :meth:`NightCamera.noise_floor_lux`): the smallest temporal noise is
+    ``sqrt(read_noise_e^2 + row_noise_e^2)`` electrons on a white pixel (albedo 1, no
+    vignetting, the largest PRNU gain) at the longest possible exposure.
+
+    ``glare_sigma_deg`` is the lens's veiling-glare spread (scatter in the elements and
+    at the barrel), a property of the lens measured in angle (ISO 9358 measures
+    veiling glare as a function of field angle), so its size in pixels follows the
+    focal length: ``sigma_px = fx * radians(glare_sigma_deg)``
+    (:meth:`glare_sigma_for`). The default 0.5 deg is 2.0 px at 320x240 with a 70 deg
+    lens and 4.0 px at 640x480. The diffraction core (Airy radius ``1.22 lambda N`` =
+    1.1 um at f/1.6, 555 nm) is well inside a 2.9 um pixel and is not modelled.
     """
 
-    cull_lux: float = 1e-4
-    cull_fraction: float = 0.01
-    cull_noise_fraction: float = 0.05
-    min_distance_m: float = 0.05
-    glare_fraction: float = 0.03
-    glare_sigma_deg: float = 0.5
-    glare_sigma_px: float | None = None
+    cull_lux: float = spec(1e-4, "A light is skipped on a tile where its upper-bound "
+                                 "illuminance is below this.", unit="lx", low=0.0)
+    cull_fraction: float = spec(0.01, "... or below this fraction of the tile's smallest "
+                                      "illuminance from the ambient, celestial and brighter "
+                                      "local lights.", low=0.0, high=1.0, high_open=True)
+    cull_noise_fraction: float = spec(0.05, "... or where it would add less than this "
+                                            "fraction of the sensor's smallest temporal noise "
+                                            "to a white pixel.", low=0.0, high=1.0,
+                                      high_open=True)
+    min_distance_m: float = spec(0.05, "Floor of the light-to-surface distances.", unit="m",
+                                 low=0.0, low_open=True)
+    glare_fraction: float = spec(0.03, "Fraction of a visible light source's flux (point "
+                                       "sources and emissive surfaces) spread as a halo "
+                                       "(veiling glare of headlights and lamps).", low=0.0,
+                                 high=1.0, high_open=True)
+    glare_sigma_deg: float = spec(0.5, "Standard deviation of the glare halo as a field angle "
+                                       "(the lens's veiling-glare spread; fx * radians(this) "
+                                       "px).", unit="deg", low=0.0, high=90.0, low_open=True,
+                                  high_open=True)
+    glare_sigma_px: float | None = spec(None, "A fixed standard deviation of the glare halo "
+                                              "instead; null: from glare_sigma_deg and the "
+                                              "lens.", unit="px", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
-        checks = (
-            ("cull_lux", self.cull_lux >= 0.0),
-            ("cull_fraction", 0.0 <= self.cull_fraction < 1.0),
-            ("cull_noise_fraction", 0.0 <= self.cull_noise_fraction < 1.0),
-            ("min_distance_m", self.min_distance_m > 0.0),
-            ("glare_fraction", 0.0 <= self.glare_fraction < 1.0),
-            ("glare_sigma_deg", 0.0 < self.glare_sigma_deg < 90.0),
-            ("glare_sigma_px", self.glare_sigma_px is None or self.glare_sigma_px > 0.0),
-        )
-        for name, ok in checks:
-            value = getattr(self, name)
-            if not ok or (value is not None and not math.isfinite(value)):
-                raise InvalidValue(f"LightingConfig.{name} out of range, got {value!r}")
+        check_fields(self)
 
     def glare_sigma_for(self, intrinsics: Intrinsics) -> float:
         """Standard deviation of the glare halo in pixels for this lens.
