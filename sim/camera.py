@@ -21,13 +21,22 @@ Conventions
 from __future__ import annotations
 
 import math
+import typing
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from adtrack.errors import InvalidValue
+from adtrack.fields import (
+    check_argument,
+    check_fields,
+    invalid,
+    required,
+    spec,
+    spec_factory,
+)
 from sim import glrender
 from sim.quadrotor import rotation_from_quaternion
 from sim.render import (
@@ -38,17 +47,13 @@ from sim.render import (
     wants_egl,
 )
 
+#: The renderer policies of :data:`sim.render.RendererPolicy`.
+RENDERER_POLICIES: tuple[str, ...] = typing.get_args(RendererPolicy)
+
 
 @dataclass(frozen=True)
 class Intrinsics:
     """Pinhole intrinsics with square pixels and the principal point at the image centre.
-
-    Parameters
-    ----------
-    width, height : int
-        Image size in pixels, >= 2.
-    hfov_rad : float
-        Horizontal field of view in radians, in (0, pi).
 
     Attributes
     ----------
@@ -58,18 +63,13 @@ class Intrinsics:
         Principal point in continuous image coordinates (``width / 2, height / 2``).
     """
 
-    width: int
-    height: int
-    hfov_rad: float
+    width: int = required("Image width.", unit="px", low=2)
+    height: int = required("Image height.", unit="px", low=2)
+    hfov_rad: float = required("Horizontal field of view.", unit="rad", low=0.0, high=math.pi,
+                               low_open=True, high_open=True)
 
     def __post_init__(self) -> None:
-        for name in ("width", "height"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
-                raise InvalidValue(f"Intrinsics.{name} must be an integer >= 2, got {value!r}")
-            object.__setattr__(self, name, int(value))
-        if not (isinstance(self.hfov_rad, (int, float)) and 0.0 < self.hfov_rad < math.pi):
-            raise InvalidValue(f"Intrinsics.hfov_rad must be in (0, pi), got {self.hfov_rad!r}")
+        check_fields(self)
 
     @property
     def fx(self) -> float:
@@ -220,51 +220,37 @@ def _clamp(value: float, low: float, high: float) -> float:
 
 @dataclass(frozen=True)
 class GimbalConfig:
-    """A 2-axis (pitch, yaw) gimbal.
+    """A 2-axis (pitch, yaw) gimbal; each pair of limits is ``(low, high)`` with ``low < high``.
 
-    Parameters
-    ----------
-    pitch_limits_rad : (float, float)
-        Allowed pitch range, radians (default -90 deg .. +30 deg).
-    yaw_limits_rad : (float, float)
-        Allowed pan range relative to the drone heading, radians, positive right.
-    max_pitch_rate_rad_s, max_yaw_rate_rad_s : float
-        Slew-rate limits, rad/s, > 0.
-    initial_pitch_rad, initial_yaw_rad : float
-        Angles after :meth:`Gimbal.reset`, clipped to the limits.
-    stabilised : bool
-        True: the camera ignores the drone's roll and pitch (ideal 3-axis-like
-        stabilisation of a 2-axis pan/tilt, the image horizon stays level);
-        False: the gimbal is rigid to the body and the image rolls and pitches with it.
-    mount_offset_m : (3,) float
-        Centre of projection in the drone body frame (FLU), metres.
+    ``stabilised`` True is an ideal 3-axis-like stabilisation of a 2-axis pan/tilt (the
+    image horizon stays level); False makes the gimbal rigid to the body, so the image
+    rolls and pitches with it.
     """
 
-    pitch_limits_rad: tuple[float, float] = (-math.pi / 2.0, math.pi / 6.0)
-    yaw_limits_rad: tuple[float, float] = (-math.pi, math.pi)
-    max_pitch_rate_rad_s: float = math.radians(120.0)
-    max_yaw_rate_rad_s: float = math.radians(120.0)
-    initial_pitch_rad: float = math.radians(-45.0)
-    initial_yaw_rad: float = 0.0
-    stabilised: bool = True
-    mount_offset_m: tuple[float, float, float] = (0.05, 0.0, -0.08)
+    pitch_limits_rad: tuple[float, float] = spec((-math.pi / 2.0, math.pi / 6.0),
+                                                 "Allowed pitch range (-90 deg .. +30 deg).",
+                                                 unit="rad")
+    yaw_limits_rad: tuple[float, float] = spec((-math.pi, math.pi), "Allowed pan range "
+                                               "relative to the drone heading, positive right.",
+                                               unit="rad")
+    max_pitch_rate_rad_s: float = spec(math.radians(120.0), "Slew-rate limit of the pitch axis.",
+                                       unit="rad/s", low=0.0, low_open=True)
+    max_yaw_rate_rad_s: float = spec(math.radians(120.0), "Slew-rate limit of the pan axis.",
+                                     unit="rad/s", low=0.0, low_open=True)
+    initial_pitch_rad: float = spec(math.radians(-45.0), "Pitch after Gimbal.reset, clipped to "
+                                                         "the limits.", unit="rad")
+    initial_yaw_rad: float = spec(0.0, "Pan after Gimbal.reset, clipped to the limits.",
+                                  unit="rad")
+    stabilised: bool = spec(True, "Camera ignores the drone's roll and pitch.")
+    mount_offset_m: tuple[float, float, float] = spec((0.05, 0.0, -0.08), "Centre of projection "
+                                                      "in the drone body frame (FLU).", unit="m")
 
     def __post_init__(self) -> None:
+        check_fields(self)
         for name in ("pitch_limits_rad", "yaw_limits_rad"):
-            lo, hi = (float(v) for v in getattr(self, name))
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise InvalidValue(f"GimbalConfig.{name} must be (low, high) with low < high, "
-                                 f"got {getattr(self, name)!r}")
-            object.__setattr__(self, name, (lo, hi))
-        for name in ("max_pitch_rate_rad_s", "max_yaw_rate_rad_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise InvalidValue(f"GimbalConfig.{name} must be > 0, got {value!r}")
-        offset = tuple(float(v) for v in self.mount_offset_m)
-        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
-            raise InvalidValue(f"GimbalConfig.mount_offset_m must be 3 finite numbers, "
-                             f"got {self.mount_offset_m!r}")
-        object.__setattr__(self, "mount_offset_m", offset)
+            low, high = getattr(self, name)
+            if not low < high:
+                invalid(self, name, "(low, high) with low < high")
 
 
 class Gimbal:
@@ -355,41 +341,31 @@ class Gimbal:
 class CameraConfig:
     """The drone camera: image size, field of view, clip planes, gimbal, renderer policy.
 
-    Parameters
-    ----------
-    width, height : int
-        Image size in pixels.
-    hfov_rad : float
-        Horizontal field of view, radians.
-    near_m, far_m : float
-        Clip planes of the renderer, metres, ``0 < near < far``. Pixels at the far
-        plane are sky.
-    gimbal : GimbalConfig
-    renderer : RendererPolicy
-        ``"auto"`` (OpenGL when an EGL context can be made; otherwise TinyRenderer
-        below 640x480, the EGL plugin at and above when it loaded), ``"gl"``,
-        ``"tiny"`` or ``"egl"`` (see :mod:`sim.render`).
+    ``renderer`` ``"auto"`` is OpenGL when an EGL context can be made; otherwise
+    TinyRenderer below 640x480, the EGL plugin at and above when it loaded (see
+    :mod:`sim.render`). Pixels at the far plane (``far_m > near_m``) are sky.
     """
 
-    width: int = 320
-    height: int = 240
-    hfov_rad: float = math.radians(70.0)
-    near_m: float = 0.1
-    far_m: float = 600.0
-    gimbal: GimbalConfig = field(default_factory=GimbalConfig)
-    renderer: RendererPolicy = "auto"
+    width: int = spec(320, "Image width.", unit="px", low=2)
+    height: int = spec(240, "Image height.", unit="px", low=2)
+    hfov_rad: float = spec(math.radians(70.0), "Horizontal field of view.", unit="rad", low=0.0,
+                           high=math.pi, low_open=True, high_open=True)
+    near_m: float = spec(0.1, "Near clip plane of the renderer.", unit="m", low=0.0,
+                         low_open=True)
+    far_m: float = spec(600.0, "Far clip plane of the renderer (> near_m).", unit="m", low=0.0,
+                        low_open=True)
+    gimbal: GimbalConfig = spec_factory(GimbalConfig, "The gimbal.")
+    renderer: RendererPolicy = spec("auto", "Renderer: OpenGL over EGL (gl), TinyRenderer "
+                                            "(tiny), PyBullet's EGL plugin (egl), or auto (gl "
+                                            "wherever an EGL context starts, else tiny, or egl "
+                                            "at 640x480 and above).", choices=RENDERER_POLICIES)
 
     def __post_init__(self) -> None:
-        Intrinsics(self.width, self.height, self.hfov_rad)
-        if not (isinstance(self.near_m, (int, float)) and self.near_m > 0.0):
-            raise InvalidValue(f"CameraConfig.near_m must be > 0, got {self.near_m!r}")
-        if not (isinstance(self.far_m, (int, float)) and self.far_m > self.near_m):
-            raise InvalidValue(
-                f"CameraConfig.far_m must be > near_m ({self.near_m!r}), got {self.far_m!r}"
-            )
-        if self.renderer not in ("auto", "tiny", "egl", "gl"):
-            raise InvalidValue(f"CameraConfig.renderer must be 'auto', 'tiny', 'egl' or 'gl', "
-                             f"got {self.renderer!r}")
+        check_fields(self)
+        if self.far_m <= self.near_m:
+            invalid(self, "far_m", f"more than near_m ({self.near_m:g})")
+        # check_fields leaves Literal annotations alone: the policy is checked as a str.
+        check_argument(self.renderer, "CameraConfig.renderer", str, choices=RENDERER_POLICIES)
 
     @property
     def intrinsics(self) -> Intrinsics:
