@@ -50,6 +50,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
@@ -58,6 +59,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 from adtrack.arguments import image_size
+from adtrack.errors import InvalidValue
 from adtrack.workers import limit_threads, one_thread_children
 from envs.controller import PolicyController, ResidualFactory, ServoController, run_episode
 from envs.loop import LoopConfig
@@ -215,7 +217,31 @@ class _MonitorFactory:
         self.factory, self.path = factory, path
 
     def __call__(self) -> Any:
-        return Monitor(self.factory(), self.path)
+        return Monitor(SkipUnstartable(self.factory()), self.path)
+
+
+class SkipUnstartable(gym.Wrapper):
+    """Reset again with a fresh episode seed when the world cannot start an episode.
+
+    Some seeds of a scenario place the drone inside an obstacle (e.g. the bridge deck of
+    ``pedestrian_street_lamps``): the world raises :class:`adtrack.errors.InvalidValue`.
+    Training then draws the next seed of the env's generator (at most ``attempts``
+    times); ``skipped`` counts the seeds passed over.
+    """
+
+    def __init__(self, env: gym.Env, attempts: int = 10) -> None:
+        super().__init__(env)
+        self.attempts, self.skipped = attempts, 0
+
+    def reset(self, **kwargs: Any) -> Any:
+        for _ in range(self.attempts - 1):
+            try:
+                return self.env.reset(**kwargs)
+            except InvalidValue as error:
+                self.skipped += 1
+                print(f"skipped an episode the world cannot start: {error}", flush=True)
+                kwargs = {**kwargs, "seed": None}  # the env's generator draws the next seed
+        return self.env.reset(**kwargs)
 
 
 def evaluate(args: argparse.Namespace, controllers: dict[str, Any]) -> dict[str, Any]:

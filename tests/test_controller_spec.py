@@ -182,3 +182,36 @@ def test_evaluate_controllers_pairs_episodes_by_scenario_and_seed():
     assert row["lock_fraction_difference"]["mean"] == pytest.approx(0.1 / 3)
     assert "| ppo - ibvs | 3 |" in evaluate.markdown(evaluate.table(
         [r for r in records if "error" not in r]), [row])
+
+
+def test_training_skips_an_episode_the_world_cannot_start():
+    import gymnasium as gym
+
+    from adtrack.errors import InvalidValue
+
+    spec = importlib.util.spec_from_file_location("train_ppo_example_skip", EXAMPLE)
+    assert spec is not None and spec.loader is not None
+    train_ppo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(train_ppo)
+
+    class Blocked(gym.Env):
+        """Seed 7 (and the first drawn seed) cannot start; later seeds can."""
+
+        observation_space = gym.spaces.Box(0.0, 1.0, (1,))
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,))
+
+        def __init__(self):
+            self.calls = []
+
+        def reset(self, *, seed=None, options=None):
+            self.calls.append(seed)
+            if len(self.calls) <= 2:
+                raise InvalidValue("drone start is inside bridge deck")
+            return np.zeros(1, np.float32), {}
+
+    env = train_ppo.SkipUnstartable(Blocked(), attempts=3)
+    env.reset(seed=7)
+    assert env.unwrapped.calls == [7, None, None] and env.skipped == 2
+    stuck = train_ppo.SkipUnstartable(Blocked(), attempts=2)
+    with pytest.raises(InvalidValue, match="bridge deck"):
+        stuck.reset(seed=7)
