@@ -8,17 +8,12 @@ away, e.g. ``adtrack.create("adtrack", mask_sigmas=3.0, learning_rate=0.02)``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any
 
-from adtrack.errors import InvalidType, InvalidValue
-
-EnhanceMode = Literal["always", "never", "auto"]
-AdmmSchedule = Literal["official", "alternate"]
-ScaleModelSample = Literal["shift", "resample"]
+from adtrack.fields import check_fields, invalid, meta_of, spec
 
 
 @dataclass(frozen=True)
@@ -47,40 +42,47 @@ class PlusConfig:
     loss also puts the filters and the scale model back to a copy taken at least this
     many reliable frames before it (copies are kept every ``rollback_frames`` reliable
     frames), so the search runs with a model learnt before the occluder came into view.
+    ``illumination_step`` (1.5; 0: off): with "count", when the frame's log-average luminance
+    changes by this factor or more from one frame to the next (a lamp switching, a flash),
+    the reference PSR and the loss count restart (a warm-up of ``redetect_memory`` frames,
+    :meth:`adtrack.plus.HysteresisRedetector.restart_reference`) and the kept copies of
+    ``rollback_frames`` are dropped: PSR under the old light says nothing about the new.
+    ``search_hysteresis`` (True): while searching, a candidate must reach
+    ``redetect_accept`` x the reference once, and the ``redetect_confirm`` frames that
+    confirm it only ``redetect_below`` x; False: ``redetect_accept`` on every frame.
+    ``restart_confidence`` (True): the running APCE mean of the confidence restarts at a
+    re-acquisition and at an illumination step (as at ``init``: the next frame reads 1), so
+    the confidence compares the target with itself since then, not with how it looked
+    before the loss or under the old light (the loop's loss detector reads it).
     """
 
-    illumination: Literal["frame", "sequence"] = "frame"
-    bright_margin: float = 1.5
-    bright_enhance: bool = True
-    dark_denoise_sigma: float = 0.0
-    dark_denoise_above: float = 2.0
-    rollback_frames: int = 10
-    loss_evidence: Literal["count", "run"] = "count"
-    doubtful_confidence: float = 0.5
+    illumination: str = spec("frame", "When a frame is judged dark: every frame, or once on "
+                                      "the first (sequence).", choices=("frame", "sequence"))
+    bright_margin: float = spec(1.5, "Bright again above dark_threshold x this (hysteresis).",
+                                low=1.0)
+    bright_enhance: bool = spec(True, "Enhance bright frames too (False: dark frames only).")
+    dark_denoise_sigma: float = spec(0.0, "Gaussian blur of a noisy dark frame before the "
+                                          "features (0: none).", unit="px", low=0.0)
+    dark_denoise_above: float = spec(2.0, "Estimated frame noise above which a dark frame is "
+                                          "blurred.", unit="gray levels", low=0.0)
+    rollback_frames: int = spec(10, "Age of the model copy a declared loss goes back to "
+                                    "(0: off).", unit="frames", low=0)
+    loss_evidence: str = spec("count", "Loss rule: count (doubtful add, reliable take) or run "
+                                       "(doubtful frames in a row).", choices=("count", "run"))
+    doubtful_confidence: float = spec(0.5, "With count: a frame is doubtful only below this "
+                                           "confidence.", low=0.0)
+    illumination_step: float = spec(1.5, "Luminance change factor between frames that "
+                                         "restarts the reference (0: off; else > 1).",
+                                    low=0.0)
+    search_hysteresis: bool = spec(True, "Confirm a re-acquisition at redetect_below x the "
+                                         "reference (False: redetect_accept).")
+    restart_confidence: bool = spec(True, "Restart the confidence's running APCE mean at a "
+                                          "re-acquisition and an illumination step.")
 
     def __post_init__(self) -> None:
-        if self.illumination not in ("frame", "sequence"):
-            raise InvalidValue(
-                f"PlusConfig.illumination must be 'frame' or 'sequence', got {self.illumination!r}"
-            )
-        for name, low in (("bright_margin", 1.0), ("dark_denoise_sigma", 0.0),
-                          ("dark_denoise_above", 0.0), ("doubtful_confidence", 0.0)):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= low):
-                raise InvalidValue(f"PlusConfig.{name} must be >= {low:g}, got {value!r}")
-        if self.loss_evidence not in ("count", "run"):
-            raise InvalidValue(
-                f"PlusConfig.loss_evidence must be 'count' or 'run', got {self.loss_evidence!r}"
-            )
-        if (not isinstance(self.rollback_frames, int) or isinstance(self.rollback_frames, bool)
-                or self.rollback_frames < 0):
-            raise InvalidValue(
-                f"PlusConfig.rollback_frames must be an int >= 0, got {self.rollback_frames!r}"
-            )
-        if not isinstance(self.bright_enhance, bool):
-            raise InvalidType(
-                f"PlusConfig.bright_enhance must be a bool, got {self.bright_enhance!r}"
-            )
+        check_fields(self)
+        if 0 < self.illumination_step <= 1:
+            invalid(self, "illumination_step", "0 (off) or > 1")
 
 
 @dataclass(frozen=True)
@@ -175,160 +177,122 @@ class TrackerConfig:
         11.8, wakeboard10); 0 disables the check.
     """
 
-    search_area_scale: float = 5.0
-    template_size: int = 160
-    cell_size: int = 4
-    output_sigma_factor: float = 0.051
+    search_area_scale: float = spec(5.0, "Search window side over target side.", low=0.0,
+                                    low_open=True)
+    template_size: int = spec(160, "Side of the square resampled search window.", unit="px",
+                              low=1)
+    cell_size: int = spec(4, "Side of a feature cell.", unit="px", low=1)
+    output_sigma_factor: float = spec(0.051, "Label sigma per cell of filter support.",
+                                      low=0.0, low_open=True)
 
-    use_gray: bool = True
-    use_hog: bool = True
-    use_cn: bool = True
-    hog_orientations: int = 9
-    cn_table: str | None = None
+    use_gray: bool = spec(True, "Grayscale feature channel.")
+    use_hog: bool = spec(True, "fHOG feature channels (31).")
+    use_cn: bool = spec(True, "Colour-names feature channels (10).")
+    hog_orientations: int = spec(9, "Contrast-insensitive fHOG orientation bins.", low=1)
+    cn_table: str | None = spec(None, "Path of a 32768 x 10 colour-names table (.npy/.mat); "
+                                      "null: $ADTRACK_CN_TABLE or the project's own table.")
 
-    enhance: EnhanceMode = "always"
-    dark_threshold: float = 0.148
-    enhancer_delta: float = 0.001
-    mask_sigmas: float = 1.0
-    mask_centre_fraction: tuple[float, float] = (0.45, 0.55)
-    mask_target_ratio: float | None = None
-    bright_overrides: Mapping[str, Any] | None = None
+    enhance: str = spec("always", "Use the enhanced image for features: always, never (BACF) "
+                                  "or auto (iff the first frame is dark).",
+                        choices=("always", "never", "auto"))
+    dark_threshold: float = spec(0.148, "Log-average luminance below which a frame is dark.",
+                                 low=0.0, high=1.0)
+    enhancer_delta: float = spec(0.001, "Added before the logarithm of the log-average "
+                                        "luminance.", low=0.0, low_open=True)
+    mask_sigmas: float = spec(1.0, "Band of the target-aware mask, in standard deviations.",
+                              low=0.0)
+    mask_centre_fraction: tuple[float, float] = spec(
+        (0.45, 0.55), "Statistics window of the mask, as fractions of the patch (lo < hi).",
+        low=0.0, high=1.0)
+    mask_target_ratio: float | None = spec(None, "Journal code: statistics window as a "
+                                                 "centred box of this x the target size.",
+                                           low=0.0, low_open=True)
+    bright_overrides: Mapping[str, Any] | None = spec(
+        None, "With enhance auto: field values that replace these when the first frame is "
+              "bright.")
 
-    target_filter: bool = True
-    response_weight: float = 0.02
-    coupling: float = 200.0
-    admm_iterations: int = 3
-    admm_iterations_target: int = 3
-    admm_lambda: float = 0.01
-    admm_lambda_target: float = 0.01
-    admm_penalty: float = 1.0
-    admm_penalty_growth: float = 10.0
-    admm_penalty_max: float = 10000.0
-    admm_schedule: AdmmSchedule = "official"
-    learning_rate: float = 0.024
+    target_filter: bool = spec(True, "Train the target-focused filter on masked features.")
+    response_weight: float = spec(0.02, "Weight psi of the target-focused response.", low=0.0)
+    coupling: float = spec(200.0, "Mutual constraint between the two filters (0: none).",
+                           low=0.0)
+    admm_iterations: int = spec(3, "ADMM iterations of the context filter.", low=0)
+    admm_iterations_target: int = spec(3, "ADMM iterations of the target filter.", low=0)
+    admm_lambda: float = spec(0.01, "Regularisation of the context filter.", low=0.0)
+    admm_lambda_target: float = spec(0.01, "Regularisation of the target filter.", low=0.0)
+    admm_penalty: float = spec(1.0, "Initial ADMM penalty.", low=0.0, low_open=True)
+    admm_penalty_growth: float = spec(10.0, "Factor of the penalty per iteration.", low=1.0)
+    admm_penalty_max: float = spec(10000.0, "Largest ADMM penalty.", low=0.0, low_open=True)
+    admm_schedule: str = spec("official", "ADMM order: official (the code's) or alternate "
+                                          "(the paper's, separate penalties).",
+                              choices=("official", "alternate"))
+    learning_rate: float = spec(0.024, "Filter learning rate.", low=0.0, high=1.0)
 
-    motion_prior: bool = True
-    newton_iterations: int = 5
+    motion_prior: bool = spec(True, "Search at the previous position plus the previous "
+                                    "displacement.")
+    newton_iterations: int = spec(5, "Sub-cell peak refinement iterations.", low=0)
 
-    num_scales: int = 33
-    scale_step: float = 1.03
-    scale_sigma_factor: float = 0.5
-    scale_lambda: float = 1e-4
-    scale_learning_rate: float = 0.023
-    scale_model_max_area: float = 512.0
-    scale_model_min_area: float = 0.0
-    scale_model_sample: ScaleModelSample = "shift"
+    num_scales: int = spec(33, "Scales of the DSST scale filter.", low=1)
+    scale_step: float = spec(1.03, "Ratio between neighbouring scales.", low=0.0,
+                             low_open=True)
+    scale_sigma_factor: float = spec(0.5, "Scale label sigma, in scales.", low=0.0,
+                                     low_open=True)
+    scale_lambda: float = spec(1e-4, "Regularisation of the scale filter.", low=0.0)
+    scale_learning_rate: float = spec(0.023, "Scale filter learning rate.", low=0.0, high=1.0)
+    scale_model_max_area: float = spec(512.0, "Largest area of the scale model sample.",
+                                       unit="px^2", low=0.0, low_open=True)
+    scale_model_min_area: float = spec(0.0, "Smaller targets are upsampled to this area for "
+                                            "the scale model (0: the code's size).",
+                                       unit="px^2", low=0.0)
+    scale_model_sample: str = spec("shift", "Scale model sample: shift (the detection sample "
+                                            "shifted, code) or resample (DSST).",
+                                   choices=("shift", "resample"))
 
-    redetect: bool = False
-    redetect_below: float = 0.7
-    redetect_after: int = 3
-    redetect_accept: float = 0.8
-    redetect_memory: int = 20
-    redetect_confirm: int = 2
-    redetect_max_windows: int = 8
+    redetect: bool = spec(False, "After a loss, search the image with the frozen filters.")
+    redetect_below: float = spec(0.7, "Fraction of the reference PSR below which a frame "
+                                      "learns nothing.", low=0.0)
+    redetect_after: int = spec(3, "Such frames in a row that declare a loss.", unit="frames",
+                               low=1)
+    redetect_accept: float = spec(0.8, "Fraction of the reference PSR a searched window "
+                                       "needs (>= redetect_below).", low=0.0)
+    redetect_memory: int = spec(20, "Time constant of the reference PSR.", unit="frames",
+                                low=1)
+    redetect_confirm: int = spec(2, "Frames in a row a window needs to be re-acquired.",
+                                 unit="frames", low=1)
+    redetect_max_windows: int = spec(8, "Windows searched per frame.", low=2)
 
-    min_box_side: float = 1.0
-    min_search_contrast: float = 1.0
+    min_box_side: float = spec(1.0, "Least side of a first box.", unit="px", low=0.0,
+                               low_open=True)
+    min_search_contrast: float = spec(1.0, "Least pixel standard deviation of a search "
+                                           "window with signal (0: no check).",
+                                      unit="gray levels", low=0.0)
 
-    plus: PlusConfig | None = None
+    plus: PlusConfig | None = field(default=None, metadata=meta_of(
+        "Our additions (ADTrackPlus); null: the plain tracker."))
 
     def __post_init__(self) -> None:
-        positive = (
-            "search_area_scale", "template_size", "cell_size", "output_sigma_factor",
-            "hog_orientations", "admm_penalty", "admm_penalty_max", "scale_step", "enhancer_delta",
-            "scale_sigma_factor", "scale_model_max_area", "num_scales", "redetect_after",
-            "min_box_side",
-            "redetect_confirm", "redetect_max_windows", "redetect_memory",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise InvalidValue(f"TrackerConfig.{name} must be a positive number, got {value!r}")
-        non_negative = (
-            "mask_sigmas", "response_weight", "coupling", "admm_lambda", "admm_lambda_target",
-            "scale_lambda", "admm_iterations", "admm_iterations_target", "newton_iterations",
-            "redetect_below", "redetect_accept", "min_search_contrast", "scale_model_min_area",
-        )
-        for name in non_negative:
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise InvalidValue(f"TrackerConfig.{name} must be >= 0, got {value!r}")
-        for name in ("learning_rate", "scale_learning_rate", "dark_threshold"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0 <= value <= 1):
-                raise InvalidValue(f"TrackerConfig.{name} must be in [0, 1], got {value!r}")
-        for name in ("template_size", "cell_size", "num_scales", "admm_iterations",
-                     "admm_iterations_target", "newton_iterations", "hog_orientations",
-                     "redetect_after", "redetect_confirm", "redetect_max_windows",
-                     "redetect_memory"):
-            if not isinstance(getattr(self, name), int) or isinstance(getattr(self, name), bool):
-                raise InvalidType(f"TrackerConfig.{name} must be an int, "
-                                  f"got {getattr(self, name)!r}")
+        check_fields(self)
         if self.template_size % self.cell_size:
-            raise InvalidValue(
-                f"TrackerConfig.template_size ({self.template_size}) must be a multiple of "
-                f"cell_size ({self.cell_size})"
-            )
-        if self.admm_penalty_growth < 1:
-            raise InvalidValue(
-                f"TrackerConfig.admm_penalty_growth must be >= 1, got {self.admm_penalty_growth!r}"
-            )
-        if self.enhance not in ("always", "never", "auto"):
-            raise InvalidValue(
-                f"TrackerConfig.enhance must be 'always', 'never' or 'auto', got {self.enhance!r}"
-            )
-        if self.admm_schedule not in ("official", "alternate"):
-            raise InvalidValue(
-                "TrackerConfig.admm_schedule must be 'official' or 'alternate', "
-                f"got {self.admm_schedule!r}"
-            )
-        if self.scale_model_sample not in ("shift", "resample"):
-            raise InvalidValue(
-                "TrackerConfig.scale_model_sample must be 'shift' or 'resample', "
-                f"got {self.scale_model_sample!r}"
-            )
-        if not isinstance(self.redetect, bool):
-            raise InvalidType(f"TrackerConfig.redetect must be a bool, got {self.redetect!r}")
+            invalid(self, "template_size", f"a multiple of cell_size ({self.cell_size})")
         if self.redetect_accept < self.redetect_below:
-            raise InvalidValue(
-                f"TrackerConfig.redetect_accept ({self.redetect_accept!r}) must be >= "
-                f"redetect_below ({self.redetect_below!r})"
-            )
-        if self.redetect_max_windows < 2:
-            raise InvalidValue(
-                "TrackerConfig.redetect_max_windows must be >= 2, "
-                f"got {self.redetect_max_windows!r}"
-            )
+            invalid(self, "redetect_accept", f"at least redetect_below ({self.redetect_below:g})")
         lo, hi = self.mask_centre_fraction
-        if not 0 <= lo < hi <= 1:
-            raise InvalidValue(
-                f"TrackerConfig.mask_centre_fraction must satisfy 0 <= lo < hi <= 1, got {(lo, hi)}"
-            )
-        if self.mask_target_ratio is not None and not self.mask_target_ratio > 0:
-            raise InvalidValue(
-                f"TrackerConfig.mask_target_ratio must be positive or None, "
-                f"got {self.mask_target_ratio!r}"
-            )
+        if not lo < hi:
+            invalid(self, "mask_centre_fraction", "(lo, hi) with lo < hi")
         if self.bright_overrides is not None:
             unknown = sorted(set(self.bright_overrides) - set(self.field_names()))
             if unknown or "bright_overrides" in self.bright_overrides:
-                raise InvalidValue(
-                    f"TrackerConfig.bright_overrides has unknown or invalid fields: "
-                    f"{unknown or ['bright_overrides']}"
-                )
+                invalid(self, "bright_overrides", f"a mapping of other TrackerConfig fields "
+                                                  f"(not {unknown or ['bright_overrides']})")
             # Validate the bright configuration now rather than at the first bright frame.
             replace(self, bright_overrides=None, **self.bright_overrides)
             frozen = MappingProxyType(dict(self.bright_overrides))
             object.__setattr__(self, "bright_overrides", frozen)
-        if self.plus is not None and not isinstance(self.plus, PlusConfig):
-            raise InvalidType(f"TrackerConfig.plus must be a PlusConfig or None, got {self.plus!r}")
         if self.scale_model_min_area > self.scale_model_max_area:
-            raise InvalidValue(
-                f"TrackerConfig.scale_model_min_area ({self.scale_model_min_area!r}) must be <= "
-                f"scale_model_max_area ({self.scale_model_max_area!r})"
-            )
+            invalid(self, "scale_model_min_area",
+                    f"at most scale_model_max_area ({self.scale_model_max_area:g})")
         if not (self.use_gray or self.use_hog or self.use_cn):
-            raise InvalidValue("TrackerConfig: one of use_gray, use_hog, use_cn must be True")
+            invalid(self, "use_cn", "True when use_gray and use_hog are False (one feature "
+                                    "at least)")
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
-from envs._fields import from_mapping
+from adtrack.fields import check_fields, from_mapping, invalid, spec
 from sim import validation as check
 
 
@@ -102,22 +102,6 @@ def frames_for(duration_s: float, frame_period_s: float) -> int:
 class LossConfig:
     """Thresholds of :class:`LossDetector` (see the module docstring).
 
-    Parameters
-    ----------
-    uncertain_below : float
-        Confidence below which a frame is at least ``UNCERTAIN``.
-    lost_below : float
-        Confidence below which frames count towards ``LOST``; ``<= uncertain_below``.
-    lost_after_s : float
-        How long the confidence must stay below ``lost_below`` to declare ``LOST``, s.
-    recover_above : float
-        Confidence needed to leave ``LOST``; ``>= lost_below``.
-    recover_after_s : float
-        How long it must stay at or above ``recover_above``, s.
-    calibration_frames : int
-        Frames after the start of a track over which the confidence level of a
-        tracker that declares none is measured (>= 1; see the module docstring).
-
     All thresholds are fractions of the tracker's confidence level.
 
     Notes
@@ -133,30 +117,26 @@ class LossConfig:
     the servo coast and then search.
     """
 
-    uncertain_below: float = 0.55
-    lost_below: float = 0.4
-    lost_after_s: float = 0.3
-    recover_above: float = 0.55
-    recover_after_s: float = 0.2
-    calibration_frames: int = 10
+    uncertain_below: float = spec(0.55, "Confidence below which a frame is at least "
+                                        "UNCERTAIN.", low=0.0)
+    lost_below: float = spec(0.4, "Confidence below which frames count towards LOST "
+                                  "(<= uncertain_below).", low=0.0)
+    lost_after_s: float = spec(0.3, "How long the confidence must stay below lost_below to "
+                                    "declare LOST.", unit="s", low=0.0)
+    recover_above: float = spec(0.55, "Confidence needed to leave LOST (>= lost_below).",
+                                low=0.0)
+    recover_after_s: float = spec(0.2, "How long it must stay at or above recover_above.",
+                                  unit="s", low=0.0)
+    calibration_frames: int = spec(10, "Frames after the start of a track over which the "
+                                       "confidence level of a tracker that declares none is "
+                                       "measured.", unit="frames", low=1)
 
     def __post_init__(self) -> None:
-        owner = "LossConfig"
-        if isinstance(self.calibration_frames, bool) or \
-                not isinstance(self.calibration_frames, (int, np.integer)) or \
-                self.calibration_frames < 1:
-            raise InvalidValue(f"{owner}.calibration_frames must be an integer >= 1, "
-                             f"got {self.calibration_frames!r}")
-        for name in ("uncertain_below", "lost_below", "recover_above"):
-            check.number(owner, name, getattr(self, name), low=0.0)
-        for name in ("lost_after_s", "recover_after_s"):
-            check.number(owner, name, getattr(self, name), low=0.0)
+        check_fields(self)
         if self.lost_below > self.uncertain_below:
-            raise InvalidValue(f"{owner}.lost_below must be <= uncertain_below "
-                             f"({self.uncertain_below!r}), got {self.lost_below!r}")
+            invalid(self, "lost_below", f"at most uncertain_below ({self.uncertain_below:g})")
         if self.recover_above < self.lost_below:
-            raise InvalidValue(f"{owner}.recover_above must be >= lost_below "
-                             f"({self.lost_below!r}), got {self.recover_above!r}")
+            invalid(self, "recover_above", f"at least lost_below ({self.lost_below:g})")
 
     @classmethod
     def from_mapping(cls, values: dict[str, object]) -> LossConfig:

@@ -90,7 +90,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
-from envs._fields import from_mapping
+from adtrack.fields import check_fields, from_mapping, invalid, spec
 from envs.loss import TrackStatus
 from sim import validation as check
 from sim.camera import Intrinsics
@@ -105,142 +105,93 @@ GRAVITY = 9.80665
 class ServoConfig:
     """Gains, limits and lost-track behaviour of :class:`VisualServo` (SI units).
 
-    Parameters
-    ----------
-    yaw_gain : float
-        Yaw rate per radian of bearing error, 1/s.
-    yaw_integral_gain : float
-        Integral gain on the bearing error, 1/s^2.
-    los_rate_gain : float
-        Gain of the line-of-sight rate feed-forwards (0: off), dimensionless.
-    los_rate_tau_s : float
-        Low-pass time constant of the line-of-sight rate estimates, seconds.
-    pan_gain : float
-        Rate at which the gimbal pan returns to the heading, 1/s.
-    pitch_gain : float
-        Gimbal pitch rate per radian of elevation error, 1/s.
-    desired_pitch_rad : float
-        Elevation at which the drone keeps seeing the target, radians (< 0: below
-        the horizon).
-    climb_gain : float
-        Vertical speed per radian of elevation error, m/s.
-    range_gain : float
-        Forward speed per unit of log size error, m/s.
-    range_integral_gain : float
-        Integral gain on the log size error, m/s^2.
-    desired_size : float or None
-        Wanted ``sqrt(w h) / image width``, in (0, 1]; None keeps the size at reset.
-    max_forward_mps, max_backward_mps : float
-        Forward speed limits, m/s (the command lies in ``[-backward, forward]``).
-    max_climb_mps : float
-        Vertical speed limit, m/s.
-    max_yaw_rate : float
-        Yaw-rate limit, rad/s.
-    max_gimbal_rate : float
-        Gimbal rate limit, rad/s (the gimbal applies its own limits too).
-    max_accel_mps2 : float
-        Rate limit of the speed setpoints, m/s^2.
-    max_yaw_accel : float
-        Rate limit of the yaw-rate setpoint, rad/s^2.
-    min_height_m, max_height_m : float
-        Altitude band the vertical command keeps, metres above the ground.
-    height_gain : float
-        Gain of the altitude bounds, 1/s.
-    hold_s : float
-        How long to coast on the last command after a loss, seconds.
-    hold_decay_s : float or None
-        Time in which the coasting speed and yaw rate ramp down to a hover, seconds
-        (> 0; None: no decay). The default 2 s is ArduCopter's default speed limit
-        (``WPNAV_SPEED`` 10 m/s) over the default 5 m/s^2 rate limit: up to 10 m/s
-        the drone hovers within 2 s of the loss, still coasting at half speed at the
-        end of the default 1 s hold (a short occlusion is bridged); faster, it slows at
-        the rate limit from the loss (15 m/s: hover after 3 s and 22.5 m, where
-        keeping the speed for the hold took 4 s and 37.5 m).
-    search_yaw_rate : float
-        Yaw rate of the search pattern, rad/s (> 0; the sign follows the last bearing).
-    search_pitch_rad : (float, float)
-        Gimbal pitch range swept while searching, radians, low < high.
-    search_period_s : float
-        Period of the pitch sweep, seconds.
-    vehicle_max_speed_mps : float or None
-        The autopilot's horizontal speed limit, m/s (module docstring, Vehicle limits).
-    vehicle_max_accel_mps2 : float or None
-        The autopilot's horizontal acceleration limit, m/s^2.
-    vehicle_max_lean_rad : float or None
-        The autopilot's lean (tilt) limit, radians, in (0, pi/2).
-    vehicle_drag_per_m : float
-        Quadratic drag over mass, 1/m (drag acceleration ``k v^2``), for the speed at the
-        lean limit; the default 0.056 matches ArduCopter SITL's default copter (30
-        degrees: 10.06 m/s, as flown in issue 17).
+    Each field's meaning, unit and range are in its spec (``field_rows(ServoConfig)``).
+
+    Notes
+    -----
+    ``hold_decay_s``: the default 2 s is ArduCopter's default speed limit (``WPNAV_SPEED``
+    10 m/s) over the default 5 m/s^2 rate limit: up to 10 m/s the drone hovers within 2 s
+    of the loss, still coasting at half speed at the end of the default 1 s hold (a short
+    occlusion is bridged); faster, it slows at the rate limit from the loss (15 m/s: hover
+    after 3 s and 22.5 m, where keeping the speed for the hold took 4 s and 37.5 m).
+    ``vehicle_max_*``: the autopilot's limits (module docstring, Vehicle limits).
+    ``vehicle_drag_per_m``: the default 0.056 matches ArduCopter SITL's default copter
+    (30 degrees: 10.06 m/s, as flown in issue 17).
     """
 
-    yaw_gain: float = 2.0
-    yaw_integral_gain: float = 0.5
-    los_rate_gain: float = 1.0
-    los_rate_tau_s: float = 0.3
-    pan_gain: float = 2.0
-    pitch_gain: float = 3.0
-    desired_pitch_rad: float = -0.6
-    climb_gain: float = 4.0
-    range_gain: float = 16.0
-    range_integral_gain: float = 5.0
-    desired_size: float | None = None
-    max_forward_mps: float = 15.0
-    max_backward_mps: float = 4.0
-    max_climb_mps: float = 3.0
-    max_yaw_rate: float = 1.5
-    max_gimbal_rate: float = 1.5
-    max_accel_mps2: float = 5.0
-    max_yaw_accel: float = 4.0
-    min_height_m: float = 3.0
-    max_height_m: float = 80.0
-    height_gain: float = 1.0
-    hold_s: float = 1.0
-    search_yaw_rate: float = 0.6
-    search_pitch_rad: tuple[float, float] = (-1.2, -0.3)
-    search_period_s: float = 4.0
-    hold_decay_s: float | None = 2.0
-    vehicle_max_speed_mps: float | None = None
-    vehicle_max_accel_mps2: float | None = None
-    vehicle_max_lean_rad: float | None = None
-    vehicle_drag_per_m: float = 0.056
+    yaw_gain: float = spec(2.0, "Yaw rate per radian of bearing error.", unit="1/s", low=0.0)
+    yaw_integral_gain: float = spec(0.5, "Integral gain on the bearing error.", unit="1/s^2",
+                                    low=0.0)
+    los_rate_gain: float = spec(1.0, "Gain of the line-of-sight rate feed-forwards (0: off).",
+                                low=0.0)
+    los_rate_tau_s: float = spec(0.3, "Low-pass time constant of the line-of-sight rate "
+                                      "estimates.", unit="s", low=0.0)
+    pan_gain: float = spec(2.0, "Rate at which the gimbal pan returns to the heading.",
+                           unit="1/s", low=0.0)
+    pitch_gain: float = spec(3.0, "Gimbal pitch rate per radian of elevation error.",
+                             unit="1/s", low=0.0)
+    desired_pitch_rad: float = spec(-0.6, "Elevation at which the drone keeps seeing the "
+                                          "target (< 0: below the horizon).", unit="rad",
+                                    low=-math.pi / 2, high=math.pi / 2)
+    climb_gain: float = spec(4.0, "Vertical speed per radian of elevation error.", unit="m/s",
+                             low=0.0)
+    range_gain: float = spec(16.0, "Forward speed per unit of log size error.", unit="m/s",
+                             low=0.0)
+    range_integral_gain: float = spec(5.0, "Integral gain on the log size error.",
+                                      unit="m/s^2", low=0.0)
+    desired_size: float | None = spec(None, "Wanted sqrt(w h) / image width; null keeps the "
+                                            "size at reset.", low=0.0, high=1.0, low_open=True)
+    max_forward_mps: float = spec(15.0, "Forward speed limit.", unit="m/s", low=0.0,
+                                  low_open=True)
+    max_backward_mps: float = spec(4.0, "Backward speed limit (the command lies in "
+                                        "[-backward, forward]).", unit="m/s", low=0.0)
+    max_climb_mps: float = spec(3.0, "Vertical speed limit.", unit="m/s", low=0.0,
+                                low_open=True)
+    max_yaw_rate: float = spec(1.5, "Yaw-rate limit.", unit="rad/s", low=0.0, low_open=True)
+    max_gimbal_rate: float = spec(1.5, "Gimbal rate limit (the gimbal applies its own limits "
+                                       "too).", unit="rad/s", low=0.0, low_open=True)
+    max_accel_mps2: float = spec(5.0, "Rate limit of the speed setpoints.", unit="m/s^2",
+                                 low=0.0, low_open=True)
+    max_yaw_accel: float = spec(4.0, "Rate limit of the yaw-rate setpoint.", unit="rad/s^2",
+                                low=0.0, low_open=True)
+    min_height_m: float = spec(3.0, "Lowest altitude the vertical command keeps, above the "
+                                    "ground.", unit="m", low=0.0)
+    max_height_m: float = spec(80.0, "Highest altitude the vertical command keeps (> "
+                                     "min_height_m).", unit="m", low=0.0)
+    height_gain: float = spec(1.0, "Gain of the altitude bounds.", unit="1/s", low=0.0,
+                              low_open=True)
+    hold_s: float = spec(1.0, "How long to coast on the last command after a loss.", unit="s",
+                         low=0.0)
+    search_yaw_rate: float = spec(0.6, "Yaw rate of the search pattern (the sign follows the "
+                                       "last bearing).", unit="rad/s", low=0.0, low_open=True)
+    search_pitch_rad: tuple[float, float] = spec((-1.2, -0.3), "Gimbal pitch range swept "
+                                                 "while searching (low < high).", unit="rad",
+                                                 low=-math.pi / 2, high=math.pi / 2)
+    search_period_s: float = spec(4.0, "Period of the pitch sweep.", unit="s", low=0.0,
+                                  low_open=True)
+    hold_decay_s: float | None = spec(2.0, "Time in which the coasting speed and yaw rate ramp "
+                                           "down to a hover (null: no decay).", unit="s",
+                                      low=0.0, low_open=True)
+    vehicle_max_speed_mps: float | None = spec(None, "The autopilot's horizontal speed "
+                                                     "limit.", unit="m/s", low=0.0,
+                                               low_open=True)
+    vehicle_max_accel_mps2: float | None = spec(None, "The autopilot's horizontal "
+                                                      "acceleration limit.", unit="m/s^2",
+                                                low=0.0, low_open=True)
+    vehicle_max_lean_rad: float | None = spec(None, "The autopilot's lean (tilt) limit.",
+                                              unit="rad", low=0.0, high=math.pi / 2,
+                                              low_open=True, high_open=True)
+    vehicle_drag_per_m: float = spec(0.056, "Quadratic drag over mass (drag acceleration "
+                                            "k v^2), for the speed at the lean limit.",
+                                     unit="1/m", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
-        owner = "ServoConfig"
-        for name in ("yaw_gain", "yaw_integral_gain", "los_rate_gain", "los_rate_tau_s",
-                     "pan_gain", "pitch_gain", "climb_gain", "range_gain",
-                     "range_integral_gain", "max_backward_mps", "hold_s"):
-            object.__setattr__(self, name, check.number(owner, name, getattr(self, name),
-                                                        low=0.0))
-        for name in ("max_forward_mps", "max_climb_mps", "max_yaw_rate", "max_gimbal_rate",
-                     "max_accel_mps2", "max_yaw_accel", "height_gain", "search_yaw_rate",
-                     "search_period_s"):
-            object.__setattr__(self, name, check.positive(owner, name, getattr(self, name)))
-        object.__setattr__(self, "desired_pitch_rad", check.number(
-            owner, "desired_pitch_rad", self.desired_pitch_rad, low=-math.pi / 2,
-            high=math.pi / 2))
-        if self.desired_size is not None:
-            object.__setattr__(self, "desired_size", check.number(
-                owner, "desired_size", self.desired_size, low=0.0, high=1.0, low_open=True))
-        object.__setattr__(self, "min_height_m",
-                           check.number(owner, "min_height_m", self.min_height_m, low=0.0))
-        object.__setattr__(self, "max_height_m", check.number(
-            owner, "max_height_m", self.max_height_m, low=self.min_height_m, low_open=True))
-        lo, hi = check.vector(owner, "search_pitch_rad", self.search_pitch_rad, 2,
-                              low=-math.pi / 2)
-        if not lo < hi <= math.pi / 2:
-            raise InvalidValue(f"{owner}.search_pitch_rad must be (low, high) with "
-                             f"-pi/2 <= low < high <= pi/2, got {self.search_pitch_rad!r}")
-        object.__setattr__(self, "search_pitch_rad", (lo, hi))
-        for name in ("hold_decay_s", "vehicle_max_speed_mps", "vehicle_max_accel_mps2"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, check.positive(owner, name, getattr(self, name)))
-        if self.vehicle_max_lean_rad is not None:
-            object.__setattr__(self, "vehicle_max_lean_rad", check.number(
-                owner, "vehicle_max_lean_rad", self.vehicle_max_lean_rad, low=0.0,
-                high=math.pi / 2, low_open=True, high_open=True))
-        object.__setattr__(self, "vehicle_drag_per_m", check.positive(
-            owner, "vehicle_drag_per_m", self.vehicle_drag_per_m))
+        check_fields(self)
+        if not self.max_height_m > self.min_height_m:
+            invalid(self, "max_height_m", f"above min_height_m ({self.min_height_m:g})")
+        lo, hi = self.search_pitch_rad
+        if not lo < hi:
+            invalid(self, "search_pitch_rad", "(low, high) with low < high")
 
     @property
     def lean_accel_mps2(self) -> float:

@@ -1,0 +1,144 @@
+"""The one field mechanism (adtrack.fields): constraints next to each field, one error policy."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from adtrack.errors import InputError
+from adtrack.fields import (
+    InvalidField,
+    InvalidFieldType,
+    check_fields,
+    describe_type,
+    field_rows,
+    from_mapping,
+    invalid,
+    like,
+    required,
+    spec,
+)
+
+
+@dataclass(frozen=True)
+class Lens:
+    """A small config written the way every config of the project is."""
+
+    f_number: float = spec(1.6, "Aperture.", low=0.5, high=64.0)
+    focal_mm: float = spec(4.0, "Focal length.", unit="mm", low=0.0, low_open=True)
+    blades: int = spec(6, "Aperture blades.", low=3, high=16)
+    mode: str = spec("auto", "Exposure mode.", choices=("auto", "manual"))
+    coated: bool = spec(True, "Anti-reflection coating.")
+    tint: tuple[float, float, float] = spec((1.0, 1.0, 1.0), "Colour weights.", low=0.0)
+    stops: tuple[float, ...] = spec((2.0,), "Marked f-stops.", low=0.5, min_items=1)
+    note: str | None = spec(None, "Free text.")
+    unchecked: object = None
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        if self.f_number > 8 * self.focal_mm:
+            invalid(self, "f_number", f"at most 8 x focal_mm ({8 * self.focal_mm:g})")
+
+
+def test_defaults_pass_and_the_message_names_class_field_and_value() -> None:
+    Lens()
+    with pytest.raises(InvalidField, match=r"^Lens\.f_number must be a number in \[0\.5, 64\], "
+                                           r"got 100$"):
+        Lens(f_number=100)
+
+
+@pytest.mark.parametrize(("kwargs", "error", "where"), [
+    ({"f_number": "wide"}, InvalidFieldType, "Lens.f_number"),
+    ({"f_number": True}, InvalidFieldType, "Lens.f_number"),  # a bool is not a number
+    ({"f_number": float("nan")}, InvalidField, "Lens.f_number"),
+    ({"focal_mm": 0.0}, InvalidField, "Lens.focal_mm"),  # open bound
+    ({"blades": 6.5}, InvalidFieldType, "Lens.blades"),
+    ({"blades": 17}, InvalidField, "Lens.blades"),
+    ({"mode": "sport"}, InvalidField, "Lens.mode"),
+    ({"mode": 3}, InvalidFieldType, "Lens.mode"),
+    ({"coated": 1}, InvalidFieldType, "Lens.coated"),
+    ({"tint": (1.0, 1.0)}, InvalidField, "Lens.tint"),
+    ({"tint": (1.0, -0.1, 1.0)}, InvalidField, "Lens.tint[1]"),
+    ({"tint": "red"}, InvalidFieldType, "Lens.tint"),
+    ({"stops": ()}, InvalidField, "Lens.stops"),
+    ({"note": 5}, InvalidFieldType, "Lens.note"),
+])
+def test_bad_values_and_types_raise_the_projects_errors(kwargs: dict, error: type,
+                                                        where: str) -> None:
+    with pytest.raises(error) as caught:
+        Lens(**kwargs)
+    assert caught.value.where == where
+    assert isinstance(caught.value, InputError)
+    assert issubclass(error, ValueError if error is InvalidField else TypeError)
+
+
+def test_cross_field_check_reads_like_a_field_check() -> None:
+    with pytest.raises(InvalidField, match=r"Lens\.f_number must be at most 8 x focal_mm "
+                                           r"\(8\), got 9"):
+        Lens(f_number=9.0, focal_mm=1.0)
+
+
+def test_values_are_normalised_so_frozen_configs_stay_hashable() -> None:
+    lens = Lens(f_number=2, blades=np.int64(7), tint=[0.5, 1, np.float32(0.25)],
+                stops=np.array([1.4, 2.8]), coated=np.bool_(False))
+    assert type(lens.f_number) is float and lens.f_number == 2.0
+    assert type(lens.blades) is int and lens.blades == 7
+    assert lens.tint == (0.5, 1.0, 0.25) and all(type(v) is float for v in lens.tint)
+    assert lens.stops == (1.4, 2.8)
+    assert lens.coated is False
+    hash(lens)
+    assert Lens(f_number=2) == Lens(f_number=2.0)
+
+
+def test_fields_without_a_spec_are_not_checked() -> None:
+    assert Lens(unchecked=object()).unchecked is not None
+
+
+def test_describe_and_rows_come_from_the_same_metadata() -> None:
+    hints = {"f_number": float, "note": str | None, "stops": tuple[float, ...]}
+    meta = {f.name: f.metadata for f in dataclasses.fields(Lens)}
+    assert describe_type(hints["f_number"], meta["f_number"]) == "a number in [0.5, 64]"
+    assert describe_type(hints["note"], meta["note"]) == "a string or null"
+    assert describe_type(hints["stops"], meta["stops"]) == \
+        "a list of at least 1 of (a number in [0.5, inf))"
+    rows = {row["name"]: row for row in field_rows(Lens)}
+    assert "unchecked" not in rows
+    assert rows["focal_mm"] == {"name": "focal_mm", "allowed": "a number in (0, inf)",
+                                "default": "4.0", "unit": "mm", "doc": "Focal length."}
+
+
+@dataclass(frozen=True)
+class Section:
+    name: str = required("A name.")
+    extra: Mapping[str, float] = dataclasses.field(default_factory=dict)
+
+
+def test_from_mapping_names_unknown_keys_and_requires_a_mapping() -> None:
+    assert from_mapping(Section, {"name": "a"}).name == "a"
+    with pytest.raises(ValueError, match=r"unknown Section key\(s\) \['nmae'\]; allowed keys: "
+                                         r"name, extra"):
+        from_mapping(Section, {"nmae": "a"})
+    with pytest.raises(TypeError, match="expects a mapping"):
+        from_mapping(Section, ["name"])
+
+
+@dataclass(frozen=True)
+class LensSection:
+    """A section exposing Lens fields (as scenario sections expose simulator configs)."""
+
+    f_number: float | None = like(Lens, "f_number", optional=True)
+    blades: int = like(Lens, "blades", doc="Blades of the iris.")
+
+
+def test_like_repeats_the_source_spec_and_default() -> None:
+    rows = {row["name"]: row for row in field_rows(LensSection)}
+    assert rows["f_number"]["allowed"] == "a number in [0.5, 64] or null"
+    assert rows["f_number"]["default"] == "null" and rows["f_number"]["doc"] == "Aperture."
+    assert rows["blades"]["default"] == "6" and rows["blades"]["doc"] == "Blades of the iris."
+    assert rows["blades"]["allowed"] == "an integer in [3, 16]"
+    with pytest.raises(ValueError, match="Lens has no specified field 'unchecked'"):
+        like(Lens, "unchecked")
