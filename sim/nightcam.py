@@ -26,10 +26,11 @@ The sky presets, lighting, glare and blur live in :mod:`sim.illumination`,
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from adtrack.fields import check_fields, spec_factory
 from sim.blur import BLUR_SEGMENT, exposure_flow, motion_blur
 from sim.camera import CameraPose, Intrinsics
 from sim.glare import add_emission, splat_emitters
@@ -61,22 +62,20 @@ __all__ = [
 
 @dataclass(frozen=True)
 class NightCameraConfig:
-    """Everything the night camera needs besides the world: sensor, sky, numerics, ISP.
+    """Everything the night camera needs besides the world: sensor, sky, numerics, ISP."""
 
-    Parameters
-    ----------
-    sensor : SensorConfig
-    environment : Environment
-    lighting : LightingConfig
-    isp : IspConfig
-        Processing after the read-out (:mod:`sim.isp`); the default is the identity
-        (the sensor's frame), :meth:`preset` takes the same-named ISP preset.
-    """
+    sensor: SensorConfig = spec_factory(lambda: sensor_preset("urban_night"),
+                                        "Optics, sensor, ADC and auto-exposure.")
+    environment: Environment = spec_factory(lambda: environment_preset("urban_night"),
+                                            "Sky light: ambient, sky luminance, sun or moon.")
+    lighting: LightingConfig = spec_factory(LightingConfig, "Numerics of the lighting model "
+                                                            "and the glare.")
+    isp: IspConfig = spec_factory(IspConfig, "Processing after the read-out (sim.isp); the "
+                                             "default is the identity (the sensor's frame), "
+                                             "preset() takes the same-named ISP preset.")
 
-    sensor: SensorConfig = field(default_factory=lambda: sensor_preset("urban_night"))
-    environment: Environment = field(default_factory=lambda: environment_preset("urban_night"))
-    lighting: LightingConfig = field(default_factory=LightingConfig)
-    isp: IspConfig = field(default_factory=IspConfig)
+    def __post_init__(self) -> None:
+        check_fields(self)
 
     @classmethod
     def preset(cls, name: str) -> NightCameraConfig:

@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from adtrack.errors import InvalidType, InvalidValue
+from adtrack.errors import InvalidValue
+from adtrack.fields import check_fields, spec, spec_factory
 from sim import glrender
 from sim.camera import CameraConfig, CameraPose, GimbalCamera
 from sim.groundtruth import GroundTruth, OrientedBox, ground_truth, target_masks
@@ -38,31 +39,16 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class SessionConfig:
-    """Camera side of a session.
+    """Camera side of a session (the frame rate is at most the world's physics rate)."""
 
-    Parameters
-    ----------
-    camera : CameraConfig
-        Resolution, field of view, gimbal, renderer policy.
-    night : NightCameraConfig
-        Sensor, sky and lighting numerics.
-    camera_hz : float
-        Frame rate, Hz, > 0 and at most the physics rate.
-    """
-
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    night: NightCameraConfig = field(default_factory=NightCameraConfig)
-    camera_hz: float = 30.0
+    camera: CameraConfig = spec_factory(CameraConfig, "Resolution, field of view, gimbal, "
+                                                      "renderer policy.")
+    night: NightCameraConfig = spec_factory(NightCameraConfig, "Sensor, sky, lighting "
+                                                               "numerics and ISP.")
+    camera_hz: float = spec(30.0, "Frame rate.", unit="Hz", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.camera, CameraConfig):
-            raise InvalidType(f"SessionConfig.camera must be a CameraConfig, got {self.camera!r}")
-        if not isinstance(self.night, NightCameraConfig):
-            raise InvalidType(f"SessionConfig.night must be a NightCameraConfig, "
-                              f"got {self.night!r}")
-        hz = self.camera_hz
-        if not (isinstance(hz, (int, float)) and math.isfinite(hz) and hz > 0.0):
-            raise InvalidValue(f"SessionConfig.camera_hz must be > 0, got {hz!r}")
+        check_fields(self)
 
     @classmethod
     def preset(cls, name: str, **camera: object) -> SessionConfig:
