@@ -56,9 +56,10 @@ from envs.loop import (
 from envs.loss import TrackStatus
 from envs.servo import ServoInput, VisualServo
 from envs.tracker_model import ModelTracker, TrackerErrorModel, light_level_lux
+from sim.camera import CameraPose
 from sim.control import VelocitySetpoint
-from sim.groundtruth import NAN_BOX, GroundTruth, OrientedBox, clipped_projection, ground_truth
-from sim.quadrotor import rotation_from_quaternion
+from sim.groundtruth import NAN_BOX, GroundTruth, OrientedBox, ground_truth, projected_bounds
+from sim.quadrotor import QuadState, rotation_from_quaternion
 from sim.session import CameraFrame, Session
 from sim.world import World
 
@@ -144,7 +145,7 @@ class GeometrySession(Session):
         box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
                           target.half_extents)
         truth = self._visible(ground_truth(None, box, pose, intr, None))
-        others = tuple(self._distractor(t, pose) for t in world.targets[1:])
+        others = self._distractors(pose)
         if self.index % LIGHT_PERIOD_FRAMES == 0:
             self._lux = light_level_lux(world, target.position, self._exposure_s)
         lux = self._lux
@@ -160,17 +161,24 @@ class GeometrySession(Session):
         """Light level at the target in the last frame, lux (:func:`light_level_lux`)."""
         return self._lux
 
-    def _distractor(self, target: Any, pose: Any) -> GroundTruth:
-        """A distractor's truth from its projected box only (no occlusion test)."""
+    def _distractors(self, pose: CameraPose) -> tuple[GroundTruth, ...]:
+        """The distractors' truths from their projected boxes only (no occlusion test)."""
+        targets = self.world.targets[1:]
+        if not targets:
+            return ()
+        lo, hi, distance = projected_bounds(
+            np.array([t.position for t in targets]),
+            np.array([rotation_from_quaternion(t.quaternion) for t in targets]),
+            np.array([t.half_extents for t in targets]), pose, self.camera.intrinsics)
+        return tuple(self._distractor(lo[i], hi[i], float(distance[i]))
+                     for i in range(len(targets)))
+
+    def _distractor(self, lo: np.ndarray, hi: np.ndarray, distance: float) -> GroundTruth:
+        """A distractor's truth from its image bounds (pixels) and distance (m)."""
         intr = self.camera.intrinsics
-        box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
-                          target.half_extents)
-        points = clipped_projection(box, pose, intr)
-        distance = float(np.linalg.norm(pose.world_to_camera(box.centre)))
-        if len(points) == 0:
+        if not np.isfinite(lo[0]):
             return GroundTruth(NAN_BOX, NAN_BOX, 0.0, False, 0.0, 0, distance,
                                (math.nan, math.nan))
-        lo, hi = points.min(axis=0), points.max(axis=0)
         projected = (float(lo[0]), float(lo[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1]))
         x0, y0 = max(lo[0], 0.0), max(lo[1], 0.0)
         x1, y1 = min(hi[0], intr.width), min(hi[1], intr.height)
@@ -307,13 +315,13 @@ class PrivilegedLoop(LoopBase):
             gimbal_yaw_rad=gimbal.yaw_rad, height_m=float(drone.position[2]),
             heading_rad=float(drone.euler[2])))
         self._command(command)
-        self.last = self._record(frame, track, status, command.mode, tracker_ms)
+        self.last = self._record(frame, track, status, command.mode, tracker_ms, drone)
         return self.last
 
     def _record(self, frame: CameraFrame, track: Any, status: TrackStatus,
-                mode: str | None, tracker_ms: float) -> LoopStep:
-        world = self.world
-        drone = world.drone.state()
+                mode: str | None, tracker_ms: float, drone: QuadState | None = None) -> LoopStep:
+        """The step's record; ``drone`` is the drone's state now (None: read it)."""
+        drone = self.world.drone.state() if drone is None else drone
         gimbal = self.session.camera.gimbal
         truth = frame.truth
         gt = _finite_box(truth.visible_box)

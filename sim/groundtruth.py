@@ -163,6 +163,48 @@ def clipped_projection(box: OrientedBox, pose: CameraPose, intrinsics: Intrinsic
     return np.column_stack([u, v])
 
 
+def projected_bounds(centres: np.ndarray, rotations: np.ndarray, half_extents: np.ndarray,
+                     pose: CameraPose, intrinsics: Intrinsics,
+                     near_m: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Image bounds of many boxes at once: those of :func:`clipped_projection`'s points.
+
+    Parameters
+    ----------
+    centres : (N, 3) float
+        Box centres, world frame, metres.
+    rotations : (N, 3, 3) float
+        Box-to-world rotations.
+    half_extents : (N, 3) float
+        Half sizes, metres.
+    pose, intrinsics, near_m
+        As for :func:`clipped_projection`.
+
+    Returns
+    -------
+    lo, hi : (N, 2) float64
+        Smallest and largest image ``(u, v)`` of each box's clipped silhouette, pixels;
+        NaN for a box wholly behind ``near_m``.
+    distance : (N,) float64
+        Camera-to-centre distance, metres.
+    """
+    corners = centres[:, None, :] + (_CORNERS[None] * half_extents[:, None, :]) \
+        @ rotations.transpose(0, 2, 1)
+    cam = (corners - pose.position) @ pose.rotation
+    z = cam[..., 2]
+    uv = np.stack([intrinsics.fx * cam[..., 0] / z + intrinsics.cx,
+                   intrinsics.fy * cam[..., 1] / z + intrinsics.cy], axis=-1)
+    lo, hi = uv.min(axis=1), uv.max(axis=1)
+    for i in np.flatnonzero((z < near_m).any(axis=1)):  # crossing or behind the near plane
+        points = clipped_projection(OrientedBox(centres[i], rotations[i], half_extents[i]),
+                                    pose, intrinsics, near_m)
+        if len(points):
+            lo[i], hi[i] = points.min(axis=0), points.max(axis=0)
+        else:
+            lo[i] = hi[i] = math.nan
+    distance = np.linalg.norm(pose.world_to_camera(centres), axis=1)
+    return lo, hi, distance
+
+
 def _hull(points: np.ndarray) -> np.ndarray:
     """Convex hull (counter-clockwise, (m, 2)) by Andrew's monotone chain."""
     pts = sorted(map(tuple, points))

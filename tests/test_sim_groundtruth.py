@@ -10,7 +10,14 @@ import pytest
 
 from sim import glrender
 from sim.camera import CameraPose, Intrinsics, look_rotation, project
-from sim.groundtruth import OrientedBox, ground_truth, mask_box, target_masks
+from sim.groundtruth import (
+    OrientedBox,
+    clipped_projection,
+    ground_truth,
+    mask_box,
+    projected_bounds,
+    target_masks,
+)
 from sim.quadrotor import rotation_from_quaternion
 from sim.render import load_egl, render_view
 
@@ -227,3 +234,26 @@ def test_target_masks_select_each_group_of_bodies():
     np.testing.assert_array_equal(single, body_ids == 3)
     np.testing.assert_array_equal(pair, (body_ids == 4) | (body_ids == 5))
     assert not absent.any() and absent.shape == body_ids.shape
+
+
+def test_projected_bounds_are_the_clipped_projections_bounds():
+    # boxes ahead, off to the side, straddling the near plane and wholly behind the camera
+    pose = look_at((0.0, 0.0, 10.0), (0.0, 30.0, 0.0))
+    intr = Intrinsics(160, 120, math.radians(70.0))
+    rng = np.random.default_rng(3)
+    centres = np.vstack([rng.uniform((-20, 5, 0), (20, 60, 5), (12, 3)),
+                         [(0.0, 0.0, 10.0), (0.0, -20.0, 10.0)]])
+    rotations = np.array([rotation_from_quaternion((0.0, 0.0, math.sin(a), math.cos(a)))
+                          for a in rng.uniform(-math.pi, math.pi, len(centres))])
+    halves = rng.uniform(0.3, 2.5, (len(centres), 3))
+    lo, hi, distance = projected_bounds(centres, rotations, halves, pose, intr)
+    for i in range(len(centres)):
+        box = OrientedBox(centres[i], rotations[i], halves[i])
+        points = clipped_projection(box, pose, intr)
+        assert distance[i] == pytest.approx(np.linalg.norm(pose.world_to_camera(centres[i])))
+        if len(points) == 0:
+            assert np.all(np.isnan(lo[i])) and np.all(np.isnan(hi[i]))
+        else:
+            assert np.allclose(lo[i], points.min(axis=0), rtol=0.0, atol=1e-9)
+            assert np.allclose(hi[i], points.max(axis=0), rtol=0.0, atol=1e-9)
+    assert np.isnan(lo[-1, 0]) and np.isfinite(lo[-2, 0])  # behind; straddling the camera
