@@ -49,33 +49,36 @@ from typing import Any
 
 import adtrack
 from adtrack.config import TrackerConfig
+from adtrack.fields import (
+    describe_type,
+    excerpt,
+    field_rows,
+    meta_of,
+    required,
+    spec,
+    strip_none,
+)
 from adtrack.interface import check_spec
 from envs.loop import LoopConfig
 from envs.mavlink import BridgeConfig
 from envs.servo import ServoConfig
 from scenarios import DEFAULT_SCENARIO
 from scenarios.schema_reader import (
-    _BOUNDS_ALLOWED,
-    _REQUIRED,
+    BOUNDS_ALLOWED,
     MAX_DEPTH,
     MAX_EXCERPT_CHARS,
     MAX_FILE_BYTES,
     MAX_NODES,
+    REQUIRED,
+    Reader,
+    Rewrap,
     ScenarioError,
-    _bounds_problem,
-    _dump,
-    _excerpt,
-    _key,
-    _meta,
-    _meta_of,
-    _no_overrides,
-    _read_yaml,
-    _Reader,
-    _required,
-    _Rewrap,
-    _strip_none,
-    _values,
-    describe_type,
+    bounds_problem,
+    dump,
+    field_meta,
+    no_overrides,
+    read_yaml,
+    section_values,
 )
 from scenarios.sections import (
     OUTCOMES,
@@ -134,33 +137,33 @@ class Scenario:
     name is the file's stem, the source its path.
     """
 
-    description: str = _required("One-line description (shown by adtrack scenarios).")
-    seed: int = _key(0, "Episode seed (target routes, wind, sensor noise); adtrack run "
+    description: str = required("One-line description (shown by adtrack scenarios).")
+    seed: int = spec(0, "Episode seed (target routes, wind, sensor noise); adtrack run "
                         "--seed overrides it.", low=0)
-    duration_s: float = _key(30.0, "Simulated duration of a run.", unit="s", low=0.0,
+    duration_s: float = spec(30.0, "Simulated duration of a run.", unit="s", low=0.0,
                              high=3600.0, low_open=True)
-    world: WorldSection = field(default_factory=WorldSection, metadata=_meta_of("World."))
+    world: WorldSection = field(default_factory=WorldSection, metadata=meta_of("World."))
     lighting: LightingSection = field(default_factory=LightingSection,
-                                     metadata=_meta_of("Lighting."))
-    camera: CameraSection = field(default_factory=CameraSection, metadata=_meta_of("Camera."))
-    sensor: SensorSection = field(default_factory=SensorSection, metadata=_meta_of("Sensor."))
+                                     metadata=meta_of("Lighting."))
+    camera: CameraSection = field(default_factory=CameraSection, metadata=meta_of("Camera."))
+    sensor: SensorSection = field(default_factory=SensorSection, metadata=meta_of("Sensor."))
     isp: IspSection = field(default_factory=IspSection,
-                            metadata=_meta_of("Image processing after the sensor."))
+                            metadata=meta_of("Image processing after the sensor."))
     drone: DroneSection = field(default_factory=DroneSection,
-                               metadata=_meta_of("Chasing drone start."))
-    targets: tuple[TargetSection, ...] = _key((), "targets[0] replaces the preset's target; "
+                               metadata=meta_of("Chasing drone start."))
+    targets: tuple[TargetSection, ...] = spec((), "targets[0] replaces the preset's target; "
                                                   "the rest are extra distractors; empty: the "
                                                   "preset's target.")
-    tracker: TrackerSection = field(default_factory=TrackerSection, metadata=_meta_of("Tracker."))
-    controller: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+    tracker: TrackerSection = field(default_factory=TrackerSection, metadata=meta_of("Tracker."))
+    controller: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
         "Visual-servo settings passed to envs.servo.ServoConfig.from_mapping (see "
         "docs/envs.md)."))
     success: SuccessSection = field(default_factory=SuccessSection,
-                                   metadata=_meta_of("Success criteria."))
+                                   metadata=meta_of("Success criteria."))
     regression: RegressionSection = field(default_factory=RegressionSection,
-                                         metadata=_meta_of("Regression-suite runs and "
+                                         metadata=meta_of("Regression-suite runs and "
                                                            "expected outcomes."))
-    mavlink: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+    mavlink: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
         "MAVLink bridge settings passed to envs.mavlink.BridgeConfig.from_mapping (see "
         "docs/mavlink.md); empty or url null: no bridge (adtrack run --mavlink URL sets url)."))
     name: str = field(default="", metadata={"internal": True})
@@ -213,14 +216,15 @@ class Scenario:
             base = world_config(self.world.preset)
             env = self.environment()
             layout = base.layout
-            overrides = {k: v for k, v in _values(self.world.layout).items() if v is not None}
+            overrides = {k: v for k, v in section_values(self.world.layout).items()
+                         if v is not None}
             glow = {k: overrides.pop(k) for k in _EMISSIVE_KEYS if k in overrides}
             with self._sim_errors("lighting.lamps"):
                 lamps = self._lamps(layout.lamps)
             if glow:
                 overrides["emissive"] = replace(layout.emissive or EmissiveConfig(), **glow)
             layout = replace(layout, lamps=lamps, **overrides)
-            wind = replace(base.wind, **{k: v for k, v in _values(self.world.wind).items()
+            wind = replace(base.wind, **{k: v for k, v in section_values(self.world.wind).items()
                                          if v is not None})
             target, extra = self._targets(base)
             distractors = (base.distractors if self.world.distractors else ()) + extra
@@ -292,7 +296,7 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a plain mapping that :func:`scenario_from_mapping` reads back."""
-        return _dump(self)
+        return dump(self)
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         """Pickle as the document (read-only mappings can't be pickled; validated on load)."""
@@ -314,7 +318,7 @@ class Scenario:
                 raise
 
     def _lamps(self, lamps: LampConfig | None) -> LampConfig | None:
-        overrides = {k: v for k, v in _values(self.lighting.lamps).items() if v is not None}
+        overrides = {k: v for k, v in section_values(self.lighting.lamps).items() if v is not None}
         if lamps is None:
             return LampConfig(**overrides) if overrides else None
         return replace(lamps, **overrides)
@@ -348,8 +352,8 @@ class Scenario:
                              spot.intensity_cd, math.radians(spot.inner_angle_deg),
                              math.radians(spot.outer_angle_deg), spot.colour, "drone spotlight")
 
-    def _sim_errors(self, path: str) -> _Rewrap:
-        return _Rewrap(self.source, path)
+    def _sim_errors(self, path: str) -> Rewrap:
+        return Rewrap(self.source, path)
 
 
 def _accepts(build: Any, key: str, value: object) -> bool:
@@ -382,10 +386,10 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
         document past the loader's bounds (:data:`MAX_DEPTH`, :data:`MAX_NODES`, a
         value containing itself).
     """
-    problem = _bounds_problem(data)
+    problem = bounds_problem(data)
     if problem is not None:
-        raise ScenarioError(source, "", f"refused: {problem}", _BOUNDS_ALLOWED)
-    scenario = replace(_Reader(source).section(Scenario, data, ""), name=name, source=source)
+        raise ScenarioError(source, "", f"refused: {problem}", BOUNDS_ALLOWED)
+    scenario = replace(Reader(source).section(Scenario, data, ""), name=name, source=source)
     scenario.world_config()
     scenario.camera_config()
     scenario.night_camera_config()
@@ -400,7 +404,7 @@ def scenario_from_mapping(data: object, *, name: str = "", source: str = "<mappi
 def _check_regression(scenario: Scenario) -> None:
     """One expectation per tracker, each with at least one bound, all of its outcome."""
     seen: set[str] = set()
-    fail = _Reader(scenario.source).fail
+    fail = Reader(scenario.source).fail
     for i, expectation in enumerate(scenario.regression.expect):
         path = f"regression.expect[{i}]"
         if expectation.tracker in seen:
@@ -410,7 +414,7 @@ def _check_regression(scenario: Scenario) -> None:
         try:
             check_spec(expectation.tracker)
         except ValueError as exc:
-            fail(f"{path}.tracker", f"got {_excerpt(expectation.tracker)}", str(exc))
+            fail(f"{path}.tracker", f"got {excerpt(expectation.tracker)}", str(exc))
         allowed = ExpectationSection.BOUNDS[expectation.outcome]
         given = [name for bounds in ExpectationSection.BOUNDS.values() for name in bounds
                  if getattr(expectation, name) is not None]
@@ -433,7 +437,7 @@ def _check_tracker(scenario: Scenario) -> None:
     try:
         check_spec(section.preset)
     except ValueError as exc:
-        raise ScenarioError(scenario.source, "tracker.preset", f"got {_excerpt(section.preset)}",
+        raise ScenarioError(scenario.source, "tracker.preset", f"got {excerpt(section.preset)}",
                             str(exc)) from None
     is_preset = section.preset in adtrack.PRESETS
     if not is_preset and section.overrides:
@@ -450,14 +454,14 @@ def _check_tracker(scenario: Scenario) -> None:
 def _check_controller(scenario: Scenario) -> None:
     """Validate ``controller`` with ``envs.servo.ServoConfig.from_mapping``."""
     known = ", ".join(f.name for f in fields(ServoConfig))
-    with _Rewrap(scenario.source, "controller", f"keys {known} (see docs/envs.md)"):
+    with Rewrap(scenario.source, "controller", f"keys {known} (see docs/envs.md)"):
         ServoConfig.from_mapping(dict(scenario.controller))
 
 
 def _check_mavlink(scenario: Scenario) -> None:
     """Validate ``mavlink`` with ``envs.mavlink.BridgeConfig.from_mapping``."""
     known = ", ".join(f.name for f in fields(BridgeConfig))
-    with _Rewrap(scenario.source, "mavlink", f"keys {known} (see docs/mavlink.md)"):
+    with Rewrap(scenario.source, "mavlink", f"keys {known} (see docs/mavlink.md)"):
         BridgeConfig.from_mapping(dict(scenario.mavlink))
 
 
@@ -502,7 +506,7 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
         path = builtin_dir() / f"{text}.yaml"
     if not path.is_file():
         raise FileNotFoundError(f"scenario file {str(path)!r} not found")
-    return scenario_from_mapping(_read_yaml(path), name=path.stem, source=str(path))
+    return scenario_from_mapping(read_yaml(path), name=path.stem, source=str(path))
 
 
 
@@ -536,7 +540,7 @@ def schema_reference() -> str:
                 continue
             hint = hints[f.name]
             key = f"{prefix}.{f.name}" if prefix else f.name
-            inner, _ = _strip_none(hint)
+            inner, _ = strip_none(hint)
             args = typing.get_args(inner)
             if isinstance(inner, type) and dataclasses.is_dataclass(inner):
                 sections.append((key, inner))
@@ -550,14 +554,23 @@ def schema_reference() -> str:
                          f"{f.metadata['doc'].replace('|', chr(92) + '|')} |")
         extra = getattr(cls, "EXTRA", None)
         if extra is not None:
-            lines.append(f"| *any `{extra.__name__}` field* | as that class validates | "
-                         f"the preset's | | {_meta(cls, 'overrides')['doc']} |")
+            rows = field_rows(extra)
+            allowed = "as listed below" if rows else "as that class validates"
+            lines.append(f"| *any `{extra.__name__}` field* | {allowed} | "
+                         f"the preset's | | {field_meta(cls, 'overrides')['doc']} |")
+            if rows:
+                lines += ["", f"Override keys of `{prefix}` (`{extra.__name__}` fields; "
+                              f"default: the preset's value; limits between keys are "
+                              f"checked when the `{extra.__name__}` is built):", "",
+                          "| key | allowed values | unit | meaning |", "|---|---|---|---|"]
+                lines += [f"| `{row['name']}` | {row['allowed']} | {row['unit']} | "
+                          f"{row['doc'].replace('|', chr(92) + '|')} |" for row in rows]
         lines.append("")
     return "\n".join(lines)
 
 
 def _default_text(f: dataclasses.Field) -> str:
-    if f.default is not _REQUIRED:
+    if f.default is not REQUIRED:
         value = f.default
     elif callable(f.default_factory):
         value = f.default_factory()
@@ -565,7 +578,7 @@ def _default_text(f: dataclasses.Field) -> str:
         return "required"
     if dataclasses.is_dataclass(value):
         return "(section)"
-    return f"`{_short(_dump(value))}`"
+    return f"`{_short(dump(value))}`"
 
 
 def _short(value: object) -> str:

@@ -1,7 +1,7 @@
 """The sections of a scenario file: one frozen dataclass per YAML mapping.
 
 Each field is a key, with its default, type, unit and allowed range written next to it
-(:func:`scenarios.schema_reader._key`); :class:`scenarios.schema.Scenario` holds the
+(:func:`adtrack.fields.spec`); :class:`scenarios.schema.Scenario` holds the
 sections, and :func:`scenarios.schema.schema_reference` documents them. The few sections
 that build a simulator object (the target motions) do so with ``build``. All are
 re-exported by :mod:`scenarios.schema`.
@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from adtrack.config import TrackerConfig
-from scenarios.schema_reader import _key, _meta_of, _no_overrides, _required, _values
+from adtrack.fields import like, meta_of, required, spec
+from scenarios.schema_reader import no_overrides, section_values
+from sim.camera import CameraConfig, GimbalConfig
 from sim.isp import ISP_PRESETS, IspConfig
 from sim.lights import WHITE
 from sim.nightcam import (
@@ -32,19 +34,19 @@ from sim.world import FLICKER_MODES
 class LayoutSection:
     """Overrides of the world preset's static scenery (``null`` keeps the preset's)."""
 
-    layout_seed: int | None = _key(None, "Seed of the scenery (buildings, trees, bridge "
+    layout_seed: int | None = spec(None, "Seed of the scenery (buildings, trees, bridge "
                                          "position).", low=0)
-    bridge: bool | None = _key(None, "Put a bridge across a road.")
-    trees: int | None = _key(None, "Number of trees.", low=0, high=2000)
-    blocks: tuple[int, int] | None = _key(None, "Urban layouts: blocks east-west and "
+    bridge: bool | None = spec(None, "Put a bridge across a road.")
+    trees: int | None = spec(None, "Number of trees.", low=0, high=2000)
+    blocks: tuple[int, int] | None = spec(None, "Urban layouts: blocks east-west and "
                                                 "north-south.", low=1, high=12)
-    window_lit_fraction: float | None = _key(None, "Probability that a window is lit "
+    window_lit_fraction: float | None = spec(None, "Probability that a window is lit "
                                                    "(seeded by layout_seed).", low=0.0,
                                              high=1.0)
-    sign_fraction: float | None = _key(None, "Probability that a road-facing building face "
+    sign_fraction: float | None = spec(None, "Probability that a road-facing building face "
                                              "has an illuminated shop sign (urban).",
                                        low=0.0, high=1.0)
-    strip_fraction: float | None = _key(None, "Probability that a road-facing building face "
+    strip_fraction: float | None = spec(None, "Probability that a road-facing building face "
                                               "has an LED strip on its roof line (urban).",
                                         low=0.0, high=1.0)
 
@@ -53,9 +55,9 @@ class LayoutSection:
 class WindSection:
     """Overrides of the world preset's wind (``null`` keeps the preset's)."""
 
-    mean_mps: tuple[float, float, float] | None = _key(
+    mean_mps: tuple[float, float, float] | None = spec(
         None, "Mean wind (east, north, up).", unit="m/s", low=-30.0, high=30.0)
-    gust_sigma_mps: tuple[float, float, float] | None = _key(
+    gust_sigma_mps: tuple[float, float, float] | None = spec(
         None, "Gust standard deviation per axis.", unit="m/s", low=0.0, high=15.0)
 
 
@@ -63,43 +65,43 @@ class WindSection:
 class WorldSection:
     """Which world preset (``sim.presets``) and what to change in it."""
 
-    preset: str = _key("urban_night", "World preset: layout, lamps, target, distractors, wind.",
+    preset: str = spec("urban_night", "World preset: layout, lamps, target, distractors, wind.",
                        choices=PRESET_NAMES)
-    distractors: bool = _key(True, "Keep the preset's distractor cars and pedestrians.")
-    physics_hz: int = _key(240, "Physics rate.", unit="Hz", low=100, high=2000)
+    distractors: bool = spec(True, "Keep the preset's distractor cars and pedestrians.")
+    physics_hz: int = spec(240, "Physics rate.", unit="Hz", low=100, high=2000)
     layout: LayoutSection = field(default_factory=LayoutSection,
-                                 metadata=_meta_of("Scenery overrides."))
-    wind: WindSection = field(default_factory=WindSection, metadata=_meta_of("Wind overrides."))
+                                 metadata=meta_of("Scenery overrides."))
+    wind: WindSection = field(default_factory=WindSection, metadata=meta_of("Wind overrides."))
 
 
 @dataclass(frozen=True)
 class LampsSection:
     """Overrides of the street lamps, ``sim.world.LampConfig`` (``null`` keeps the preset's)."""
 
-    on: bool | None = _key(None, "Lamps lit.")
-    intensity_cd: float | None = _key(None, "Peak downward intensity of a luminaire.",
+    on: bool | None = spec(None, "Lamps lit.")
+    intensity_cd: float | None = spec(None, "Peak downward intensity of a luminaire.",
                                       unit="cd", low=0.0, high=1e5)
-    spacing_m: float | None = _key(None, "Distance between lamps along a road.", unit="m",
+    spacing_m: float | None = spec(None, "Distance between lamps along a road.", unit="m",
                                    low=5.0, high=500.0)
-    colour: tuple[float, float, float] | None = _key(
+    colour: tuple[float, float, float] | None = spec(
         None, "Colour weights (linear RGB, normalised to sum 1).", low=0.0, high=1.0)
-    flicker: str | None = _key(None, "Flicker of the selected lamps: none, mains (ripple at "
+    flicker: str | None = spec(None, "Flicker of the selected lamps: none, mains (ripple at "
                                      "twice mains_hz) or failing (seeded random lit/dim "
                                      "switching plus the ripple while lit).",
                                choices=FLICKER_MODES)
-    mains_hz: int | None = _key(None, "Supply frequency, 50 or 60.", unit="Hz", low=50,
+    mains_hz: int | None = spec(None, "Supply frequency, 50 or 60.", unit="Hz", low=50,
                                 high=60)
-    modulation_depth: float | None = _key(None, "Ripple depth (I_max - I_min) / (I_max + "
+    modulation_depth: float | None = spec(None, "Ripple depth (I_max - I_min) / (I_max + "
                                                 "I_min).", low=0.0, high=1.0)
-    mean_on_s: float | None = _key(None, "Failing lamps: mean lit duration.", unit="s",
+    mean_on_s: float | None = spec(None, "Failing lamps: mean lit duration.", unit="s",
                                    low=0.0, high=3600.0, low_open=True)
-    mean_off_s: float | None = _key(None, "Failing lamps: mean dim duration.", unit="s",
+    mean_off_s: float | None = spec(None, "Failing lamps: mean dim duration.", unit="s",
                                     low=0.0, high=3600.0, low_open=True)
-    dim_level: float | None = _key(None, "Failing lamps: relative intensity when dim (0: "
+    dim_level: float | None = spec(None, "Failing lamps: relative intensity when dim (0: "
                                          "dark).", low=0.0, high=1.0, high_open=True)
-    flicker_fraction: float | None = _key(None, "Fraction of the lamps that flicker (chosen "
+    flicker_fraction: float | None = spec(None, "Fraction of the lamps that flicker (chosen "
                                                 "with the layout seed).", low=0.0, high=1.0)
-    flicker_lamps: tuple[int, ...] | None = _key(None, "Indices of the flickering lamps "
+    flicker_lamps: tuple[int, ...] | None = spec(None, "Indices of the flickering lamps "
                                                        "instead of a fraction.", low=0)
 
 
@@ -107,17 +109,17 @@ class LampsSection:
 class SpotlightSection:
     """A spotlight carried by the chasing drone, fixed to its body (it yaws with the drone)."""
 
-    intensity_cd: float = _key(20000.0, "On-axis intensity.", unit="cd", low=0.0, high=1e6,
+    intensity_cd: float = spec(20000.0, "On-axis intensity.", unit="cd", low=0.0, high=1e6,
                                low_open=True)
-    pitch_deg: float = _key(-35.0, "Elevation of the beam axis in the body frame (negative "
+    pitch_deg: float = spec(-35.0, "Elevation of the beam axis in the body frame (negative "
                                    "down).", unit="deg", low=-90.0, high=0.0)
-    inner_angle_deg: float = _key(12.0, "Half-angle of the full-intensity core.", unit="deg",
+    inner_angle_deg: float = spec(12.0, "Half-angle of the full-intensity core.", unit="deg",
                                   low=0.0, high=89.0)
-    outer_angle_deg: float = _key(25.0, "Half-angle of the cut-off (>= inner).", unit="deg",
+    outer_angle_deg: float = spec(25.0, "Half-angle of the cut-off (>= inner).", unit="deg",
                                   low=0.0, high=89.0, low_open=True)
-    colour: tuple[float, float, float] = _key(WHITE, "Colour weights (linear RGB).",
+    colour: tuple[float, float, float] = spec(WHITE, "Colour weights (linear RGB).",
                                               low=0.0, high=1.0)
-    offset_m: tuple[float, float, float] = _key((0.15, 0.0, -0.1), "Lamp position in the "
+    offset_m: tuple[float, float, float] = spec((0.15, 0.0, -0.1), "Lamp position in the "
                                                 "drone body frame (forward, left, up).",
                                                 unit="m", low=-1.0, high=1.0)
 
@@ -126,58 +128,46 @@ class SpotlightSection:
 class LightingSection:
     """Sky, lamps, glare and the drone's spotlight."""
 
-    preset: str | None = _key(None, "Sky preset (ambient, sky luminance, sun/moon); null: "
+    preset: str | None = spec(None, "Sky preset (ambient, sky luminance, sun/moon); null: "
                                     "the one named like world.preset.",
                               choices=tuple(ENVIRONMENT_PRESETS))
-    ambient_lux: float | None = _key(None, "Ambient illuminance on the ground (null: the "
+    ambient_lux: float | None = spec(None, "Ambient illuminance on the ground (null: the "
                                            "sky preset's).", unit="lx", low=0.0, high=2e5)
-    sky_luminance_cd_m2: float | None = _key(None, "Luminance of the visible sky (null: the "
+    sky_luminance_cd_m2: float | None = spec(None, "Luminance of the visible sky (null: the "
                                                    "sky preset's).", unit="cd/m^2", low=0.0,
                                              high=1e5)
-    glare_fraction: float = _key(LightingConfig.glare_fraction,
-                                 "Fraction of a visible light source's flux spread as a halo "
-                                 "(veiling glare of headlights and lamps).", low=0.0, high=1.0,
-                                 high_open=True)
-    glare_sigma_px: float | None = _key(LightingConfig.glare_sigma_px,
-                                        "Standard deviation of the glare halo; null: from "
-                                        "glare_sigma_deg and the lens.", unit="px", low=0.0,
-                                        high=50.0, low_open=True)
-    glare_sigma_deg: float = _key(LightingConfig.glare_sigma_deg,
-                                  "Standard deviation of the glare halo as a field angle "
-                                  "(the lens's veiling-glare spread; fx * radians(this) px).",
-                                  unit="deg", low=0.0, high=10.0, low_open=True)
+    glare_fraction: float = like(LightingConfig, "glare_fraction")
+    glare_sigma_px: float | None = like(LightingConfig, "glare_sigma_px")
+    glare_sigma_deg: float = like(LightingConfig, "glare_sigma_deg")
     lamps: LampsSection = field(default_factory=LampsSection,
-                               metadata=_meta_of("Street-lamp overrides."))
+                               metadata=meta_of("Street-lamp overrides."))
     spotlight: SpotlightSection | None = field(
-        default=None, metadata=_meta_of("Drone spotlight (null: none)."))
+        default=None, metadata=meta_of("Drone spotlight (null: none)."))
 
 
 @dataclass(frozen=True)
 class GimbalSection:
     """The stabilised pan/tilt gimbal of the camera."""
 
-    initial_pitch_deg: float | None = _key(
+    initial_pitch_deg: float | None = spec(
         None, "Camera elevation at the start (negative down); null: aimed at the target's "
               "reference point from a relative drone start (-atan(height_m / distance_m)), "
               "-30 from an absolute one.", unit="deg", low=-90.0, high=30.0)
-    max_rate_deg_s: float = _key(120.0, "Slew-rate limit of both axes.", unit="deg/s",
+    max_rate_deg_s: float = spec(120.0, "Slew-rate limit of both axes.", unit="deg/s",
                                  low=0.0, high=720.0, low_open=True)
-    stabilised: bool = _key(True, "Camera ignores the drone's roll and pitch.")
+    stabilised: bool = like(GimbalConfig, "stabilised")
 
 
 @dataclass(frozen=True)
 class CameraSection:
     """The drone camera (``adtrack run --resolution WxH`` overrides the size)."""
 
-    width: int = _key(320, "Image width.", unit="px", low=16, high=4096)
-    height: int = _key(240, "Image height.", unit="px", low=16, high=4096)
-    hfov_deg: float = _key(70.0, "Horizontal field of view.", unit="deg", low=1.0, high=170.0)
-    fps: float = _key(25.0, "Camera frame rate.", unit="Hz", low=1.0, high=240.0)
-    renderer: str = _key("auto", "Renderer: OpenGL over EGL (gl), TinyRenderer (tiny), "
-                                 "PyBullet's EGL plugin (egl), or auto (gl wherever an EGL "
-                                 "context starts, else tiny, or egl at 640x480 and above).",
-                         choices=("auto", "gl", "tiny", "egl"))
-    gimbal: GimbalSection = field(default_factory=GimbalSection, metadata=_meta_of("Gimbal."))
+    width: int = spec(320, "Image width.", unit="px", low=16, high=4096)
+    height: int = spec(240, "Image height.", unit="px", low=16, high=4096)
+    hfov_deg: float = spec(70.0, "Horizontal field of view.", unit="deg", low=1.0, high=170.0)
+    fps: float = spec(25.0, "Camera frame rate.", unit="Hz", low=1.0, high=240.0)
+    renderer: str = like(CameraConfig, "renderer")
+    gimbal: GimbalSection = field(default_factory=GimbalSection, metadata=meta_of("Gimbal."))
 
 
 @dataclass(frozen=True)
@@ -186,9 +176,9 @@ class SensorSection:
 
     EXTRA: ClassVar[type] = SensorConfig
 
-    preset: str | None = _key(None, "Sensor preset (null: the one named like the sky preset).",
+    preset: str | None = spec(None, "Sensor preset (null: the one named like the sky preset).",
                               choices=tuple(SENSOR_PRESETS))
-    overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+    overrides: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
         "Any SensorConfig field, e.g. gain_max: 32 (written next to preset, not under "
         "'overrides')."))
 
@@ -199,9 +189,9 @@ class IspSection:
 
     EXTRA: ClassVar[type] = IspConfig
 
-    preset: str | None = _key(None, "ISP preset (null: the one named like the sensor preset).",
+    preset: str | None = spec(None, "ISP preset (null: the one named like the sensor preset).",
                               choices=tuple(ISP_PRESETS))
-    overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+    overrides: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
         "Any IspConfig field, e.g. jpeg_quality: 60 or denoise: none (written next to "
         "preset, not under 'overrides')."))
 
@@ -210,13 +200,13 @@ class IspSection:
 class DroneSection:
     """Where the chasing drone starts (relative to the target unless ``position`` is set)."""
 
-    distance_m: float = _key(15.0, "Horizontal distance behind the target.", unit="m",
+    distance_m: float = spec(15.0, "Horizontal distance behind the target.", unit="m",
                              low=0.0, high=500.0)
-    height_m: float = _key(12.0, "Height above the target's reference point.", unit="m",
+    height_m: float = spec(12.0, "Height above the target's reference point.", unit="m",
                            low=0.0, high=300.0, low_open=True)
-    position: tuple[float, float, float] | None = _key(
+    position: tuple[float, float, float] | None = spec(
         None, "Absolute start (east, north, up) instead.", unit="m", low=-2000.0, high=2000.0)
-    yaw_deg: float = _key(0.0, "Heading for an absolute start, clockwise from north.",
+    yaw_deg: float = spec(0.0, "Heading for an absolute start, clockwise from north.",
                           unit="deg", low=-360.0, high=360.0)
 
 
@@ -226,25 +216,25 @@ class RoadMotionSection:
 
     TAG: ClassVar[str] = "road"
 
-    cruise_speed_mps: float = _key(RoadMotion.cruise_speed_mps, "Speed on straight road.",
+    cruise_speed_mps: float = spec(RoadMotion.cruise_speed_mps, "Speed on straight road.",
                                    unit="m/s", low=0.0, high=60.0, low_open=True)
-    lane: str = _key(RoadMotion.lane, "Driving lane or pavement.", choices=("drive", "pavement"))
-    lateral_accel_mps2: float = _key(RoadMotion.lateral_accel_mps2, "Turn comfort limit.",
+    lane: str = spec(RoadMotion.lane, "Driving lane or pavement.", choices=("drive", "pavement"))
+    lateral_accel_mps2: float = spec(RoadMotion.lateral_accel_mps2, "Turn comfort limit.",
                                      unit="m/s^2", low=0.0, high=20.0, low_open=True)
-    accel_mps2: float = _key(RoadMotion.accel_mps2, "Speed-ramp limit.", unit="m/s^2", low=0.0,
+    accel_mps2: float = spec(RoadMotion.accel_mps2, "Speed-ramp limit.", unit="m/s^2", low=0.0,
                              high=20.0, low_open=True)
-    start_edge: int | None = _key(None, "Road (edge index) to start on; null: random.", low=0)
-    start_fraction: float | None = _key(None, "Where along that road to start; null: random "
+    start_edge: int | None = spec(None, "Road (edge index) to start on; null: random.", low=0)
+    start_fraction: float | None = spec(None, "Where along that road to start; null: random "
                                               "in [0.2, 0.8].", low=0.0, high=1.0)
-    evade_radius_m: float = _key(RoadMotion.evade_radius_m, "Chaser distance below which it "
+    evade_radius_m: float = spec(RoadMotion.evade_radius_m, "Chaser distance below which it "
                                  "evades (0: never).", unit="m", low=0.0, high=500.0)
-    evade_speed_mps: float = _key(RoadMotion.evade_speed_mps, "Cruise speed while evading "
+    evade_speed_mps: float = spec(RoadMotion.evade_speed_mps, "Cruise speed while evading "
                                   "(>= cruise_speed_mps).", unit="m/s", low=0.0, high=60.0,
                                   low_open=True)
 
     def build(self) -> RoadMotion:
         """The simulator's motion spec."""
-        return RoadMotion(**_values(self))
+        return RoadMotion(**section_values(self))
 
 
 @dataclass(frozen=True)
@@ -253,16 +243,16 @@ class WaypointMotionSection:
 
     TAG: ClassVar[str] = "waypoints"
 
-    waypoints: tuple[tuple[float, float, float], ...] = _required(
+    waypoints: tuple[tuple[float, float, float], ...] = required(
         "Reference points (east, north, up); at least 2.", unit="m", low=-2000.0, high=2000.0,
         min_items=2)
-    speeds_mps: tuple[float, ...] = _required("Speed at each waypoint.", unit="m/s", low=0.0,
+    speeds_mps: tuple[float, ...] = required("Speed at each waypoint.", unit="m/s", low=0.0,
                                               high=60.0, low_open=True, min_items=2)
-    loop: bool = _key(False, "Go round again after the last waypoint.")
+    loop: bool = spec(False, "Go round again after the last waypoint.")
 
     def build(self) -> WaypointMotion:
         """The simulator's motion spec."""
-        return WaypointMotion(**_values(self))
+        return WaypointMotion(**section_values(self))
 
 
 @dataclass(frozen=True)
@@ -271,31 +261,31 @@ class EvasiveFlightSection:
 
     TAG: ClassVar[str] = "evasive_flight"
 
-    start: tuple[float, float, float] | None = _key(
+    start: tuple[float, float, float] | None = spec(
         None, "Start position (east, north, up); null: random free point.", unit="m",
         low=-2000.0, high=2000.0)
-    cruise_speed_mps: float = _key(EvasiveFlight.cruise_speed_mps, "Wandering speed.",
+    cruise_speed_mps: float = spec(EvasiveFlight.cruise_speed_mps, "Wandering speed.",
                                    unit="m/s", low=0.0, high=40.0, low_open=True)
-    evade_speed_mps: float = _key(EvasiveFlight.evade_speed_mps, "Evading speed.", unit="m/s",
+    evade_speed_mps: float = spec(EvasiveFlight.evade_speed_mps, "Evading speed.", unit="m/s",
                                   low=0.0, high=40.0, low_open=True)
-    evade_radius_m: float = _key(EvasiveFlight.evade_radius_m, "Chaser distance below which "
+    evade_radius_m: float = spec(EvasiveFlight.evade_radius_m, "Chaser distance below which "
                                  "it evades (0: never).", unit="m", low=0.0, high=500.0)
-    max_accel_mps2: float = _key(EvasiveFlight.max_accel_mps2, "Acceleration limit.",
+    max_accel_mps2: float = spec(EvasiveFlight.max_accel_mps2, "Acceleration limit.",
                                  unit="m/s^2", low=0.0, high=30.0, low_open=True)
-    altitude_m: tuple[float, float] = _key(EvasiveFlight.altitude_m, "Lowest and highest "
+    altitude_m: tuple[float, float] = spec(EvasiveFlight.altitude_m, "Lowest and highest "
                                            "altitude.", unit="m", low=0.0, high=500.0)
-    jink_angle_deg: float = _key(math.degrees(EvasiveFlight.jink_angle_rad), "Heading offset "
+    jink_angle_deg: float = spec(math.degrees(EvasiveFlight.jink_angle_rad), "Heading offset "
                                  "of the jinks while evading.", unit="deg", low=0.0, high=180.0)
-    jink_interval_s: float = _key(EvasiveFlight.jink_interval_s, "Mean time between jinks.",
+    jink_interval_s: float = spec(EvasiveFlight.jink_interval_s, "Mean time between jinks.",
                                   unit="s", low=0.0, high=60.0, low_open=True)
-    wander_rate: float = _key(EvasiveFlight.wander_rate, "Heading random-walk intensity.",
+    wander_rate: float = spec(EvasiveFlight.wander_rate, "Heading random-walk intensity.",
                               unit="rad/sqrt(s)", low=0.0, high=10.0)
-    area_half_m: float = _key(EvasiveFlight.area_half_m, "Stay within |x|, |y| <= this.",
+    area_half_m: float = spec(EvasiveFlight.area_half_m, "Stay within |x|, |y| <= this.",
                               unit="m", low=0.0, high=2000.0, low_open=True)
 
     def build(self) -> EvasiveFlight:
         """The simulator's motion spec."""
-        values = _values(self)
+        values = section_values(self)
         values["jink_angle_rad"] = math.radians(values.pop("jink_angle_deg"))
         return EvasiveFlight(**values)
 
@@ -307,13 +297,13 @@ MotionSection = RoadMotionSection | WaypointMotionSection | EvasiveFlightSection
 class TargetSection:
     """A target (``targets[0]``) or an extra distractor (``targets[1:]``)."""
 
-    kind: str = _key("car", "What it is.", choices=TARGET_KINDS)
-    name: str = _key("", "Name in metadata and errors (empty: the kind).")
-    colour: tuple[float, float, float] | None = _key(
+    kind: str = spec("car", "What it is.", choices=TARGET_KINDS)
+    name: str = spec("", "Name in metadata and errors (empty: the kind).")
+    colour: tuple[float, float, float] | None = spec(
         None, "Main albedo (linear RGB); null: the standard target's.", low=0.0, high=1.0)
-    lights_on: bool | None = _key(None, "Headlights / navigation lights; null: as in the "
+    lights_on: bool | None = spec(None, "Headlights / navigation lights; null: as in the "
                                         "world preset.")
-    motion: MotionSection | None = field(default=None, metadata=_meta_of(
+    motion: MotionSection | None = field(default=None, metadata=meta_of(
         "Motion model, selected by its 'type' key; null: the standard motion of the kind."))
 
 
@@ -326,12 +316,12 @@ class TrackerSection:
 
     EXTRA: ClassVar[type] = TrackerConfig
 
-    preset: str = _key("adtrack", "Tracker spec: a preset, a built-in adapter (cv2_mil, dlib, "
+    preset: str = spec("adtrack", "Tracker spec: a preset, a built-in adapter (cv2_mil, dlib, "
                                   "static), module:factory or an installed plugin's name "
                                   "(docs/trackers.md); adtrack run --tracker overrides it.")
-    options: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+    options: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
         "Keyword arguments of a non-preset tracker's factory (module:factory or plugin)."))
-    overrides: Mapping[str, Any] = field(default_factory=_no_overrides, metadata=_meta_of(
+    overrides: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
         "Any TrackerConfig field, e.g. learning_rate: 0.02 (written next to preset; presets "
         "only)."))
 
@@ -340,10 +330,10 @@ class TrackerSection:
 class SuccessSection:
     """Pass/fail criteria of a run (reported in metrics.json under ``success``)."""
 
-    min_lock_fraction: float = _key(0.5, "Least fraction of frames with IoU >= 0.3.", low=0.0,
+    min_lock_fraction: float = spec(0.5, "Least fraction of frames with IoU >= 0.3.", low=0.0,
                                     high=1.0)
-    min_mean_iou: float = _key(0.0, "Least mean IoU over the frames.", low=0.0, high=1.0)
-    max_first_loss_s: float | None = _key(None, "Latest allowed first loss of the target "
+    min_mean_iou: float = spec(0.0, "Least mean IoU over the frames.", low=0.0, high=1.0)
+    max_first_loss_s: float | None = spec(None, "Latest allowed first loss of the target "
                                                 "(null: no limit).", unit="s", low=0.0)
 
 
@@ -355,13 +345,13 @@ OUTCOMES = ("holds", "fails")
 class OcclusionSection:
     """What a tracker must do when the target is hidden (a loss with hidden frames)."""
 
-    min_hidden_s: float = _key(0.5, "A ground-truth loss is an occlusion when the target has "
+    min_hidden_s: float = spec(0.5, "A ground-truth loss is an occlusion when the target has "
                                     "no visible pixel for at least this long in it; the run "
                                     "must have at least one.", unit="s", low=0.0,
                                low_open=True)
-    flagged: bool = _key(True, "Status uncertain or lost on at least one frame of every "
+    flagged: bool = spec(True, "Status uncertain or lost on at least one frame of every "
                                "occlusion.")
-    max_recovery_s: float | None = _key(None, "Lock (IoU >= 0.3) regained within this long "
+    max_recovery_s: float | None = spec(None, "Lock (IoU >= 0.3) regained within this long "
                                               "after the target is visible again, in every "
                                               "occlusion (null: not checked).", unit="s",
                                         low=0.0)
@@ -371,21 +361,21 @@ class OcclusionSection:
 class ExpectationSection:
     """Expected outcome of one tracker in the regression runs (null bounds are not checked)."""
 
-    tracker: str = _required("Tracker spec the expectation is about (a preset, an adapter, "
+    tracker: str = required("Tracker spec the expectation is about (a preset, an adapter, "
                              "module:factory or a plugin; docs/trackers.md).")
-    outcome: str = _key("holds", "holds: the tracker keeps the target (bounds min_lock_fraction, "
+    outcome: str = spec("holds", "holds: the tracker keeps the target (bounds min_lock_fraction, "
                                  "max_longest_loss_s, occlusion); fails: a weaker tracker is "
                                  "expected to lose it (bounds max_lock_fraction, "
                                  "min_longest_loss_s).", choices=OUTCOMES)
-    min_lock_fraction: float | None = _key(None, "Least fraction of frames with IoU >= 0.3.",
+    min_lock_fraction: float | None = spec(None, "Least fraction of frames with IoU >= 0.3.",
                                            low=0.0, high=1.0)
-    max_longest_loss_s: float | None = _key(None, "Longest allowed ground-truth loss (IoU < 0.1 "
+    max_longest_loss_s: float | None = spec(None, "Longest allowed ground-truth loss (IoU < 0.1 "
                                                   "for >= 0.5 s).", unit="s", low=0.0)
-    occlusion: OcclusionSection | None = field(default=None, metadata=_meta_of(
+    occlusion: OcclusionSection | None = field(default=None, metadata=meta_of(
         "Occlusion checks (null: none)."))
-    max_lock_fraction: float | None = _key(None, "Most fraction of frames with IoU >= 0.3.",
+    max_lock_fraction: float | None = spec(None, "Most fraction of frames with IoU >= 0.3.",
                                            low=0.0, high=1.0)
-    min_longest_loss_s: float | None = _key(None, "Least duration of the longest ground-truth "
+    min_longest_loss_s: float | None = spec(None, "Least duration of the longest ground-truth "
                                                   "loss.", unit="s", low=0.0)
 
     #: Bounds each outcome may use.
@@ -399,12 +389,12 @@ class ExpectationSection:
 class RegressionSection:
     """Runs of the regression suite (pytest -m regression, see docs/regression.md)."""
 
-    resolution: tuple[int, int] = _key((160, 120), "Camera (width, height) of the suite's runs.",
+    resolution: tuple[int, int] = spec((160, 120), "Camera (width, height) of the suite's runs.",
                                        unit="px", low=16, high=4096)
-    duration_s: float = _key(10.0, "Simulated duration of the suite's runs.", unit="s", low=0.0,
+    duration_s: float = spec(10.0, "Simulated duration of the suite's runs.", unit="s", low=0.0,
                              high=3600.0, low_open=True)
-    seeds: tuple[int, ...] = _key((0,), "Episode seeds; every expectation is run with each.",
+    seeds: tuple[int, ...] = spec((0,), "Episode seeds; every expectation is run with each.",
                                   low=0, min_items=1)
-    expect: tuple[ExpectationSection, ...] = _key((), "One expected outcome per tracker (closed "
+    expect: tuple[ExpectationSection, ...] = spec((), "One expected outcome per tracker (closed "
                                                       "loop, IBVS controller); empty: the "
                                                       "scenario is not in the suite.")

@@ -49,13 +49,13 @@ from scenarios.sweep_workers import (
     RunOutcome,
     SceneProbe,
     SweepError,
-    _import_ray,
-    _pool_outcomes,
-    _ray_outcomes,
-    _serial_outcomes,
     available_cpus,
     execute,
     failed_outcome,
+    import_ray,
+    pool_outcomes,
+    ray_outcomes,
+    serial_outcomes,
 )
 
 # ----------------------------------------------------------------------------- the sweep
@@ -108,7 +108,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None,
     if workers < 1:
         raise InvalidValue(f"workers must be >= 1, got {workers}")
     if use_ray:
-        _import_ray()  # fail before touching OUT when the extra is missing
+        import_ray()  # fail before touching OUT when the extra is missing
     store = SweepStore(Path(out))
     tasks, settings = plan(spec, scratch=None if use_ray else store.scratch)
     with store:
@@ -117,11 +117,11 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None,
         if not use_ray:
             store.scratch.mkdir(exist_ok=True)
         if use_ray:
-            outcomes = _ray_outcomes(todo, ray_address)
+            outcomes = ray_outcomes(todo, ray_address)
         elif workers == 1 or len(todo) <= 1:
-            outcomes = _serial_outcomes(todo)
+            outcomes = serial_outcomes(todo)
         else:
-            outcomes = _pool_outcomes(todo, min(workers, len(todo)))
+            outcomes = pool_outcomes(todo, min(workers, len(todo)))
         ran, interrupted = _collect(store, outcomes, len(tasks), len(tasks) - len(todo),
                                     progress)
         failed = sum(1 for t in tasks

@@ -152,7 +152,7 @@ def execute(task: RunTask) -> RunOutcome:
 # ----------------------------------------------------------------------------- backends
 
 
-def _serial_outcomes(tasks: Sequence[RunTask]) -> Generator[RunOutcome, None, None]:
+def serial_outcomes(tasks: Sequence[RunTask]) -> Generator[RunOutcome, None, None]:
     """Runs one after the other in this process."""
     for task in tasks:
         yield execute(task)
@@ -185,7 +185,7 @@ def _execute_in_pool(task: RunTask) -> RunOutcome:
         _busy = False
 
 
-def _pool_outcomes(tasks: Sequence[RunTask], workers: int) -> Generator[RunOutcome, None, None]:
+def pool_outcomes(tasks: Sequence[RunTask], workers: int) -> Generator[RunOutcome, None, None]:
     """Runs on a pool of ``workers`` spawned processes (a new pool if a worker process dies)."""
     queue = collections.deque(tasks)
     with one_thread_children():
@@ -233,7 +233,7 @@ def _pool_pass(queue: collections.deque[RunTask], workers: int) -> Iterator[RunO
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _import_ray() -> Any:
+def import_ray() -> Any:
     try:
         import ray
     except ImportError:
@@ -241,7 +241,7 @@ def _import_ray() -> Any:
     return ray
 
 
-def _ray_outcomes(
+def ray_outcomes(
     tasks: Sequence[RunTask], address: str | None
 ) -> Generator[RunOutcome, None, None]:
     """Runs as Ray tasks of one CPU each.
@@ -250,7 +250,7 @@ def _ray_outcomes(
     belongs to), ``"local"`` (start a local instance for this sweep), ``"ray://host:port"``
     (Ray Client); None uses the Ray session this process has already initialised.
     """
-    ray = _import_ray()
+    ray = import_ray()
     own = address is not None
     if own:
         if ray.is_initialized():

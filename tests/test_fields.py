@@ -13,6 +13,7 @@ from adtrack.errors import InputError
 from adtrack.fields import (
     InvalidField,
     InvalidFieldType,
+    check_argument,
     check_fields,
     describe_type,
     field_rows,
@@ -142,3 +143,33 @@ def test_like_repeats_the_source_spec_and_default() -> None:
     assert rows["blades"]["allowed"] == "an integer in [3, 16]"
     with pytest.raises(ValueError, match="Lens has no specified field 'unchecked'"):
         like(Lens, "unchecked")
+
+
+def test_check_argument_checks_a_function_argument_like_a_field() -> None:
+    assert check_argument(2, "Wind.dt", low=0.0, low_open=True) == 2.0
+    assert check_argument(np.array([1, 2.5, 3]), "Quad.reset.position",
+                          tuple[float, float, float]) == (1.0, 2.5, 3.0)
+    with pytest.raises(InvalidField, match=r"^Wind\.dt must be a number in \(0, inf\), got 0$"):
+        check_argument(0, "Wind.dt", low=0.0, low_open=True)
+    with pytest.raises(InvalidField, match=r"Quad\.reset\.position must be a list of 3 numbers, "
+                                           r"got 2 items"):
+        check_argument((1.0, 2.0), "Quad.reset.position", tuple[float, float, float])
+    with pytest.raises(InvalidFieldType, match=r"Wind\.dt must be a number, got '1' \(str\)"):
+        check_argument("1", "Wind.dt")
+
+
+@dataclass(frozen=True)
+class Mount:
+    """A config holding one of two config classes (as TargetSpec.motion holds a motion)."""
+
+    lens: Lens | LensSection = required("The lens.")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+def test_a_union_of_config_classes_names_the_classes() -> None:
+    assert Mount(Lens()).lens == Lens()
+    with pytest.raises(InvalidFieldType, match=r"^Mount\.lens must be a Lens or LensSection, "
+                                               r"got 'f2' \(str\)$"):
+        Mount("f2")  # type: ignore[arg-type]

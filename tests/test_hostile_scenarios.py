@@ -26,16 +26,20 @@ ALIAS_BOMB = "[&a [lol, lol, lol, lol, lol, lol, lol, lol, lol], " + ", ".join(
     for previous, name in zip("abcdefgh", "bcdefghi", strict=True)) + "]"
 
 
-def refused(path: Path, text: str | bytes, budget_s: float = 1.0) -> ScenarioError:
-    """Write ``text`` to ``path``, load it, and return the ScenarioError (within the budget)."""
+def refused(path: Path, text: str | bytes, budget_s: float = 5.0) -> ScenarioError:
+    """Write ``text`` to ``path``, load it, and return the ScenarioError.
+
+    ``budget_s`` (CPU seconds, so a loaded machine does not fail it) guards against a hang:
+    expanding an alias bomb or parsing the deepest document would take minutes to hours.
+    """
     if isinstance(text, bytes):
         path.write_bytes(text)
     else:
         path.write_text(text, encoding="utf-8")
-    start = time.perf_counter()
+    start = time.process_time()
     with pytest.raises(ScenarioError) as info:
         load_scenario(path)
-    assert time.perf_counter() - start < budget_s
+    assert time.process_time() - start < budget_s
     error = info.value
     assert error.source == str(path) and str(error).startswith(f"{path}: ")
     assert len(str(error)) < 600
@@ -60,10 +64,10 @@ def test_alias_bomb_in_a_mapping_is_refused_fast() -> None:
     value: list[object] = ["lol"] * 9
     for _ in range(8):
         value = [value] * 9
-    start = time.perf_counter()
+    start = time.process_time()
     with pytest.raises(ScenarioError, match="alias bomb"):
         scenario_from_mapping({"description": "x", "seed": value})
-    assert time.perf_counter() - start < 1.0
+    assert time.process_time() - start < 5.0  # a hang guard: the expansion takes minutes
 
 
 def test_recursive_alias_is_refused(tmp_path: Path) -> None:
@@ -151,10 +155,10 @@ def test_huge_integer_is_a_scenario_error(tmp_path: Path) -> None:
 ], ids=["long-list", "long-string", "big-mapping", "huge-int", "long-choice", "long-tag",
         "long-key"])
 def test_messages_show_a_bounded_excerpt(key: str, value: object) -> None:
-    start = time.perf_counter()
+    start = time.process_time()
     with pytest.raises(ScenarioError) as info:
         scenario_from_mapping({"description": "x", key: value}, source="big.yaml")
-    assert time.perf_counter() - start < 1.0
+    assert time.process_time() - start < 5.0  # a hang guard: a full repr would take minutes
     error = info.value
     assert len(error.problem) < MAX_EXCERPT_CHARS + 60, error.problem
     assert len(error.path) < 100 and len(str(error)) < 1500

@@ -33,12 +33,7 @@ KNOWN_UPWARD: frozenset[tuple[str, str]] = frozenset()
 
 #: Private names that one module still takes from another, as (importing module, module,
 #: name). Shrinks only, like KNOWN_UPWARD: a fixed entry fails the test until removed.
-KNOWN_PRIVATE: frozenset[tuple[str, str, str]] = frozenset({
-    ("scenarios.sweep", "scenarios.sweep_workers", "_import_ray"),
-    ("scenarios.sweep", "scenarios.sweep_workers", "_pool_outcomes"),
-    ("scenarios.sweep", "scenarios.sweep_workers", "_ray_outcomes"),
-    ("scenarios.sweep", "scenarios.sweep_workers", "_serial_outcomes"),
-})
+KNOWN_PRIVATE: frozenset[tuple[str, str, str]] = frozenset()
 
 
 @dataclass(frozen=True)
