@@ -58,7 +58,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim import validation as check
+from adtrack.fields import check_argument, check_fields, spec
 
 if TYPE_CHECKING:
     from sim.quadrotor import QuadrotorParams
@@ -95,10 +95,11 @@ class VelocitySetpoint:
     yaw_rate: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("vx_forward", "vy_right", "vz_down", "yaw_rate"):
-            object.__setattr__(
-                self, name, check.number("VelocitySetpoint", name, getattr(self, name))
-            )
+        # A per-frame value, not a config: its fields carry no spec (check_fields).
+        for name, unit in (("vx_forward", "m/s"), ("vy_right", "m/s"), ("vz_down", "m/s"),
+                           ("yaw_rate", "rad/s")):
+            object.__setattr__(self, name, check_argument(getattr(self, name),
+                                                          f"VelocitySetpoint.{name}", unit=unit))
 
     @classmethod
     def from_world(cls, velocity_enu: object, yaw_enu: float, yaw_rate: float = 0.0
@@ -139,87 +140,43 @@ class VelocitySetpoint:
 
 @dataclass(frozen=True)
 class ControllerGains:
-    """Gains and limits of the cascaded controller (SI units, per-axis where noted).
+    """Gains and limits of the cascaded controller (SI units, per-axis where noted)."""
 
-    Parameters
-    ----------
-    velocity_p : (3,) float
-        Velocity P gains (east, north, up), 1/s.
-    velocity_i : (3,) float
-        Velocity I gains, 1/s^2.
-    velocity_i_limit : (3,) float
-        Clamp of the velocity integrator output, m/s^2.
-    max_tilt_rad : float
-        Tilt limit, radians in (0, pi/2).
-    max_accel_up, max_accel_down : float
-        Vertical acceleration limits, m/s^2 (``max_accel_down < g``).
-    attitude_p : (3,) float
-        Attitude P gains (roll, pitch, yaw about body FLU axes), 1/s.
-    max_rates : (3,) float
-        Body-rate setpoint limits, rad/s.
-    max_yaw_lead_rad : float
-        Largest allowed lead of the desired heading over the actual one, radians.
-    rate_p : (3,) float
-        Body-rate P gains, 1/s.
-    rate_i : (3,) float
-        Body-rate I gains, 1/s^2.
-    rate_i_limit : (3,) float
-        Clamp of the rate integrator output, rad/s^2.
-    max_speed_xy_mps : float or None
-        Horizontal speed limit of the autopilot, m/s (ArduCopter ``WPNAV_SPEED``, PX4
-        ``MPC_XY_VEL_MAX``): a faster setpoint is flown at this speed in its direction.
-        None: no limit.
-    max_accel_xy_mps2 : float or None
-        Horizontal acceleration limit, m/s^2 (``WPNAV_ACCEL``, ``MPC_ACC_HOR``), on top of
-        the tilt limit. None: the tilt limit only.
-    """
-
-    velocity_p: tuple[float, float, float] = (2.4, 2.4, 4.0)
-    velocity_i: tuple[float, float, float] = (0.4, 0.4, 1.0)
-    velocity_i_limit: tuple[float, float, float] = (3.0, 3.0, 4.0)
-    max_tilt_rad: float = 0.6
-    max_accel_up: float = 6.0
-    max_accel_down: float = 6.0
-    attitude_p: tuple[float, float, float] = (8.0, 8.0, 4.0)
-    max_rates: tuple[float, float, float] = (3.5, 3.5, 2.0)
-    max_yaw_lead_rad: float = 0.5
-    rate_p: tuple[float, float, float] = (22.0, 22.0, 10.0)
-    rate_i: tuple[float, float, float] = (5.0, 5.0, 2.0)
-    rate_i_limit: tuple[float, float, float] = (20.0, 20.0, 10.0)
-    max_speed_xy_mps: float | None = None
-    max_accel_xy_mps2: float | None = None
+    velocity_p: tuple[float, float, float] = spec((2.4, 2.4, 4.0), "Velocity P gains (east, "
+                                                  "north, up).", unit="1/s", low=0.0)
+    velocity_i: tuple[float, float, float] = spec((0.4, 0.4, 1.0), "Velocity I gains.",
+                                                  unit="1/s^2", low=0.0)
+    velocity_i_limit: tuple[float, float, float] = spec(
+        (3.0, 3.0, 4.0), "Clamp of the velocity integrator output.", unit="m/s^2", low=0.0)
+    max_tilt_rad: float = spec(0.6, "Tilt limit.", unit="rad", low=0.0, high=math.pi / 2,
+                               low_open=True, high_open=True)
+    max_accel_up: float = spec(6.0, "Upward acceleration limit.", unit="m/s^2", low=0.0,
+                               low_open=True)
+    max_accel_down: float = spec(6.0, "Downward acceleration limit (below g).", unit="m/s^2",
+                                 low=0.0, high=GRAVITY, low_open=True, high_open=True)
+    attitude_p: tuple[float, float, float] = spec(
+        (8.0, 8.0, 4.0), "Attitude P gains (roll, pitch, yaw about body FLU axes).", unit="1/s",
+        low=0.0)
+    max_rates: tuple[float, float, float] = spec((3.5, 3.5, 2.0), "Body-rate setpoint limits.",
+                                                 unit="rad/s", low=0.0)
+    max_yaw_lead_rad: float = spec(0.5, "Largest allowed lead of the desired heading over the "
+                                   "actual one.", unit="rad", low=0.0, low_open=True)
+    rate_p: tuple[float, float, float] = spec((22.0, 22.0, 10.0), "Body-rate P gains.",
+                                              unit="1/s", low=0.0)
+    rate_i: tuple[float, float, float] = spec((5.0, 5.0, 2.0), "Body-rate I gains.",
+                                              unit="1/s^2", low=0.0)
+    rate_i_limit: tuple[float, float, float] = spec(
+        (20.0, 20.0, 10.0), "Clamp of the rate integrator output.", unit="rad/s^2", low=0.0)
+    max_speed_xy_mps: float | None = spec(
+        None, "Horizontal speed limit of the autopilot (ArduCopter WPNAV_SPEED, PX4 "
+        "MPC_XY_VEL_MAX): a faster setpoint is flown at this speed in its direction; None: "
+        "no limit.", unit="m/s", low=0.0, low_open=True)
+    max_accel_xy_mps2: float | None = spec(
+        None, "Horizontal acceleration limit (WPNAV_ACCEL, MPC_ACC_HOR), on top of the tilt "
+        "limit; None: the tilt limit only.", unit="m/s^2", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
-        owner = "ControllerGains"
-        for name in (
-            "velocity_p", "velocity_i", "velocity_i_limit", "attitude_p", "max_rates",
-            "rate_p", "rate_i", "rate_i_limit",
-        ):
-            object.__setattr__(
-                self, name, check.vector(owner, name, getattr(self, name), 3, low=0.0)
-            )
-        object.__setattr__(
-            self,
-            "max_tilt_rad",
-            check.number(owner, "max_tilt_rad", self.max_tilt_rad, low=0.0, high=math.pi / 2,
-                         low_open=True, high_open=True),
-        )
-        object.__setattr__(
-            self, "max_accel_up", check.positive(owner, "max_accel_up", self.max_accel_up)
-        )
-        object.__setattr__(
-            self,
-            "max_accel_down",
-            check.number(owner, "max_accel_down", self.max_accel_down, low=0.0, high=GRAVITY,
-                         low_open=True, high_open=True),
-        )
-        object.__setattr__(
-            self, "max_yaw_lead_rad",
-            check.positive(owner, "max_yaw_lead_rad", self.max_yaw_lead_rad),
-        )
-        for name in ("max_speed_xy_mps", "max_accel_xy_mps2"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, check.positive(owner, name, getattr(self, name)))
+        check_fields(self)
 
     def limited(self, speed_mps: float | None = None, accel_mps2: float | None = None,
                 lean_rad: float | None = None) -> ControllerGains:
@@ -243,36 +200,23 @@ class ControllerGains:
 
 @dataclass(frozen=True)
 class PursuitGains:
-    """Gains of :func:`pursuit_setpoint`, the oracle follower used for scripted runs.
+    """Gains of :func:`pursuit_setpoint`, the oracle follower used for scripted runs."""
 
-    Parameters
-    ----------
-    standoff_m : float
-        Horizontal distance to keep from the target, metres.
-    height_m : float
-        Height above the target's reference point, metres.
-    position_gain : float
-        Gain on the position error, 1/s.
-    yaw_gain : float
-        Gain on the bearing error, 1/s.
-    max_speed_mps : float
-        Largest commanded speed, m/s.
-    max_yaw_rate : float
-        Largest commanded yaw rate, rad/s.
-    """
-
-    standoff_m: float = 15.0
-    height_m: float = 12.0
-    position_gain: float = 0.8
-    yaw_gain: float = 2.0
-    max_speed_mps: float = 15.0
-    max_yaw_rate: float = 1.5
+    standoff_m: float = spec(15.0, "Horizontal distance to keep from the target.", unit="m",
+                             low=0.0)
+    height_m: float = spec(12.0, "Height above the target's reference point.", unit="m",
+                           low=0.0, low_open=True)
+    position_gain: float = spec(0.8, "Gain on the position error.", unit="1/s", low=0.0,
+                                low_open=True)
+    yaw_gain: float = spec(2.0, "Gain on the bearing error.", unit="1/s", low=0.0,
+                           low_open=True)
+    max_speed_mps: float = spec(15.0, "Largest commanded speed.", unit="m/s", low=0.0,
+                                low_open=True)
+    max_yaw_rate: float = spec(1.5, "Largest commanded yaw rate.", unit="rad/s", low=0.0,
+                               low_open=True)
 
     def __post_init__(self) -> None:
-        owner = "PursuitGains"
-        check.number(owner, "standoff_m", self.standoff_m, low=0.0)
-        for name in ("height_m", "position_gain", "yaw_gain", "max_speed_mps", "max_yaw_rate"):
-            check.positive(owner, name, getattr(self, name))
+        check_fields(self)
 
 
 def pursuit_setpoint(position: np.ndarray, rotation: np.ndarray, target_position: np.ndarray,
@@ -401,7 +345,7 @@ class VelocityController:
     def __init__(self, gains: ControllerGains, params: QuadrotorParams, dt: float) -> None:
         self.gains = gains
         self.params = params
-        self.dt = check.positive("VelocityController", "dt", dt)
+        self.dt = check_argument(dt, "VelocityController.dt", unit="s", low=0.0, low_open=True)
         self._kv = tuple(gains.velocity_p)
         self._kvi = tuple(gains.velocity_i)
         self._vi_lim = tuple(gains.velocity_i_limit)

@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from adtrack.fields import check_fields, spec
 from sim import assets
-from sim import validation as check
 from sim.assets import Mesh
 
 if TYPE_CHECKING:
@@ -42,45 +42,35 @@ class EmissiveConfig:
     ``k L`` electrons per second (:func:`sim.nightcam.add_emission`). The OpenGL
     renderer draws emission; PyBullet's renderers do not.
 
-    Parameters
-    ----------
-    window_lit_fraction : float
-        Probability that a window is lit, in [0, 1]; windows are drawn independently
-        with the layout seed (so the same windows are lit in every episode).
-    window_luminance_cd_m2 : float
-        Mean luminance of a lit window, >= 0 (a lognormal spread of 0.5 round it).
-        An interior at 300-500 lux (EN 12464-1 offices: 500 lux on the desk) on
-        surfaces of reflectance ~0.5 has a luminance of ``rho E / pi`` = 50-80 cd/m^2,
-        seen through glazing of transmittance ~0.7: 35-55 cd/m^2; homes are dimmer
-        (100-200 lux: 10-25 cd/m^2); the default 30 cd/m^2 is between.
-    sign_fraction : float
-        Probability that a building face looking onto a road has an illuminated shop
-        sign above its ground floor, in [0, 1] (urban layouts only).
-    sign_luminance_cd_m2 : float
-        Luminance of a sign face, >= 0 (the UK Institution of Lighting Professionals'
-        PLG05 limits illuminated signs in town centres to 600-1000 cd/m^2, depending
-        on their area; 400 cd/m^2 is a typical internally lit sign).
-    strip_fraction : float
-        Probability that a road-facing face has an LED strip along its roof line,
-        in [0, 1] (urban layouts only).
-    strip_luminance_cd_m2 : float
-        Luminance of an LED strip (LEDs behind a diffuser, of the order of 10^3
-        cd/m^2), >= 0.
+    Notes
+    -----
+    An interior at 300-500 lux (EN 12464-1 offices: 500 lux on the desk) on surfaces of
+    reflectance ~0.5 has a luminance of ``rho E / pi`` = 50-80 cd/m^2, seen through
+    glazing of transmittance ~0.7: 35-55 cd/m^2; homes are dimmer (100-200 lux: 10-25
+    cd/m^2); the default window, 30 cd/m^2, is between. The UK Institution of Lighting
+    Professionals' PLG05 limits illuminated signs in town centres to 600-1000 cd/m^2,
+    depending on their area; 400 cd/m^2 is a typical internally lit sign. LEDs behind a
+    diffuser are of the order of 10^3 cd/m^2.
     """
 
-    window_lit_fraction: float = 0.3
-    window_luminance_cd_m2: float = 30.0
-    sign_fraction: float = 0.35
-    sign_luminance_cd_m2: float = 400.0
-    strip_fraction: float = 0.15
-    strip_luminance_cd_m2: float = 1500.0
+    window_lit_fraction: float = spec(0.3, "Probability that a window is lit (windows drawn "
+                                      "independently with the layout seed, so the same ones "
+                                      "are lit in every episode).", low=0.0, high=1.0)
+    window_luminance_cd_m2: float = spec(30.0, "Mean luminance of a lit window (a lognormal "
+                                         "spread of 0.5 round it).", unit="cd/m^2", low=0.0,
+                                         high=1e6)
+    sign_fraction: float = spec(0.35, "Probability that a road-facing building face has an "
+                                "illuminated shop sign above its ground floor (urban).",
+                                low=0.0, high=1.0)
+    sign_luminance_cd_m2: float = spec(400.0, "Luminance of a sign face.", unit="cd/m^2",
+                                       low=0.0, high=1e6)
+    strip_fraction: float = spec(0.15, "Probability that a road-facing building face has an "
+                                 "LED strip along its roof line (urban).", low=0.0, high=1.0)
+    strip_luminance_cd_m2: float = spec(1500.0, "Luminance of an LED strip.", unit="cd/m^2",
+                                        low=0.0, high=1e6)
 
     def __post_init__(self) -> None:
-        owner = "EmissiveConfig"
-        for name in ("window_lit_fraction", "sign_fraction", "strip_fraction"):
-            check.number(owner, name, getattr(self, name), low=0.0, high=1.0)
-        for name in ("window_luminance_cd_m2", "sign_luminance_cd_m2", "strip_luminance_cd_m2"):
-            check.number(owner, name, getattr(self, name), low=0.0, high=1e6)
+        check_fields(self)
 
 
 def _road_faces(layout: Layout, box: Box, reach_m: float) -> list[tuple[np.ndarray, np.ndarray,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adtrack.errors import InvalidValue
-from sim import validation as check
+from adtrack.fields import check_argument, check_fields, invalid, spec
 from sim.lights import SpotLight
 
 #: Lamp flicker modes (:attr:`LampConfig.flicker`) and supply frequencies, Hz.
@@ -30,111 +30,76 @@ _FLICKER_SELECTION_KEY = 0x666C6B
 
 @dataclass(frozen=True)
 class LampConfig:
-    """Street lamps along the roads.
+    """Street lamps along the roads (metres, seconds, candela, radians).
 
-    Parameters
-    ----------
-    spacing_m : float
-        Distance between lamps along a road, metres (they alternate sides: a
-        staggered arrangement). Urban road lighting puts the poles 3-4 mounting
-        heights apart, about 25-40 m for 8-10 m poles (EN 13201 designs; CIE 115);
-        the default 35 m at 9 m is 3.9 heights.
-    height_m : float
-        Height of the luminaire, metres (8-12 m on urban through roads, 4-6 m on
-        residential streets).
-    intensity_cd : float
-        Peak (downward) luminous intensity, cd (a 10 klm LED road luminaire peaks
-        at ~3-5 kcd). With the defaults a lamp gives ``I / h^2`` = 37 lux on the road
-        below it and, between two lamps (17.5 m along the road each side, beyond
-        the inner cone), ``I cos^3(theta) s / h^2`` = 1.1 lux each (``theta`` 63 deg
-        off the axis, cone factor ``s`` 0.30): a pool of ~37 lux over a gap of ~2 lux,
-        the minimum of the EN 13201-2 pedestrian classes P3-P4 (1-1.5 lux) and a
-        uniformity ``E_min / E_avg`` of about 0.2 (poorer than the 0.4 of the
-        motorised-traffic classes: pools with dark gaps, as seen from the air).
-    inner_angle_rad, outer_angle_rad : float
-        Full-intensity and cut-off half-angles of the downward cone, radians
-        (defaults 52 and 69 deg: a full cut-off luminaire sends no light above
-        90 deg and little above 80 deg; the 69 deg cut-off keeps the pools apart).
-    colour : (3,) float
-        Colour weights (high-pressure sodium ~ (0.58, 0.34, 0.08); LED ~ white).
-    on : bool
-        Whether the lamps are lit (the poles are there either way).
-    flicker : {"none", "mains", "failing"}
-        Flicker of the selected lamps (see :class:`LampFlicker`; the others stay
-        steady). "none": steady. "mains": intensity ripple at twice ``mains_hz``.
-        "failing": a seeded random on/dim switching (a two-state Markov chain in
-        continuous time) with the mains ripple on top while lit. With flicker,
-        ``intensity_cd`` is the intensity of a healthy lamp averaged over a ripple
-        period.
-    mains_hz : {50, 60}
-        Supply frequency, Hz; the light ripples at ``2 * mains_hz``.
-    modulation_depth : float
-        Ripple depth (percent flicker / 100) ``(I_max - I_min) / (I_max + I_min)``
-        in [0, 1]: about 0 for a well-driven LED, tens of percent for discharge
-        lamps on magnetic ballasts.
-    mean_on_s, mean_off_s : float
-        Failing lamps: mean durations of the lit and of the dim state, seconds (> 0);
-        the long-run lit fraction is ``mean_on_s / (mean_on_s + mean_off_s)``.
-    dim_level : float
-        Failing lamps: relative intensity in the dim state, in [0, 1) (0: dark).
-    flicker_fraction : float
-        Fraction of the layout's lamps that flicker, in [0, 1]; which ones is drawn
-        with the layout seed (``round(fraction * count)`` lamps).
-    flicker_lamps : tuple of int or None
-        Explicit indices into :attr:`Layout.lamps` of the flickering lamps instead
-        (then ``flicker_fraction`` must stay 1); checked against the lamp count
-        when the world is built.
+    Notes
+    -----
+    Lamps alternate sides (a staggered arrangement). Urban road lighting puts the poles
+    3-4 mounting heights apart, about 25-40 m for 8-10 m poles (EN 13201 designs; CIE
+    115); the default 35 m at 9 m is 3.9 heights (8-12 m poles on urban through roads,
+    4-6 m on residential streets). A 10 klm LED road luminaire peaks at ~3-5 kcd. With
+    the defaults a lamp gives ``I / h^2`` = 37 lux on the road below it and, between two
+    lamps (17.5 m along the road each side, beyond the inner cone),
+    ``I cos^3(theta) s / h^2`` = 1.1 lux each (``theta`` 63 deg off the axis, cone factor
+    ``s`` 0.30): a pool of ~37 lux over a gap of ~2 lux, the minimum of the EN 13201-2
+    pedestrian classes P3-P4 (1-1.5 lux) and a uniformity ``E_min / E_avg`` of about 0.2
+    (poorer than the 0.4 of the motorised-traffic classes: pools with dark gaps, as seen
+    from the air). The cone's defaults, 52 and 69 deg: a full cut-off luminaire sends no
+    light above 90 deg and little above 80 deg; the 69 deg cut-off keeps the pools apart.
+
+    Flicker applies to the selected lamps only (see :class:`LampFlicker`; the others stay
+    steady): "mains" is an intensity ripple at ``2 * mains_hz``; "failing" a seeded random
+    lit/dim switching (a two-state Markov chain in continuous time) with the mains ripple
+    on top while lit. With flicker, ``intensity_cd`` is the intensity of a healthy lamp
+    averaged over a ripple period. A ripple depth (percent flicker / 100) is about 0 for
+    a well-driven LED, tens of percent for discharge lamps on magnetic ballasts. The
+    long-run lit fraction of a failing lamp is ``mean_on_s / (mean_on_s + mean_off_s)``.
     """
 
-    spacing_m: float = 35.0
-    height_m: float = 9.0
-    intensity_cd: float = 3000.0
-    inner_angle_rad: float = 0.9
-    outer_angle_rad: float = 1.2
-    colour: tuple[float, float, float] = (0.58, 0.34, 0.08)
-    on: bool = True
-    flicker: str = "none"
-    mains_hz: int = 50
-    modulation_depth: float = 0.3
-    mean_on_s: float = 1.5
-    mean_off_s: float = 0.4
-    dim_level: float = 0.0
-    flicker_fraction: float = 1.0
-    flicker_lamps: tuple[int, ...] | None = None
+    spacing_m: float = spec(35.0, "Distance between lamps along a road (alternating sides).",
+                            unit="m", low=0.0, low_open=True)
+    height_m: float = spec(9.0, "Height of the luminaire.", unit="m", low=0.0, low_open=True)
+    intensity_cd: float = spec(3000.0, "Peak downward luminous intensity of a luminaire.",
+                               unit="cd", low=0.0)
+    inner_angle_rad: float = spec(0.9, "Half-angle of the full-intensity downward cone "
+                                  "(at most outer_angle_rad).", unit="rad", low=0.0)
+    outer_angle_rad: float = spec(1.2, "Cut-off half-angle of the downward cone.", unit="rad",
+                                  low=0.0, high=math.pi, low_open=True, high_open=True)
+    colour: tuple[float, float, float] = spec(
+        (0.58, 0.34, 0.08), "Colour weights (linear RGB, normalised to sum 1; high-pressure "
+        "sodium ~ (0.58, 0.34, 0.08), LED ~ white).", low=0.0)
+    on: bool = spec(True, "Whether the lamps are lit (the poles are there either way).")
+    flicker: str = spec("none", "Flicker of the selected lamps: none, mains (ripple at twice "
+                        "mains_hz) or failing (seeded random lit/dim switching plus the "
+                        "ripple while lit).", choices=FLICKER_MODES)
+    mains_hz: int = spec(50, "Supply frequency, 50 or 60.", unit="Hz", low=50, high=60)
+    modulation_depth: float = spec(0.3, "Ripple depth (I_max - I_min) / (I_max + I_min).",
+                                   low=0.0, high=1.0)
+    mean_on_s: float = spec(1.5, "Failing lamps: mean lit duration.", unit="s", low=0.0,
+                            low_open=True)
+    mean_off_s: float = spec(0.4, "Failing lamps: mean dim duration.", unit="s", low=0.0,
+                             low_open=True)
+    dim_level: float = spec(0.0, "Failing lamps: relative intensity when dim (0: dark).",
+                            low=0.0, high=1.0, high_open=True)
+    flicker_fraction: float = spec(1.0, "Fraction of the lamps that flicker, round(fraction "
+                                   "x count) of them drawn with the layout seed.", low=0.0,
+                                   high=1.0)
+    flicker_lamps: tuple[int, ...] | None = spec(
+        None, "Indices into Layout.lamps of the flickering lamps instead of a fraction (then "
+        "flicker_fraction stays 1; checked against the lamp count when the world is built).",
+        low=0)
 
     def __post_init__(self) -> None:
-        owner = "LampConfig"
-        for name in ("spacing_m", "height_m"):
-            check.positive(owner, name, getattr(self, name))
-        check.number(owner, "intensity_cd", self.intensity_cd, low=0.0)
-        # The SpotLight prototype validates the angles and the colour.
+        check_fields(self)
+        # The SpotLight prototype checks inner_angle_rad <= outer_angle_rad and the colour sum.
         self.light_at((0.0, 0.0, self.height_m), "LampConfig")
-        check.choice(owner, "flicker", self.flicker, FLICKER_MODES)
-        if isinstance(self.mains_hz, bool) or self.mains_hz not in MAINS_HZ:
-            raise InvalidValue(f"{owner}.mains_hz must be one of {MAINS_HZ}, got {self.mains_hz!r}")
-        object.__setattr__(self, "mains_hz", int(self.mains_hz))
-        check.number(owner, "modulation_depth", self.modulation_depth, low=0.0, high=1.0)
-        check.positive(owner, "mean_on_s", self.mean_on_s)
-        check.positive(owner, "mean_off_s", self.mean_off_s)
-        check.number(owner, "dim_level", self.dim_level, low=0.0, high=1.0, high_open=True)
-        check.number(owner, "flicker_fraction", self.flicker_fraction, low=0.0, high=1.0)
+        if self.mains_hz not in MAINS_HZ:
+            invalid(self, "mains_hz", " or ".join(str(hz) for hz in MAINS_HZ))
         if self.flicker_lamps is not None:
-            try:
-                indices = tuple(self.flicker_lamps)
-            except TypeError:
-                raise InvalidValue(f"{owner}.flicker_lamps must be a sequence of lamp indices "
-                                 f"or None, got {self.flicker_lamps!r}") from None
-            if not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= 0
-                       for i in indices):
-                raise InvalidValue(f"{owner}.flicker_lamps must hold integers >= 0, "
-                                 f"got {self.flicker_lamps!r}")
-            if len(set(indices)) != len(indices):
-                raise InvalidValue(f"{owner}.flicker_lamps must not repeat a lamp, "
-                                 f"got {self.flicker_lamps!r}")
+            if len(set(self.flicker_lamps)) != len(self.flicker_lamps):
+                invalid(self, "flicker_lamps", "lamp indices without repeats")
             if self.flicker_fraction != 1.0:
-                raise InvalidValue(f"{owner}.flicker_fraction must stay 1 when flicker_lamps "
-                                 f"is given, got {self.flicker_fraction!r}")
-            object.__setattr__(self, "flicker_lamps", tuple(int(i) for i in indices))
+                invalid(self, "flicker_fraction", "1 when flicker_lamps is given")
 
     def flickering(self, count: int, layout_seed: int) -> tuple[int, ...]:
         """Sorted indices of the flickering lamps among ``count`` lamps (none for "none").
@@ -158,7 +123,8 @@ class LampConfig:
 
     def light_at(self, position: object, name: str) -> SpotLight:
         """The downward luminaire light at ``position`` (3,), metres."""
-        x, y, z = check.vector("LampConfig.light_at", "position", position, 3)
+        x, y, z = check_argument(position, "LampConfig.light_at.position",
+                                 tuple[float, float, float], unit="m")
         return SpotLight((x, y, z), (0.0, 0.0, -1.0), self.intensity_cd, self.inner_angle_rad,
                          self.outer_angle_rad, self.colour, name)
 

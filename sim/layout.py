@@ -9,13 +9,12 @@ y north, z up, metres.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from adtrack.errors import InvalidType, InvalidValue
+from adtrack.fields import check_fields, invalid, spec, spec_factory
 from sim import assets
-from sim import validation as check
 from sim.assets import Obstacle
 from sim.emissive import EmissiveConfig
 from sim.lamps import LampConfig
@@ -32,68 +31,37 @@ LAYOUT_KINDS = ("urban", "rural")
 
 @dataclass(frozen=True)
 class LayoutConfig:
-    """Static scenery.
+    """Static scenery (world frame, metres)."""
 
-    Parameters
-    ----------
-    kind : {"urban", "rural"}
-        A street grid with blocks of buildings, a park and street lamps, or a
-        country road with a junction, a few farm buildings, hedgerow trees and groves.
-    blocks : (int, int)
-        Urban only: blocks east-west and north-south (>= 1 each).
-    block_m : float
-        Urban only: distance between road centrelines, metres (> road width + 20).
-    road_width_m : float
-        Carriageway width, metres.
-    building_height_m : (2,) float
-        Range of building heights, metres.
-    trees : int
-        Number of trees (urban: park and street trees; rural: hedgerows and groves).
-    bridge : bool
-        Put a bridge across a road (a deck with two abutments; the road runs under it).
-    lamps : LampConfig or None
-        Street lamps (None: no lamps at all).
-    margin_m : float
-        Grass beyond the outermost roads, metres.
-    layout_seed : int
-        Seed of the scenery (fixed across :meth:`World.reset`).
-    emissive : EmissiveConfig or None
-        Lit windows, shop signs and LED strips (None: nothing emits).
-    """
-
-    kind: str = "urban"
-    blocks: tuple[int, int] = (3, 3)
-    block_m: float = 70.0
-    road_width_m: float = 8.0
-    building_height_m: tuple[float, float] = (8.0, 32.0)
-    trees: int = 30
-    bridge: bool = True
-    lamps: LampConfig | None = field(default_factory=LampConfig)
-    margin_m: float = 60.0
-    layout_seed: int = 0
-    emissive: EmissiveConfig | None = field(default_factory=EmissiveConfig)
+    kind: str = spec("urban", "A street grid with blocks of buildings, a park and street lamps "
+                     "(urban), or a country road with a junction, a few farm buildings, "
+                     "hedgerow trees and groves (rural).", choices=LAYOUT_KINDS)
+    blocks: tuple[int, int] = spec((3, 3), "Urban only: blocks east-west and north-south.",
+                                   low=1)
+    block_m: float = spec(70.0, "Urban only: distance between road centrelines (at least the "
+                          "road width + 20).", unit="m")
+    road_width_m: float = spec(8.0, "Carriageway width.", unit="m", low=0.0, low_open=True)
+    building_height_m: tuple[float, float] = spec((8.0, 32.0), "Range of building heights "
+                                                  "(low, high).", unit="m", low=2.0)
+    trees: int = spec(30, "Number of trees (urban: park and street trees; rural: hedgerows "
+                      "and groves).", low=0)
+    bridge: bool = spec(True, "Put a bridge across a road (a deck with two abutments; the "
+                        "road runs under it).")
+    lamps: LampConfig | None = spec_factory(LampConfig, "Street lamps (None: no lamps at all).")
+    margin_m: float = spec(60.0, "Grass beyond the outermost roads.", unit="m", low=10.0)
+    layout_seed: int = spec(0, "Seed of the scenery (fixed across World.reset).", low=0)
+    emissive: EmissiveConfig | None = spec_factory(
+        EmissiveConfig, "Lit windows, shop signs and LED strips (None: nothing emits).")
 
     def __post_init__(self) -> None:
-        owner = "LayoutConfig"
-        check.choice(owner, "kind", self.kind, LAYOUT_KINDS)
-        if len(self.blocks) != 2:
-            raise InvalidValue(f"{owner}.blocks must be (nx, ny), got {self.blocks!r}")
-        for k in self.blocks:
-            check.integer(owner, "blocks", k, low=1)
-        check.positive(owner, "road_width_m", self.road_width_m)
-        check.number(owner, "block_m", self.block_m, low=self.road_width_m + 2 * PAVEMENT_M + 14)
-        lo, hi = check.vector(owner, "building_height_m", self.building_height_m, 2, low=2.0)
-        if lo > hi:
-            raise InvalidValue(f"{owner}.building_height_m must be (low, high) with low <= high, "
-                             f"got {self.building_height_m!r}")
-        check.integer(owner, "trees", self.trees)
-        check.number(owner, "margin_m", self.margin_m, low=10.0)
-        check.integer(owner, "layout_seed", self.layout_seed)
-        if self.lamps is not None and not isinstance(self.lamps, LampConfig):
-            raise InvalidType(f"{owner}.lamps must be a LampConfig or None, got {self.lamps!r}")
-        if self.emissive is not None and not isinstance(self.emissive, EmissiveConfig):
-            raise InvalidType(f"{owner}.emissive must be an EmissiveConfig or None, "
-                            f"got {self.emissive!r}")
+        check_fields(self)
+        least = self.road_width_m + 2 * PAVEMENT_M + 14
+        if self.block_m < least:
+            invalid(self, "block_m", f"at least road_width_m + {2 * PAVEMENT_M + 14:g} "
+                                     f"({least:g})")
+        low, high = self.building_height_m
+        if low > high:
+            invalid(self, "building_height_m", "(low, high) with low <= high")
 
 
 @dataclass(frozen=True)

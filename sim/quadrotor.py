@@ -52,9 +52,9 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from adtrack.errors import InvalidType, InvalidValue
+from adtrack.errors import InvalidType
+from adtrack.fields import check_argument, check_fields, invalid, spec
 from sim import assets
-from sim import validation as check
 from sim.control import GRAVITY, ControllerGains, VelocityController, VelocitySetpoint
 
 #: Rotor spin directions seen from above, +1 counter-clockwise, in rotor order.
@@ -135,68 +135,38 @@ class QuadrotorParams:
     and ``k_m / k_f ~ 0.015`` m; ``omega_max`` 800 rad/s gives a thrust-to-weight of
     2.8; a motor time constant of 30 ms is typical for this size. Drag coefficients
     ``c = rho C_d A / 2`` use ~0.04 m^2 frontal and ~0.09 m^2 top area.
-
-    Parameters
-    ----------
-    mass_kg : float
-        Total mass, kg.
-    arm_length_m : float
-        Centre to rotor axis, metres.
-    inertia_kg_m2 : (3,) float
-        Principal moments about body x, y, z, kg m^2.
-    k_f : float
-        Thrust coefficient, N / (rad/s)^2.
-    k_m : float
-        Drag-torque coefficient, N m / (rad/s)^2.
-    motor_tau_s : float
-        First-order motor time constant, seconds.
-    omega_min_rad_s, omega_max_rad_s : float
-        Rotor speed limits while armed, rad/s (idle and full throttle).
-    drag_coeff : (3,) float
-        Quadratic drag coefficients along body x, y, z, N / (m/s)^2.
-    half_extents_m : (3,) float
-        Collision box half sizes, metres.
     """
 
-    mass_kg: float = 1.2
-    arm_length_m: float = 0.25
-    inertia_kg_m2: tuple[float, float, float] = (0.014, 0.014, 0.026)
-    k_f: float = 1.3e-5
-    k_m: float = 2.0e-7
-    motor_tau_s: float = 0.03
-    omega_min_rad_s: float = 80.0
-    omega_max_rad_s: float = 800.0
-    drag_coeff: tuple[float, float, float] = (0.025, 0.025, 0.06)
-    half_extents_m: tuple[float, float, float] = (0.22, 0.22, 0.05)
+    mass_kg: float = spec(1.2, "Total mass.", unit="kg", low=0.0, low_open=True)
+    arm_length_m: float = spec(0.25, "Centre to rotor axis.", unit="m", low=0.0, low_open=True)
+    inertia_kg_m2: tuple[float, float, float] = spec(
+        (0.014, 0.014, 0.026), "Principal moments about body x, y, z.", unit="kg m^2", low=0.0,
+        low_open=True)
+    k_f: float = spec(1.3e-5, "Thrust coefficient.", unit="N / (rad/s)^2", low=0.0,
+                      low_open=True)
+    k_m: float = spec(2.0e-7, "Drag-torque coefficient.", unit="N m / (rad/s)^2", low=0.0,
+                      low_open=True)
+    motor_tau_s: float = spec(0.03, "First-order motor time constant.", unit="s", low=0.0,
+                              low_open=True)
+    omega_min_rad_s: float = spec(80.0, "Idle rotor speed while armed (below "
+                                  "omega_max_rad_s).", unit="rad/s", low=0.0)
+    omega_max_rad_s: float = spec(800.0, "Full-throttle rotor speed.", unit="rad/s", low=0.0,
+                                  low_open=True)
+    drag_coeff: tuple[float, float, float] = spec(
+        (0.025, 0.025, 0.06), "Quadratic drag coefficients along body x, y, z.",
+        unit="N / (m/s)^2", low=0.0)
+    half_extents_m: tuple[float, float, float] = spec(
+        (0.22, 0.22, 0.05), "Collision box half sizes.", unit="m", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
-        owner = "QuadrotorParams"
-        for name in ("mass_kg", "arm_length_m", "k_f", "k_m", "motor_tau_s", "omega_max_rad_s"):
-            object.__setattr__(self, name, check.positive(owner, name, getattr(self, name)))
-        object.__setattr__(
-            self,
-            "omega_min_rad_s",
-            check.number(owner, "omega_min_rad_s", self.omega_min_rad_s, low=0.0,
-                         high=self.omega_max_rad_s, high_open=True),
-        )
-        object.__setattr__(
-            self, "inertia_kg_m2",
-            check.vector(owner, "inertia_kg_m2", self.inertia_kg_m2, 3, low=0.0, low_open=True),
-        )
-        object.__setattr__(
-            self, "drag_coeff", check.vector(owner, "drag_coeff", self.drag_coeff, 3, low=0.0)
-        )
-        object.__setattr__(
-            self, "half_extents_m",
-            check.vector(owner, "half_extents_m", self.half_extents_m, 3, low=0.0, low_open=True),
-        )
+        check_fields(self)
+        if self.omega_min_rad_s >= self.omega_max_rad_s:
+            invalid(self, "omega_min_rad_s", f"below omega_max_rad_s ({self.omega_max_rad_s:g})")
         hover = self.hover_omega_rad_s
         if not self.omega_min_rad_s < hover < self.omega_max_rad_s:
-            raise InvalidValue(
-                f"QuadrotorParams: hover rotor speed {hover:.1f} rad/s (mass_kg={self.mass_kg}, "
-                f"k_f={self.k_f}) must lie inside [omega_min_rad_s, omega_max_rad_s] = "
-                f"[{self.omega_min_rad_s}, {self.omega_max_rad_s}]"
-            )
+            invalid(self, "mass_kg", f"such that the hover rotor speed sqrt(m g / (4 k_f)) "
+                    f"({hover:.1f} rad/s with k_f={self.k_f:g}) lies inside (omega_min_rad_s, "
+                    f"omega_max_rad_s) = ({self.omega_min_rad_s:g}, {self.omega_max_rad_s:g})")
 
     @property
     def hover_omega_rad_s(self) -> float:
@@ -300,7 +270,7 @@ class Quadrotor:
                  builder: assets.AssetBuilder) -> None:
         self.client = client
         self.params = params
-        self.dt = check.positive("Quadrotor", "dt", dt)
+        self.dt = check_argument(dt, "Quadrotor.dt", unit="s", low=0.0, low_open=True)
         self.controller = VelocityController(gains, params, dt)
         ratio = dt / params.motor_tau_s
         self._decay = math.exp(-ratio)
@@ -323,9 +293,11 @@ class Quadrotor:
         Rotors start at hover speed, the controller integrators are cleared and the
         mode becomes ``"velocity"`` with a zero setpoint.
         """
-        pos = check.vector("Quadrotor.reset", "position", position, 3)
-        vel = check.vector("Quadrotor.reset", "velocity", velocity, 3)
-        yaw_enu = yaw_ned_to_enu(check.number("Quadrotor.reset", "yaw_ned", yaw_ned))
+        pos = check_argument(position, "Quadrotor.reset.position",
+                             tuple[float, float, float], unit="m")
+        vel = check_argument(velocity, "Quadrotor.reset.velocity",
+                             tuple[float, float, float], unit="m/s")
+        yaw_enu = yaw_ned_to_enu(check_argument(yaw_ned, "Quadrotor.reset.yaw_ned", unit="rad"))
         quat = p.getQuaternionFromEuler([0.0, 0.0, yaw_enu])
         p.resetBasePositionAndOrientation(self.body_id, pos, quat, physicsClientId=self.client)
         p.resetBaseVelocity(self.body_id, vel, [0.0, 0.0, 0.0], physicsClientId=self.client)
@@ -346,9 +318,9 @@ class Quadrotor:
 
     def set_motor_commands(self, omega_rad_s: object) -> None:
         """Command the four rotor speeds directly (rad/s, rotor order), bypassing the controller."""
-        cmd = np.asarray(
-            check.vector("Quadrotor", "motor command", omega_rad_s, 4, low=0.0), dtype=float
-        )
+        cmd = np.asarray(check_argument(omega_rad_s, "Quadrotor.set_motor_commands.omega_rad_s",
+                                        tuple[float, float, float, float], unit="rad/s",
+                                        low=0.0), dtype=float)
         self._command = np.minimum(cmd, self.params.omega_max_rad_s).tolist()
         self.mode = "motors"
 

@@ -17,33 +17,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from adtrack.errors import InvalidValue
-from sim import validation as check
+from adtrack.fields import check_fields, required, spec
 
 
 @dataclass(frozen=True)
 class RoadGraph:
-    """Roads as an undirected graph.
+    """Roads as an undirected graph (x east, y north, metres)."""
 
-    Parameters
-    ----------
-    nodes : (N, 2) float
-        Node positions, metres (x east, y north).
-    edges : tuple of (int, int)
-        Undirected edges between node indices (no duplicates, no self-loops).
-    width_m : float
-        Carriageway width, metres (two lanes).
-    """
-
-    nodes: np.ndarray
-    edges: tuple[tuple[int, int], ...]
-    width_m: float
+    nodes: np.ndarray = required("Node positions, (N >= 2, 2) float.", unit="m")
+    edges: tuple[tuple[int, int], ...] = required(
+        "Undirected edges between node indices (no duplicates, no self-loops).", low=0)
+    width_m: float = required("Carriageway width (two lanes).", unit="m", low=0.0,
+                              low_open=True)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         nodes = np.asarray(self.nodes, dtype=float)
         if nodes.ndim != 2 or nodes.shape[1] != 2 or len(nodes) < 2:
             raise InvalidValue(f"RoadGraph.nodes must be (N >= 2, 2), got shape {nodes.shape}")
         object.__setattr__(self, "nodes", nodes)
-        check.positive("RoadGraph", "width_m", self.width_m)
         seen = set()
         for a, b in self.edges:
             if not (0 <= a < len(nodes) and 0 <= b < len(nodes)) or a == b:
@@ -106,32 +98,21 @@ def _unit(vector: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LaneStyle:
-    """How a road user follows the graph.
+    """How a road user follows the graph."""
 
-    Parameters
-    ----------
-    lane_offset_m : float
-        Offset of the path to the right of the centreline, metres (a car: a quarter of
-        the road width; a pedestrian: beyond the kerb).
-    cruise_speed_mps : float
-        Speed on straight road, m/s, > 0.
-    lateral_accel_mps2 : float
-        Largest lateral acceleration in turns, m/s^2, > 0; sets the turn speed
-        ``min(cruise, sqrt(a_lat R))`` from the curve radius ``R``.
-    accel_mps2 : float
-        Acceleration / braking used to ramp between cruise and turn speed, m/s^2, > 0.
-    """
-
-    lane_offset_m: float
-    cruise_speed_mps: float
-    lateral_accel_mps2: float = 3.0
-    accel_mps2: float = 2.0
+    lane_offset_m: float = required("Offset of the path to the right of the centreline (a "
+                                    "car: a quarter of the road width; a pedestrian: beyond "
+                                    "the kerb).", unit="m")
+    cruise_speed_mps: float = required("Speed on straight road.", unit="m/s", low=0.0,
+                                       low_open=True)
+    lateral_accel_mps2: float = spec(3.0, "Largest lateral acceleration in turns; sets the "
+                                     "turn speed min(cruise, sqrt(a_lat R)) from the curve "
+                                     "radius R.", unit="m/s^2", low=0.0, low_open=True)
+    accel_mps2: float = spec(2.0, "Acceleration / braking that ramps between cruise and turn "
+                             "speed.", unit="m/s^2", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
-        owner = "LaneStyle"
-        check.number(owner, "lane_offset_m", self.lane_offset_m)
-        for name in ("cruise_speed_mps", "lateral_accel_mps2", "accel_mps2"):
-            check.positive(owner, name, getattr(self, name))
+        check_fields(self)
 
 
 #: Polyline segments along each turn curve (equal heading change per vertex).

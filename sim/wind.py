@@ -19,46 +19,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim import validation as check
+from adtrack.fields import check_argument, check_fields, spec
 
 
 @dataclass(frozen=True)
 class WindConfig:
-    """Wind parameters (world frame: x east, y north, z up).
+    """Wind parameters (world frame: x east, y north, z up)."""
 
-    Parameters
-    ----------
-    mean_mps : (3,) float
-        Constant wind velocity (the velocity of the air), m/s.
-    gust_sigma_mps : (3,) float
-        Standard deviation of the gust on each axis, m/s, >= 0 (0 disables that axis).
-    length_scale_m : float
-        Turbulence length scale ``L``, metres, > 0 (Dryden low altitude: ~50-300 m).
-    reference_speed_mps : float
-        Airspeed ``V`` that sets the correlation time ``L / V``, m/s, > 0.
-    """
-
-    mean_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gust_sigma_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    length_scale_m: float = 60.0
-    reference_speed_mps: float = 10.0
+    mean_mps: tuple[float, float, float] = spec((0.0, 0.0, 0.0), "Constant wind velocity (the "
+                                                "velocity of the air; east, north, up).",
+                                                unit="m/s")
+    gust_sigma_mps: tuple[float, float, float] = spec(
+        (0.0, 0.0, 0.0), "Standard deviation of the gust on each axis (0 disables that axis).",
+        unit="m/s", low=0.0)
+    length_scale_m: float = spec(60.0, "Turbulence length scale L (Dryden low altitude: "
+                                 "~50-300 m).", unit="m", low=0.0, low_open=True)
+    reference_speed_mps: float = spec(10.0, "Airspeed V that sets the correlation time L / V.",
+                                      unit="m/s", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
-        owner = "WindConfig"
-        object.__setattr__(self, "mean_mps", check.vector(owner, "mean_mps", self.mean_mps, 3))
-        object.__setattr__(
-            self,
-            "gust_sigma_mps",
-            check.vector(owner, "gust_sigma_mps", self.gust_sigma_mps, 3, low=0.0),
-        )
-        object.__setattr__(
-            self, "length_scale_m", check.positive(owner, "length_scale_m", self.length_scale_m)
-        )
-        object.__setattr__(
-            self,
-            "reference_speed_mps",
-            check.positive(owner, "reference_speed_mps", self.reference_speed_mps),
-        )
+        check_fields(self)
 
     @property
     def correlation_time_s(self) -> float:
@@ -81,7 +61,7 @@ class WindModel:
 
     def __init__(self, config: WindConfig, dt: float, rng: np.random.Generator) -> None:
         self.config = config
-        self.dt = check.positive("WindModel", "dt", dt)
+        self.dt = check_argument(dt, "WindModel.dt", unit="s", low=0.0, low_open=True)
         self._mean = np.asarray(config.mean_mps, dtype=float)
         self._sigma = np.asarray(config.gust_sigma_mps, dtype=float)
         self._a = math.exp(-self.dt / config.correlation_time_s)

@@ -33,15 +33,15 @@ import itertools
 import math
 import tempfile
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pybullet as p
 
 from adtrack.errors import InvalidType, InvalidValue
+from adtrack.fields import check_argument, check_fields, required, spec, spec_factory
 from sim import assets
-from sim import validation as check
 from sim.assets import Mesh, Obstacle
 from sim.control import GRAVITY, ControllerGains
 from sim.emissive import (
@@ -108,101 +108,44 @@ __all__ = [
 
 @dataclass(frozen=True)
 class DroneStart:
-    """Where the chasing drone starts.
+    """Where the chasing drone starts (world frame, metres, radians)."""
 
-    Parameters
-    ----------
-    distance_m : float
-        Horizontal distance behind the first target (opposite its heading), metres.
-    height_m : float
-        Height above the target's reference point, metres.
-    position : (3,) float or None
-        Absolute start position instead (world, metres); then ``yaw_ned`` is used.
-    yaw_ned : float
-        Heading for an absolute start, radians clockwise from north.
-    """
-
-    distance_m: float = 15.0
-    height_m: float = 12.0
-    position: tuple[float, float, float] | None = None
-    yaw_ned: float = 0.0
+    distance_m: float = spec(15.0, "Horizontal distance behind the first target (opposite its "
+                             "heading).", unit="m", low=0.0)
+    height_m: float = spec(12.0, "Height above the target's reference point.", unit="m",
+                           low=0.0, low_open=True)
+    position: tuple[float, float, float] | None = spec(
+        None, "Absolute start (east, north, up) instead; then yaw_ned is used.", unit="m")
+    yaw_ned: float = spec(0.0, "Heading for an absolute start, clockwise from north.",
+                          unit="rad")
 
     def __post_init__(self) -> None:
-        owner = "DroneStart"
-        check.number(owner, "distance_m", self.distance_m, low=0.0)
-        check.positive(owner, "height_m", self.height_m)
-        if self.position is not None:
-            object.__setattr__(self, "position", check.vector(owner, "position", self.position, 3))
-        check.number(owner, "yaw_ned", self.yaw_ned)
+        check_fields(self)
 
 
 @dataclass(frozen=True)
 class WorldConfig:
-    """Everything that defines a world (see :mod:`sim.presets` for ready-made ones).
+    """Everything that defines a world (see :mod:`sim.presets` for ready-made ones)."""
 
-    Parameters
-    ----------
-    target : TargetSpec
-        THE target (index 0 of :attr:`World.targets`).
-    distractors : tuple of TargetSpec
-        Other moving objects (indices 1.. of :attr:`World.targets`).
-    layout : LayoutConfig
-        Static scenery.
-    ambient : sim.lights.AmbientLight
-        Sky / moon ambient light.
-    sun : sim.lights.DirectionalLight or None
-        Sun or moon as a directional light (None at night without a moon).
-    physics_hz : int
-        Physics rate, Hz (100-2000).
-    quadrotor : QuadrotorParams
-        Chasing drone parameters.
-    controller : ControllerGains
-        Its velocity controller.
-    wind : WindConfig
-        Wind acting on the drone.
-    drone_start : DroneStart
-        Where the drone starts on reset.
-    drone_spotlight : sim.lights.SpotLight or None
-        A light carried by the drone, with ``position`` and ``direction`` in the
-        drone's body frame (x forward, y left, z up); None for no spotlight.
-    """
-
-    target: TargetSpec
-    distractors: tuple[TargetSpec, ...] = ()
-    layout: LayoutConfig = field(default_factory=LayoutConfig)
-    ambient: AmbientLight = field(default_factory=lambda: AmbientLight(0.05, WHITE))
-    sun: DirectionalLight | None = None
-    physics_hz: int = 240
-    quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
-    controller: ControllerGains = field(default_factory=ControllerGains)
-    wind: WindConfig = field(default_factory=WindConfig)
-    drone_start: DroneStart = field(default_factory=DroneStart)
-    drone_spotlight: SpotLight | None = None
+    target: TargetSpec = required("THE target (index 0 of World.targets).")
+    distractors: tuple[TargetSpec, ...] = spec(
+        (), "Other moving objects (indices 1.. of World.targets).")
+    layout: LayoutConfig = spec_factory(LayoutConfig, "Static scenery.")
+    ambient: AmbientLight = spec_factory(lambda: AmbientLight(0.05, WHITE),
+                                         "Sky / moon ambient light.")
+    sun: DirectionalLight | None = spec(
+        None, "Sun or moon as a directional light (None at night without a moon).")
+    physics_hz: int = spec(240, "Physics rate.", unit="Hz", low=100, high=2000)
+    quadrotor: QuadrotorParams = spec_factory(QuadrotorParams, "Chasing drone parameters.")
+    controller: ControllerGains = spec_factory(ControllerGains, "Its velocity controller.")
+    wind: WindConfig = spec_factory(WindConfig, "Wind acting on the drone.")
+    drone_start: DroneStart = spec_factory(DroneStart, "Where the drone starts on reset.")
+    drone_spotlight: SpotLight | None = spec(
+        None, "A light carried by the drone, position and direction in its body frame "
+              "(x forward, y left, z up); None for no spotlight.")
 
     def __post_init__(self) -> None:
-        owner = "WorldConfig"
-        typed = (
-            ("target", TargetSpec), ("layout", LayoutConfig), ("ambient", AmbientLight),
-            ("quadrotor", QuadrotorParams), ("controller", ControllerGains),
-            ("wind", WindConfig), ("drone_start", DroneStart),
-        )
-        for name, kind in typed:
-            if not isinstance(getattr(self, name), kind):
-                raise InvalidType(f"{owner}.{name} must be a {kind.__name__}, "
-                                f"got {getattr(self, name)!r}")
-        object.__setattr__(self, "distractors", tuple(self.distractors))
-        for i, spec in enumerate(self.distractors):
-            if not isinstance(spec, TargetSpec):
-                raise InvalidType(f"{owner}.distractors[{i}] must be a TargetSpec, got {spec!r}")
-        if self.sun is not None and not isinstance(self.sun, DirectionalLight):
-            raise InvalidType(f"{owner}.sun must be a DirectionalLight or None, got {self.sun!r}")
-        if self.drone_spotlight is not None and not isinstance(self.drone_spotlight, SpotLight):
-            raise InvalidType(f"{owner}.drone_spotlight must be a SpotLight or None, "
-                            f"got {self.drone_spotlight!r}")
-        check.integer(owner, "physics_hz", self.physics_hz, low=100)
-        if self.physics_hz > 2000:
-            raise InvalidValue(f"{owner}.physics_hz must be an integer in [100, 2000], "
-                             f"got {self.physics_hz!r}")
+        check_fields(self)
 
 
 # ----------------------------------------------------------------------------- the world
@@ -352,21 +295,21 @@ class World:
         varies) is checked every metre along the path. Other motions are checked
         where they spawn, on every reset.
         """
-        for spec in (self.config.target, *self.config.distractors):
-            motion = spec.motion
+        for target in (self.config.target, *self.config.distractors):
+            motion = target.motion
             if not isinstance(motion, WaypointMotion):
                 continue
-            half = np.asarray(HALF_EXTENTS[spec.kind])
+            half = np.asarray(HALF_EXTENTS[target.kind])
             radius = np.array([math.hypot(half[0], half[1])] * 2 + [half[2]])
-            lift = np.array([0.0, 0.0, half[2] if spec.kind in GROUND_KINDS else 0.0])
+            lift = np.array([0.0, 0.0, half[2] if target.kind in GROUND_KINDS else 0.0])
             pts = np.asarray(motion.waypoints)
-            self._check_free(spec, pts[0] + lift, half, "spawned inside")
+            self._check_free(target, pts[0] + lift, half, "spawned inside")
             if motion.loop:
                 pts = np.vstack([pts, pts[:1]])
             for a, b in itertools.pairwise(pts):
                 n = max(2, math.ceil(np.linalg.norm(b - a)) + 1)
                 for point in np.linspace(a, b, n):
-                    self._check_free(spec, point + lift, radius, "has a waypoint path through")
+                    self._check_free(target, point + lift, radius, "has a waypoint path through")
 
     def _check_free(self, spec: TargetSpec, centre: np.ndarray, half: np.ndarray,
                     verb: str) -> None:
@@ -494,8 +437,8 @@ class World:
             Street lamps in :attr:`Layout.lamps` order (when lit), then every
             target's lights, then the drone spotlight (world frame).
         """
-        check.number("World.lights", "exposure_s", exposure_s, low=0.0,
-                     high=FLICKER_PRE_ROLL_S)
+        check_argument(exposure_s, "World.lights.exposure_s", unit="s", low=0.0,
+                       high=FLICKER_PRE_ROLL_S)
         out: list[PointLight | SpotLight] = list(self._lamp_lights)
         for i, flicker in zip(self._flickering, self._flicker, strict=True):
             lamp = out[i]

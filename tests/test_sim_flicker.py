@@ -161,18 +161,27 @@ def test_which_lamps_flicker():
 
 
 @pytest.mark.parametrize(("field", "value"), [
-    ("flicker", "strobe"), ("mains_hz", 55), ("mains_hz", True), ("modulation_depth", 1.5),
+    ("flicker", "strobe"), ("mains_hz", 55), ("modulation_depth", 1.5),
     ("modulation_depth", -0.1), ("mean_on_s", 0.0), ("mean_off_s", -1.0),
-    ("dim_level", 1.0), ("flicker_fraction", 1.2), ("flicker_lamps", (1, -2)),
-    ("flicker_lamps", (3, 3)), ("flicker_lamps", 7),
+    ("dim_level", 1.0), ("flicker_fraction", 1.2), ("flicker_lamps[1]", (1, -2)),
+    ("flicker_lamps", (3, 3)),
 ])
 def test_invalid_flicker_parameters_name_field_and_value(field, value):
-    with pytest.raises(ValueError, match=rf"LampConfig\.{field} .*{re.escape(repr(value))}"):
+    name = field.split("[")[0]
+    shown = repr(value[1] if "[" in field else value)
+    with pytest.raises(ValueError, match=rf"LampConfig\.{re.escape(field)} .*{re.escape(shown)}"):
+        LampConfig(**{name: value})
+
+
+@pytest.mark.parametrize(("field", "value"), [("mains_hz", True), ("flicker_lamps", 7)])
+def test_flicker_parameters_of_the_wrong_type_are_type_errors(field, value):
+    with pytest.raises(TypeError, match=rf"LampConfig\.{field} .*{re.escape(repr(value))}"):
         LampConfig(**{field: value})
 
 
 def test_invalid_lamp_selection_and_exposure():
-    with pytest.raises(ValueError, match=r"LampConfig\.flicker_fraction must stay 1.*0\.5"):
+    with pytest.raises(ValueError, match=r"LampConfig\.flicker_fraction must be 1 when "
+                                         r"flicker_lamps is given, got 0\.5"):
         LampConfig(flicker_lamps=(1,), flicker_fraction=0.5)
     with pytest.raises(ValueError, match=r"LampConfig\.flicker_lamps must index the \d+ lamps"):
         world_with(flicker="mains", flicker_lamps=(0, 999))

@@ -232,7 +232,9 @@ def test_wind_gust_statistics():
     [
         (lambda: QuadrotorParams(mass_kg=-1.0), "mass_kg", "-1.0"),
         (lambda: QuadrotorParams(inertia_kg_m2=(0.01, 0.0, 0.02)), "inertia_kg_m2", "0.0"),
-        (lambda: QuadrotorParams(mass_kg=10.0), "hover rotor speed", "mass_kg=10.0"),
+        # hover sqrt(10 g / (4 k_f)) = 1373.3 rad/s > omega_max 800
+        (lambda: QuadrotorParams(mass_kg=10.0), r"QuadrotorParams\.mass_kg must be .*hover "
+         r"rotor speed .*1373\.3 rad/s", "got 10.0"),
         (lambda: ControllerGains(max_tilt_rad=2.0), "max_tilt_rad", "2.0"),
         (lambda: VelocitySetpoint(vx_forward=float("nan")), "vx_forward", "nan"),
         (lambda: WindConfig(gust_sigma_mps=(1.0, -1.0, 0.0)), "gust_sigma_mps", "-1.0"),

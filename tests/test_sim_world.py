@@ -242,7 +242,6 @@ def test_drone_start_inside_a_building_is_named():
         (lambda: LampConfig(spacing_m=-3.0), "LampConfig.spacing_m", "-3.0"),
         (lambda: LampConfig(inner_angle_rad=1.3, outer_angle_rad=1.0), "inner_angle_rad", "1.3"),
         (lambda: replace(CONFIG, physics_hz=50), "WorldConfig.physics_hz", "50"),
-        (lambda: replace(CONFIG, physics_hz=240.5), "WorldConfig.physics_hz", "240.5"),
         (lambda: DroneStart(height_m=0.0), "DroneStart.height_m", "0.0"),
         (lambda: World(CONFIG, seed=-1), "seed", "-1"),
     ],
@@ -256,6 +255,8 @@ def test_invalid_config_values_name_field_and_value(factory, field, value):
 def test_wrong_types_are_type_errors():
     with pytest.raises(TypeError, match=r"WorldConfig\.layout"):
         replace(CONFIG, layout="urban")
+    with pytest.raises(TypeError, match=r"WorldConfig\.physics_hz must be an integer .*240\.5"):
+        replace(CONFIG, physics_hz=240.5)
     with pytest.raises(TypeError, match="WorldConfig"):
         World("urban_night")
 
