@@ -160,11 +160,10 @@ class LightingConfig:
                                  high=1.0, high_open=True)
     glare_sigma_deg: float = spec(0.5, "Standard deviation of the glare halo as a field angle "
                                        "(the lens's veiling-glare spread; fx * radians(this) "
-                                       "px).", unit="deg", low=0.0, high=90.0, low_open=True,
-                                  high_open=True)
-    glare_sigma_px: float | None = spec(None, "A fixed standard deviation of the glare halo "
-                                              "instead; null: from glare_sigma_deg and the "
-                                              "lens.", unit="px", low=0.0, low_open=True)
+                                       "px).", unit="deg", low=0.0, high=10.0, low_open=True)
+    glare_sigma_px: float | None = spec(None, "Standard deviation of the glare halo; null: "
+                                              "from glare_sigma_deg and the lens.", unit="px",
+                                        low=0.0, high=50.0, low_open=True)
 
     def __post_init__(self) -> None:
         check_fields(self)
