@@ -21,8 +21,9 @@ from scenarios.schema import (
     scenario_from_mapping,
     schema_reference,
 )
+from sim.isp import IspConfig
 from sim.presets import world_config
-from sim.sensor import sensor_preset
+from sim.sensor import SensorConfig, sensor_preset
 from sim.targets import EvasiveFlight, RoadMotion, WaypointMotion
 from sim.world import build_layout
 
@@ -216,6 +217,13 @@ def test_scenario_is_frozen() -> None:
     (minimal(targets=[{"motion": {"type": "waypoints", "waypoints": [[0, 0, 0]],
                                   "speeds_mps": [1]}}]),
      "targets[0].motion.waypoints", "at least 2"),
+    # override keys are checked against their config field's spec
+    (minimal(sensor={"gain_max": 0.5}), "sensor.gain_max", "a number in [1, inf)"),
+    (minimal(sensor={"white_balance": [1, 2]}), "sensor.white_balance", "a list of 3 numbers"),
+    (minimal(sensor={"adc_bits": 12.5}), "sensor.adc_bits", "an integer in [8, 16]"),
+    (minimal(isp={"denoise": "nlmeans"}), "isp.denoise", "'none', 'gaussian', 'bilateral'"),
+    (minimal(isp={"jpeg_quality": 0}), "isp.jpeg_quality", "an integer in [1, 100] or null"),
+    (minimal(lighting={"glare_sigma_px": 60}), "lighting.glare_sigma_px", "(0, 50]"),
     # values only the simulator can judge are reported at their key
     (minimal(sensor={"gain": 1000}), "sensor.gain", "what the message before states"),
     (minimal(targets=[{"kind": "drone", "motion": {"type": "road"}}]), "targets[0]",
@@ -281,6 +289,23 @@ def test_every_schema_key_is_documented() -> None:
     for f in dataclasses.fields(Scenario):
         if not f.metadata.get("internal"):
             assert f"| `{f.name}` |" in reference
+
+
+def test_reference_lists_the_override_keys_from_the_config_specs() -> None:
+    reference = schema_reference()
+    assert "| `gain_max` | a number in [1, inf) |  | Largest total analogue" in reference
+    assert "| `tone_black` | a number in [0, 0.5) |  | Input level mapped to black" in reference
+    for config in (SensorConfig, IspConfig):
+        for f in dataclasses.fields(config):
+            assert f"| `{f.name}` |" in reference, f.name
+
+
+def test_override_values_are_normalised_like_the_config_fields() -> None:
+    scenario = scenario_from_mapping(minimal(sensor={"gain_max": 48,
+                                                     "white_balance": [1, 1.1, 1.2]}))
+    assert dict(scenario.sensor.overrides) == {"gain_max": 48.0,
+                                               "white_balance": (1.0, 1.1, 1.2)}
+    assert type(scenario.sensor.overrides["gain_max"]) is float
 
 
 def test_scenarios_pickle_for_worker_processes() -> None:
