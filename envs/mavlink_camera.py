@@ -30,7 +30,7 @@ import numpy as np
 from pymavlink import mavextra
 
 from adtrack.errors import InvalidValue
-from sim import validation as check
+from adtrack.fields import check_fields, spec
 from sim.camera import CameraPose, Intrinsics
 
 #: Farthest geo estimate reported, metres from the camera.
@@ -41,24 +41,17 @@ MIN_REGION_PX = 4.0
 
 @dataclass(frozen=True)
 class GeoOrigin:
-    """Geographic position of the world origin (ENU ``(0, 0, 0)``).
+    """Geographic position of the world origin (ENU ``(0, 0, 0)``)."""
 
-    Attributes
-    ----------
-    lat_deg, lon_deg : float
-        WGS84 degrees (default: ArduPilot SITL's home, Canberra model airfield).
-    alt_m : float
-        Altitude of the ground (z = 0) above mean sea level, metres.
-    """
-
-    lat_deg: float = -35.363261
-    lon_deg: float = 149.165230
-    alt_m: float = 584.0
+    lat_deg: float = spec(-35.363261, "Latitude (WGS84; default: ArduPilot SITL's home, "
+                                      "Canberra model airfield).", unit="deg", low=-89.0,
+                          high=89.0)
+    lon_deg: float = spec(149.165230, "Longitude (WGS84).", unit="deg", low=-180.0, high=180.0)
+    alt_m: float = spec(584.0, "Altitude of the ground (z = 0) above mean sea level.",
+                        unit="m")
 
     def __post_init__(self) -> None:
-        check.number("GeoOrigin", "lat_deg", self.lat_deg, low=-89.0, high=89.0)
-        check.number("GeoOrigin", "lon_deg", self.lon_deg, low=-180.0, high=180.0)
-        check.number("GeoOrigin", "alt_m", self.alt_m)
+        check_fields(self)
 
     def to_geo(self, point_enu: np.ndarray) -> tuple[float, float, float]:
         """``(lat_deg, lon_deg, alt_m)`` of a world point (ENU metres)."""

@@ -142,21 +142,28 @@ def test_geo_status_accompanies_tracked_frames(streamed_run):
         assert math.isnan(message.vel_n) and math.isnan(message.hdg)
 
 
-@pytest.mark.parametrize("url", ["/dev/ttyUSB0", "http://x", "", "udpout:127.0.0.1",
-                                 "udpout:127.0.0.1:0", "tcp:host:99999", 5])
-def test_bad_url_is_named(url):
-    with pytest.raises(ValueError, match=r"BridgeConfig\.url"):
+@pytest.mark.parametrize(("url", "error"), [
+    ("/dev/ttyUSB0", ValueError), ("http://x", ValueError), ("", ValueError),
+    ("udpout:127.0.0.1", ValueError), ("udpout:127.0.0.1:0", ValueError),
+    ("tcp:host:99999", ValueError), (5, TypeError)])
+def test_bad_url_is_named(url, error):
+    with pytest.raises(error, match=r"BridgeConfig\.url"):
         BridgeConfig(url=url)
 
 
-@pytest.mark.parametrize(("values", "match"), [
-    ({"system_id": 0}, "system_id"), ({"component_id": 256}, "component_id"),
-    ({"target_system": 1.5}, "target_system"), ({"realtime": "yes"}, "realtime"),
-    ({"colour": 1}, "unknown BridgeConfig key"), ({"home_lat_deg": 95.0}, "lat_deg"),
-    ({"signing_passphrase": "a", "signing_key_file": "k"}, "not both"),
+@pytest.mark.parametrize(("values", "error", "match"), [
+    ({"system_id": 0}, ValueError, "system_id"), ({"component_id": 256}, ValueError,
+                                                  "component_id"),
+    ({"target_system": 1.5}, TypeError, "target_system"),
+    ({"realtime": "yes"}, TypeError, "realtime"),
+    ({"colour": 1}, ValueError, "unknown BridgeConfig key"),
+    ({"home_lat_deg": 95.0}, ValueError, r"BridgeConfig\.home_lat_deg must be a number in "
+                                         r"\[-89, 89\], got 95\.0"),
+    ({"stop_mode": "HOVER"}, ValueError, "stop_mode"),
+    ({"signing_passphrase": "a", "signing_key_file": "k"}, ValueError, "not both"),
 ])
-def test_bad_settings_are_named(values, match):
-    with pytest.raises(ValueError, match=match):
+def test_bad_settings_are_named(values, error, match):
+    with pytest.raises(error, match=match):
         BridgeConfig.from_mapping({"url": "udpout:127.0.0.1:14550", **values})
 
 

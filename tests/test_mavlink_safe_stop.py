@@ -239,11 +239,16 @@ def test_no_watchdog_when_stall_timeout_is_none(fresh, listener):
     ({"stop_mode": "brake"}, "stop_mode"),
     ({"stop_mode_timeout_s": 0}, "stop_mode_timeout_s"),
     ({"stall_timeout_s": 0}, "stall_timeout_s"),
-    ({"stall_timeout_s": "soon"}, "stall_timeout_s"),
 ])
 def test_bad_stop_settings_are_named(values, match):
     with pytest.raises(ValueError, match=match):
         BridgeConfig(url="udpout:127.0.0.1:14550", **values)
+
+
+def test_a_stop_setting_of_the_wrong_type_is_a_type_error():
+    with pytest.raises(TypeError, match=r"BridgeConfig\.stall_timeout_s must be a number in "
+                                        r"\(0, inf\) or null, got 'soon' \(str\)"):
+        BridgeConfig(url="udpout:127.0.0.1:14550", stall_timeout_s="soon")
 
 
 class Crash:
