@@ -27,38 +27,37 @@ from sim.nightcam import (
 from sim.presets import PRESET_NAMES
 from sim.sensor import SENSOR_PRESETS, SensorConfig
 from sim.targets import TARGET_KINDS, EvasiveFlight, RoadMotion, WaypointMotion
-from sim.world import FLICKER_MODES
+from sim.wind import WindConfig
+from sim.world import DroneStart, EmissiveConfig, LampConfig, LayoutConfig, WorldConfig
 
 
 @dataclass(frozen=True)
 class LayoutSection:
-    """Overrides of the world preset's static scenery (``null`` keeps the preset's)."""
+    """Overrides of the world preset's static scenery (``null`` keeps the preset's).
 
-    layout_seed: int | None = spec(None, "Seed of the scenery (buildings, trees, bridge "
-                                         "position).", low=0)
-    bridge: bool | None = spec(None, "Put a bridge across a road.")
+    ``trees`` and ``blocks`` keep upper bounds of their own, tighter than
+    :class:`sim.layout.LayoutConfig`'s: they bound the work of building the scenery from a
+    file.
+    """
+
+    layout_seed: int | None = like(LayoutConfig, "layout_seed", optional=True)
+    bridge: bool | None = like(LayoutConfig, "bridge", optional=True)
     trees: int | None = spec(None, "Number of trees.", low=0, high=2000)
     blocks: tuple[int, int] | None = spec(None, "Urban layouts: blocks east-west and "
                                                 "north-south.", low=1, high=12)
-    window_lit_fraction: float | None = spec(None, "Probability that a window is lit "
-                                                   "(seeded by layout_seed).", low=0.0,
-                                             high=1.0)
-    sign_fraction: float | None = spec(None, "Probability that a road-facing building face "
-                                             "has an illuminated shop sign (urban).",
-                                       low=0.0, high=1.0)
-    strip_fraction: float | None = spec(None, "Probability that a road-facing building face "
-                                              "has an LED strip on its roof line (urban).",
-                                        low=0.0, high=1.0)
+    window_lit_fraction: float | None = like(EmissiveConfig, "window_lit_fraction",
+                                             optional=True)
+    sign_fraction: float | None = like(EmissiveConfig, "sign_fraction", optional=True)
+    strip_fraction: float | None = like(EmissiveConfig, "strip_fraction", optional=True)
 
 
 @dataclass(frozen=True)
 class WindSection:
     """Overrides of the world preset's wind (``null`` keeps the preset's)."""
 
-    mean_mps: tuple[float, float, float] | None = spec(
-        None, "Mean wind (east, north, up).", unit="m/s", low=-30.0, high=30.0)
-    gust_sigma_mps: tuple[float, float, float] | None = spec(
-        None, "Gust standard deviation per axis.", unit="m/s", low=0.0, high=15.0)
+    mean_mps: tuple[float, float, float] | None = like(WindConfig, "mean_mps", optional=True)
+    gust_sigma_mps: tuple[float, float, float] | None = like(WindConfig, "gust_sigma_mps",
+                                                             optional=True)
 
 
 @dataclass(frozen=True)
@@ -68,7 +67,7 @@ class WorldSection:
     preset: str = spec("urban_night", "World preset: layout, lamps, target, distractors, wind.",
                        choices=PRESET_NAMES)
     distractors: bool = spec(True, "Keep the preset's distractor cars and pedestrians.")
-    physics_hz: int = spec(240, "Physics rate.", unit="Hz", low=100, high=2000)
+    physics_hz: int = like(WorldConfig, "physics_hz")
     layout: LayoutSection = field(default_factory=LayoutSection,
                                  metadata=meta_of("Scenery overrides."))
     wind: WindSection = field(default_factory=WindSection, metadata=meta_of("Wind overrides."))
@@ -76,33 +75,25 @@ class WorldSection:
 
 @dataclass(frozen=True)
 class LampsSection:
-    """Overrides of the street lamps, ``sim.world.LampConfig`` (``null`` keeps the preset's)."""
+    """Overrides of the street lamps, ``sim.world.LampConfig`` (``null`` keeps the preset's).
 
-    on: bool | None = spec(None, "Lamps lit.")
-    intensity_cd: float | None = spec(None, "Peak downward intensity of a luminaire.",
-                                      unit="cd", low=0.0, high=1e5)
+    ``spacing_m`` keeps a range of its own, tighter than :class:`sim.lamps.LampConfig`'s:
+    it bounds the number of lamps a file can ask for.
+    """
+
+    on: bool | None = like(LampConfig, "on", optional=True)
+    intensity_cd: float | None = like(LampConfig, "intensity_cd", optional=True)
     spacing_m: float | None = spec(None, "Distance between lamps along a road.", unit="m",
                                    low=5.0, high=500.0)
-    colour: tuple[float, float, float] | None = spec(
-        None, "Colour weights (linear RGB, normalised to sum 1).", low=0.0, high=1.0)
-    flicker: str | None = spec(None, "Flicker of the selected lamps: none, mains (ripple at "
-                                     "twice mains_hz) or failing (seeded random lit/dim "
-                                     "switching plus the ripple while lit).",
-                               choices=FLICKER_MODES)
-    mains_hz: int | None = spec(None, "Supply frequency, 50 or 60.", unit="Hz", low=50,
-                                high=60)
-    modulation_depth: float | None = spec(None, "Ripple depth (I_max - I_min) / (I_max + "
-                                                "I_min).", low=0.0, high=1.0)
-    mean_on_s: float | None = spec(None, "Failing lamps: mean lit duration.", unit="s",
-                                   low=0.0, high=3600.0, low_open=True)
-    mean_off_s: float | None = spec(None, "Failing lamps: mean dim duration.", unit="s",
-                                    low=0.0, high=3600.0, low_open=True)
-    dim_level: float | None = spec(None, "Failing lamps: relative intensity when dim (0: "
-                                         "dark).", low=0.0, high=1.0, high_open=True)
-    flicker_fraction: float | None = spec(None, "Fraction of the lamps that flicker (chosen "
-                                                "with the layout seed).", low=0.0, high=1.0)
-    flicker_lamps: tuple[int, ...] | None = spec(None, "Indices of the flickering lamps "
-                                                       "instead of a fraction.", low=0)
+    colour: tuple[float, float, float] | None = like(LampConfig, "colour", optional=True)
+    flicker: str | None = like(LampConfig, "flicker", optional=True)
+    mains_hz: int | None = like(LampConfig, "mains_hz", optional=True)
+    modulation_depth: float | None = like(LampConfig, "modulation_depth", optional=True)
+    mean_on_s: float | None = like(LampConfig, "mean_on_s", optional=True)
+    mean_off_s: float | None = like(LampConfig, "mean_off_s", optional=True)
+    dim_level: float | None = like(LampConfig, "dim_level", optional=True)
+    flicker_fraction: float | None = like(LampConfig, "flicker_fraction", optional=True)
+    flicker_lamps: tuple[int, ...] | None = like(LampConfig, "flicker_lamps", optional=True)
 
 
 @dataclass(frozen=True)
@@ -200,34 +191,35 @@ class IspSection:
 class DroneSection:
     """Where the chasing drone starts (relative to the target unless ``position`` is set)."""
 
-    distance_m: float = spec(15.0, "Horizontal distance behind the target.", unit="m",
-                             low=0.0, high=500.0)
-    height_m: float = spec(12.0, "Height above the target's reference point.", unit="m",
-                           low=0.0, high=300.0, low_open=True)
-    position: tuple[float, float, float] | None = spec(
-        None, "Absolute start (east, north, up) instead.", unit="m", low=-2000.0, high=2000.0)
+    distance_m: float = like(DroneStart, "distance_m")
+    height_m: float = like(DroneStart, "height_m")
+    position: tuple[float, float, float] | None = like(
+        DroneStart, "position", doc="Absolute start (east, north, up) instead; then yaw_deg is "
+                                    "used.")
     yaw_deg: float = spec(0.0, "Heading for an absolute start, clockwise from north.",
                           unit="deg", low=-360.0, high=360.0)
 
 
 @dataclass(frozen=True)
 class RoadMotionSection:
-    """Drive on the road graph (or walk on the pavement)."""
+    """Drive on the road graph (or walk on the pavement).
+
+    The speeds keep an upper bound of their own, tighter than
+    :class:`sim.targets.RoadMotion`'s: it bounds the road segments a step can cross.
+    """
 
     TAG: ClassVar[str] = "road"
 
     cruise_speed_mps: float = spec(RoadMotion.cruise_speed_mps, "Speed on straight road.",
                                    unit="m/s", low=0.0, high=60.0, low_open=True)
-    lane: str = spec(RoadMotion.lane, "Driving lane or pavement.", choices=("drive", "pavement"))
-    lateral_accel_mps2: float = spec(RoadMotion.lateral_accel_mps2, "Turn comfort limit.",
-                                     unit="m/s^2", low=0.0, high=20.0, low_open=True)
-    accel_mps2: float = spec(RoadMotion.accel_mps2, "Speed-ramp limit.", unit="m/s^2", low=0.0,
-                             high=20.0, low_open=True)
-    start_edge: int | None = spec(None, "Road (edge index) to start on; null: random.", low=0)
-    start_fraction: float | None = spec(None, "Where along that road to start; null: random "
-                                              "in [0.2, 0.8].", low=0.0, high=1.0)
-    evade_radius_m: float = spec(RoadMotion.evade_radius_m, "Chaser distance below which it "
-                                 "evades (0: never).", unit="m", low=0.0, high=500.0)
+    lane: str = like(RoadMotion, "lane")
+    lateral_accel_mps2: float = like(RoadMotion, "lateral_accel_mps2")
+    accel_mps2: float = like(RoadMotion, "accel_mps2")
+    start_edge: int | None = like(RoadMotion, "start_edge", doc="Road (edge index) to start "
+                                                                "on; null: random.")
+    start_fraction: float | None = like(RoadMotion, "start_fraction", doc="Where along that "
+                                        "road to start; null: random in [0.2, 0.8].")
+    evade_radius_m: float = like(RoadMotion, "evade_radius_m")
     evade_speed_mps: float = spec(RoadMotion.evade_speed_mps, "Cruise speed while evading "
                                   "(>= cruise_speed_mps).", unit="m/s", low=0.0, high=60.0,
                                   low_open=True)
@@ -239,7 +231,12 @@ class RoadMotionSection:
 
 @dataclass(frozen=True)
 class WaypointMotionSection:
-    """Follow a polyline of reference points with a speed at each."""
+    """Follow a polyline of reference points with a speed at each.
+
+    The points and speeds keep ranges of their own, tighter than
+    :class:`sim.targets.WaypointMotion`'s: they bound the path length the world checks
+    metre by metre and the laps a step can run.
+    """
 
     TAG: ClassVar[str] = "waypoints"
 
@@ -248,7 +245,7 @@ class WaypointMotionSection:
         min_items=2)
     speeds_mps: tuple[float, ...] = required("Speed at each waypoint.", unit="m/s", low=0.0,
                                               high=60.0, low_open=True, min_items=2)
-    loop: bool = spec(False, "Go round again after the last waypoint.")
+    loop: bool = like(WaypointMotion, "loop")
 
     def build(self) -> WaypointMotion:
         """The simulator's motion spec."""
@@ -261,27 +258,19 @@ class EvasiveFlightSection:
 
     TAG: ClassVar[str] = "evasive_flight"
 
-    start: tuple[float, float, float] | None = spec(
-        None, "Start position (east, north, up); null: random free point.", unit="m",
-        low=-2000.0, high=2000.0)
-    cruise_speed_mps: float = spec(EvasiveFlight.cruise_speed_mps, "Wandering speed.",
-                                   unit="m/s", low=0.0, high=40.0, low_open=True)
-    evade_speed_mps: float = spec(EvasiveFlight.evade_speed_mps, "Evading speed.", unit="m/s",
-                                  low=0.0, high=40.0, low_open=True)
-    evade_radius_m: float = spec(EvasiveFlight.evade_radius_m, "Chaser distance below which "
-                                 "it evades (0: never).", unit="m", low=0.0, high=500.0)
-    max_accel_mps2: float = spec(EvasiveFlight.max_accel_mps2, "Acceleration limit.",
-                                 unit="m/s^2", low=0.0, high=30.0, low_open=True)
-    altitude_m: tuple[float, float] = spec(EvasiveFlight.altitude_m, "Lowest and highest "
-                                           "altitude.", unit="m", low=0.0, high=500.0)
+    start: tuple[float, float, float] | None = like(
+        EvasiveFlight, "start", doc="Start position (box centre; east, north, up); null: a "
+                                    "random free point in the area.")
+    cruise_speed_mps: float = like(EvasiveFlight, "cruise_speed_mps")
+    evade_speed_mps: float = like(EvasiveFlight, "evade_speed_mps")
+    evade_radius_m: float = like(EvasiveFlight, "evade_radius_m")
+    max_accel_mps2: float = like(EvasiveFlight, "max_accel_mps2")
+    altitude_m: tuple[float, float] = like(EvasiveFlight, "altitude_m")
     jink_angle_deg: float = spec(math.degrees(EvasiveFlight.jink_angle_rad), "Heading offset "
                                  "of the jinks while evading.", unit="deg", low=0.0, high=180.0)
-    jink_interval_s: float = spec(EvasiveFlight.jink_interval_s, "Mean time between jinks.",
-                                  unit="s", low=0.0, high=60.0, low_open=True)
-    wander_rate: float = spec(EvasiveFlight.wander_rate, "Heading random-walk intensity.",
-                              unit="rad/sqrt(s)", low=0.0, high=10.0)
-    area_half_m: float = spec(EvasiveFlight.area_half_m, "Stay within |x|, |y| <= this.",
-                              unit="m", low=0.0, high=2000.0, low_open=True)
+    jink_interval_s: float = like(EvasiveFlight, "jink_interval_s")
+    wander_rate: float = like(EvasiveFlight, "wander_rate")
+    area_half_m: float = like(EvasiveFlight, "area_half_m")
 
     def build(self) -> EvasiveFlight:
         """The simulator's motion spec."""
