@@ -343,18 +343,15 @@ def check_value(hint: Any, meta: Mapping[str, Any], value: object, where: str,
         A value outside the range or choices, a tuple of the wrong length, a non-finite
         number.
     """
-    inner, optional = strip_none(hint)
+    inner, optional, origin, args, kind = _shape(hint)
     if value is None:
         if optional:
             return None
         raise InvalidFieldType(where, "got null", describe_type(hint, meta))
-    origin, args = typing.get_origin(inner), typing.get_args(inner)
-    is_union = origin in (typing.Union, types.UnionType)
-    is_mapping = inner is Mapping or origin is Mapping
-    if nested is not None and (is_union or is_mapping or (isinstance(inner, type)
-                                                          and dataclasses.is_dataclass(inner))):
+    is_union, is_mapping = kind == "union", kind == "mapping"
+    if nested is not None and kind in ("union", "mapping", "dataclass"):
         return nested(inner, value, where)
-    if isinstance(inner, type) and dataclasses.is_dataclass(inner):
+    if kind == "dataclass":
         if not isinstance(value, inner):
             raise InvalidFieldType(where, f"got {shown(value)}", f"a {inner.__name__}")
         return value
@@ -368,57 +365,81 @@ def check_value(hint: Any, meta: Mapping[str, Any], value: object, where: str,
                                    describe_type(hint, meta))
         return value
     if origin is tuple:
-        return _check_sequence(args, meta, value, where, describe_type(hint, meta), nested)
+        return _check_sequence(args, meta, value, where, hint, nested)
     if inner in (bool, int, float, str):
-        return _check_scalar(inner, meta, value, where, describe_type(hint, meta))
+        return _check_scalar(inner, meta, value, where, hint)
     return value  # an annotation this module does not check (a path, an array, a callable)
 
 
+@functools.cache
+def _shape(hint: Any) -> tuple[Any, bool, Any, tuple[Any, ...], str]:
+    """``hint`` taken apart once: inner type, optional, origin, args and its kind."""
+    inner, optional = strip_none(hint)
+    origin, args = typing.get_origin(inner), typing.get_args(inner)
+    if origin in (typing.Union, types.UnionType):
+        kind = "union"
+    elif inner is Mapping or origin is Mapping:
+        kind = "mapping"
+    elif isinstance(inner, type) and dataclasses.is_dataclass(inner):
+        kind = "dataclass"
+    else:
+        kind = "other"
+    return inner, optional, origin, args, kind
+
+
 def _check_sequence(args: tuple[Any, ...], meta: Mapping[str, Any], value: object, where: str,
-                    allowed: str, nested: Nested | None) -> tuple[Any, ...]:
+                    hint: Any, nested: Nested | None) -> tuple[Any, ...]:
+    """A list or tuple value of the field annotated ``hint`` (a ``tuple[...]``), checked."""
     if isinstance(value, np.ndarray) and value.ndim == 1:
         items = value.tolist()
     elif isinstance(value, (list, tuple)):
         items = list(value)
     else:
-        raise InvalidFieldType(where, f"expected a list, got {shown(value)}", allowed)
+        raise InvalidFieldType(where, f"expected a list, got {shown(value)}",
+                               describe_type(hint, meta))
     if len(args) == 2 and args[1] is Ellipsis:
         if len(items) < (meta.get("min_items") or 0):
-            raise InvalidField(where, f"got {len(items)} items", allowed)
+            raise InvalidField(where, f"got {len(items)} items", describe_type(hint, meta))
         element = args[0]
         return tuple(check_value(element, meta, item, f"{where}[{i}]", nested)
                      for i, item in enumerate(items))
     if len(items) != len(args):
-        raise InvalidField(where, f"got {len(items)} items", allowed)
+        raise InvalidField(where, f"got {len(items)} items", describe_type(hint, meta))
     return tuple(check_value(a, meta, item, f"{where}[{i}]", nested)
                  for i, (a, item) in enumerate(zip(args, items, strict=True)))
 
 
-def _check_scalar(hint: type, meta: Mapping[str, Any], value: object, where: str,
-                  allowed: str) -> Any:
-    if hint is bool:
+def _check_scalar(kind: type, meta: Mapping[str, Any], value: object, where: str,
+                  hint: Any) -> Any:
+    """A bool, int, float or str (``kind``) value of the field annotated ``hint``, checked.
+
+    The allowed values are put in words only for an error (it costs more than the check).
+    """
+    allowed = functools.partial(describe_type, hint, meta)
+    if kind is bool:
         if not isinstance(value, (bool, np.bool_)):
-            raise InvalidFieldType(where, f"got {shown(value)}", allowed)
+            raise InvalidFieldType(where, f"got {shown(value)}", allowed())
         return bool(value)
-    if hint is str:
+    if kind is str:
         if not isinstance(value, str):
-            raise InvalidFieldType(where, f"got {shown(value)}", allowed)
+            raise InvalidFieldType(where, f"got {shown(value)}", allowed())
         choices = meta.get("choices")
         if choices and value not in choices:
-            raise InvalidField(where, f"got {excerpt(value)}", allowed)
+            raise InvalidField(where, f"got {excerpt(value)}", allowed())
         return value
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidFieldType(where, f"got {shown(value)}", allowed)
-    if hint is int:
+    if type(value) is not float and (isinstance(value, bool)
+                                     or not isinstance(value, numbers.Real)):
+        raise InvalidFieldType(where, f"got {shown(value)}", allowed())
+    if kind is int:
         if not isinstance(value, numbers.Integral):
-            raise InvalidFieldType(where, f"got {shown(value)}", allowed)
+            raise InvalidFieldType(where, f"got {shown(value)}", allowed())
         number: float = int(value)
         result: Any = int(value)
     else:
         try:
             number = result = float(value)
         except OverflowError:  # an integer beyond the float range
-            raise InvalidField(where, f"got {excerpt(value)}", allowed) from None
+            raise InvalidField(where, f"got {excerpt(value)}", allowed()) from None
     low, high = meta.get("low"), meta.get("high")
     bad = not math.isfinite(number)
     if low is not None:
@@ -426,7 +447,7 @@ def _check_scalar(hint: type, meta: Mapping[str, Any], value: object, where: str
     if high is not None:
         bad |= number >= high if meta.get("high_open") else number > high
     if bad:
-        raise InvalidField(where, f"got {excerpt(value)}", allowed)
+        raise InvalidField(where, f"got {excerpt(value)}", allowed())
     return result
 
 
