@@ -84,18 +84,29 @@ def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> f
     total = float(world.ambient.illuminance_lux)
     if world.sun is not None:
         total += float(world.sun.illuminance_lux)
-    for light in world.lights(exposure_s=exposure_s):
-        offset = point - np.asarray(light.position)
-        d2 = max(float(offset @ offset), 1e-4)
+    lights = world.lights(exposure_s=exposure_s)
+    for light in lights:
+        if not isinstance(light, (PointLight, SpotLight)):
+            raise InvalidType(f"unknown light {light!r}")
+    if not lights:
+        return total
+    # All lights at once; batched matmul gives each 3-vector dot bit for bit as ``a @ b``
+    # (einsum and sums do not), and the terms are added in order as one at a time.
+    offsets = point - np.array([light.position for light in lights], dtype=np.float64)
+    d2 = np.matmul(offsets[:, None, :], offsets[:, :, None])[:, 0, 0].tolist()
+    spots = [i for i, light in enumerate(lights) if isinstance(light, SpotLight)]
+    along = np.matmul(offsets[spots, None, :], np.array(
+        [lights[i].direction for i in spots], dtype=np.float64).reshape(-1, 3, 1))[:, 0, 0]
+    cosines = dict(zip(spots, along.tolist(), strict=True))
+    for i, light in enumerate(lights):
+        dist2 = max(d2[i], 1e-4)
         factor = 1.0
         if isinstance(light, SpotLight):
-            cos = float(offset @ np.asarray(light.direction)) / math.sqrt(d2)
+            cos = cosines[i] / math.sqrt(dist2)
             lo, hi = math.cos(light.outer_angle_rad), math.cos(light.inner_angle_rad)
             t = 1.0 if hi <= lo else min(max((cos - lo) / (hi - lo), 0.0), 1.0)
             factor = t * t * (3.0 - 2.0 * t)
-        elif not isinstance(light, PointLight):
-            raise InvalidType(f"unknown light {light!r}")
-        total += light.intensity_cd * factor / d2
+        total += light.intensity_cd * factor / dist2
     return total
 
 

@@ -109,6 +109,12 @@ class Intrinsics:
         return grid_x, grid_y
 
 
+_EYE = np.eye(3)
+#: ``np.allclose(R^T R, I, atol=1e-6)``'s elementwise bound (``atol + rtol |I|``, rtol 1e-5),
+#: precomputed: the pose check runs every frame and allclose costs more than the product.
+_ORTHONORMAL_TOLERANCE = 1e-6 + 1e-5 * np.abs(_EYE)
+
+
 @dataclass(frozen=True)
 class CameraPose:
     """Camera pose in the world frame.
@@ -131,7 +137,7 @@ class CameraPose:
         if rotation.shape != (3, 3) or not np.all(np.isfinite(rotation)):
             raise InvalidValue(f"CameraPose.rotation must be a finite (3, 3) array, "
                                f"got {rotation!r}")
-        if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6):
+        if not np.all(np.abs(rotation.T @ rotation - _EYE) <= _ORTHONORMAL_TOLERANCE):
             raise InvalidValue("CameraPose.rotation must be orthonormal")
         if position.shape != (3,) or not np.all(np.isfinite(position)):
             raise InvalidValue(f"CameraPose.position must be 3 finite numbers, got {position!r}")

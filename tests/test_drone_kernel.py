@@ -1,4 +1,4 @@
-"""The privileged mode's drone integrator against PyBullet, the batched wind, crashes."""
+"""The privileged mode's fast paths against their references: drone, wind, targets, light."""
 
 from __future__ import annotations
 
@@ -12,7 +12,10 @@ from test_envs_loop import straight_car_config
 
 from envs.drone_kernel import DroneIntegrator
 from envs.night_pursuit import NightPursuitEnv
+from envs.tracker_model import light_level_lux
+from scenarios.runner import RunOptions, configured_scenario
 from sim.control import VelocitySetpoint
+from sim.lights import SpotLight
 from sim.target_specs import RoadMotion, TargetSpec, WaypointMotion
 from sim.wind import WindConfig
 from sim.world import World
@@ -123,3 +126,30 @@ def test_compiled_target_steps_are_the_python_steps_bit_for_bit():
     finally:
         one.close()
         many.close()
+
+
+def test_light_level_is_the_sum_over_lights_of_the_documented_formula():
+    # I f / d^2 per light (f: the spotlight's smoothstep cone factor), one light at a time
+    # with a @ b dots, against the batched function, on the shipped urban night (street
+    # lamps, headlights, tail lights) at several points and exposures: bit for bit
+    world = World(configured_scenario(RunOptions(scenario="urban_night_car")).loop_config()
+                  .world, seed=2)
+    try:
+        lights = world.lights(exposure_s=0.02)
+        assert any(isinstance(light, SpotLight) for light in lights) and len(lights) > 10
+        for point in np.random.default_rng(1).uniform((-60, -60, 0), (60, 60, 10), (40, 3)):
+            expected = world.ambient.illuminance_lux + (
+                world.sun.illuminance_lux if world.sun is not None else 0.0)
+            for light in lights:
+                offset = point - np.asarray(light.position)
+                d2 = max(float(offset @ offset), 1e-4)
+                factor = 1.0
+                if isinstance(light, SpotLight):
+                    cos = float(offset @ np.asarray(light.direction)) / math.sqrt(d2)
+                    lo, hi = math.cos(light.outer_angle_rad), math.cos(light.inner_angle_rad)
+                    t = min(max((cos - lo) / (hi - lo), 0.0), 1.0)
+                    factor = t * t * (3.0 - 2.0 * t)
+                expected += light.intensity_cd * factor / d2
+            assert light_level_lux(world, point, 0.02) == expected
+    finally:
+        world.close()
