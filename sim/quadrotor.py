@@ -52,7 +52,6 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from adtrack.errors import InvalidType
 from adtrack.fields import check_argument, check_fields, invalid, spec
 from sim import assets
 from sim.control import GRAVITY, ControllerGains, VelocityController, VelocitySetpoint
@@ -309,8 +308,7 @@ class Quadrotor:
 
     def set_velocity_setpoint(self, setpoint: VelocitySetpoint) -> None:
         """Track ``setpoint`` (body-yaw frame, see :mod:`sim.control`) from the next step on."""
-        if not isinstance(setpoint, VelocitySetpoint):
-            raise InvalidType(f"setpoint must be a VelocitySetpoint, got {type(setpoint).__name__}")
+        check_argument(setpoint, "Quadrotor.set_velocity_setpoint.setpoint", VelocitySetpoint)
         if self.mode != "velocity":
             self.controller.reset(self._yaw_enu())
         self.setpoint = setpoint

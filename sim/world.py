@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from adtrack.errors import InvalidType, InvalidValue
+from adtrack.errors import InvalidValue
 from adtrack.fields import check_argument, check_fields, required, spec, spec_factory
 from sim import assets
 from sim.assets import Mesh, Obstacle
@@ -152,9 +152,7 @@ class WorldConfig:
 
 
 def _seed_sequence(seed: object) -> np.random.SeedSequence:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidValue(f"World seed must be a non-negative integer, got {seed!r}")
-    return np.random.SeedSequence(int(seed))
+    return np.random.SeedSequence(check_argument(seed, "World.seed", int, low=0))
 
 
 class World:
@@ -207,8 +205,7 @@ class World:
     """
 
     def __init__(self, config: WorldConfig, seed: int = 0, egl: bool = False) -> None:
-        if not isinstance(config, WorldConfig):
-            raise InvalidType(f"config must be a WorldConfig, got {type(config).__name__}")
+        check_argument(config, "World.config", WorldConfig)
         self._episodes = _seed_sequence(seed)
         self.config = config
         self.physics_hz = config.physics_hz
