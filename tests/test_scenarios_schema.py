@@ -217,6 +217,17 @@ def test_scenario_is_frozen() -> None:
     (minimal(targets=[{"motion": {"type": "waypoints", "waypoints": [[0, 0, 0]],
                                   "speeds_mps": [1]}}]),
      "targets[0].motion.waypoints", "at least 2"),
+    # keys taken from a world config report its range; the keys that bound the work of a
+    # file (scenery size, lamp count, path length) keep their tighter section ranges
+    (minimal(lighting={"lamps": {"dim_level": 1.0}}), "lighting.lamps.dim_level",
+     "a number in [0, 1) or null"),
+    (minimal(world={"wind": {"gust_sigma_mps": [1, -1, 0]}}), "world.wind.gust_sigma_mps[1]",
+     "[0, inf)"),
+    (minimal(world={"layout": {"trees": 5000}}), "world.layout.trees", "[0, 2000]"),
+    (minimal(lighting={"lamps": {"spacing_m": 0.01}}), "lighting.lamps.spacing_m", "[5, 500]"),
+    (minimal(targets=[{"motion": {"type": "waypoints", "waypoints": [[0, 0, 0], [1e9, 0, 0]],
+                                  "speeds_mps": [1, 1]}}]),
+     "targets[0].motion.waypoints[1][0]", "[-2000, 2000]"),
     # override keys are checked against their config field's spec
     (minimal(sensor={"gain_max": 0.5}), "sensor.gain_max", "a number in [1, inf)"),
     (minimal(sensor={"white_balance": [1, 2]}), "sensor.white_balance", "a list of 3 numbers"),
