@@ -43,7 +43,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
 import numpy as np
@@ -51,6 +51,7 @@ import pybullet as p
 
 from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.metrics import iou as box_iou
+from adtrack.fields import InvalidFieldType, check_fields, excerpt, required, spec, spec_factory
 from adtrack.interface import Tracker, TrackOutput, check_spec, confidence_level, create_tracker
 from envs.loss import LossConfig, LossDetector, TrackStatus
 from envs.servo import ServoCommand, ServoConfig, ServoInput, VisualServo
@@ -76,55 +77,32 @@ STAGES = ("physics", "render", "night", "truth", "tracker", "controller")
 class LoopConfig:
     """Everything a :class:`PursuitLoop` is built from, in simulator terms.
 
-    Parameters
-    ----------
-    world : sim.world.WorldConfig
-        World, target, lights, drone and its start.
-    session : sim.session.SessionConfig
-        Camera, gimbal, night camera model and frame rate.
-    servo : ServoConfig
-        Visual-servo gains and limits.
-    loss : LossConfig
-        Loss-detector thresholds.
-    tracker_overrides : mapping or tuple of (str, value) pairs
-        Keyword overrides of the tracker's factory: :class:`adtrack.config.TrackerConfig`
-        fields for a preset, the factory's own arguments for another tracker;
-        stored as a sorted tuple of pairs (immutable and picklable, so that a
-        configuration can go to a subprocess).
-    seed : int
-        Seed of the first episode (world and sensor), >= 0.
-    duration_s : float
-        Episode length, seconds (used by the env for truncation; the loop itself
-        runs as long as it is stepped).
+    ``tracker_overrides`` may be given as a mapping; it is stored as a sorted tuple of
+    pairs (immutable and picklable, so that a configuration can go to a subprocess).
     """
 
-    world: WorldConfig
-    session: SessionConfig = field(default_factory=SessionConfig)
-    servo: ServoConfig = field(default_factory=ServoConfig)
-    loss: LossConfig = field(default_factory=LossConfig)
-    tracker_overrides: tuple[tuple[str, Any], ...] = ()
-    seed: int = 0
-    duration_s: float = 30.0
+    world: WorldConfig = required("World, target, lights, drone and its start.")
+    session: SessionConfig = spec_factory(SessionConfig, "Camera, gimbal, night camera model "
+                                                         "and frame rate.")
+    servo: ServoConfig = spec_factory(ServoConfig, "Visual-servo gains and limits.")
+    loss: LossConfig = spec_factory(LossConfig, "Loss-detector thresholds.")
+    tracker_overrides: tuple[tuple[str, Any], ...] = spec(
+        (), "Keyword overrides of the tracker's factory: TrackerConfig fields for a preset, "
+            "the factory's own arguments for another tracker.")
+    seed: int = spec(0, "Seed of the first episode (world and sensor).", low=0)
+    duration_s: float = spec(30.0, "Episode length (the env's truncation; the loop itself "
+                                   "runs as long as it is stepped).", unit="s", low=0.0,
+                             low_open=True)
 
     def __post_init__(self) -> None:
-        owner = "LoopConfig"
-        for name, kind in (("world", WorldConfig), ("session", SessionConfig),
-                           ("servo", ServoConfig), ("loss", LossConfig)):
-            if not isinstance(getattr(self, name), kind):
-                raise InvalidType(f"{owner}.{name} must be a {kind.__name__}, "
-                                f"got {getattr(self, name)!r}")
-        try:
+        try:  # a mapping or pairs, made the stored form before the field checks
             pairs = dict(self.tracker_overrides)
         except (TypeError, ValueError):
-            raise InvalidType(f"{owner}.tracker_overrides must be a mapping or (name, value) "
-                            f"pairs, got {self.tracker_overrides!r}") from None
+            raise InvalidFieldType("LoopConfig.tracker_overrides",
+                                   f"got {excerpt(self.tracker_overrides)}",
+                                   "a mapping or (name, value) pairs") from None
         object.__setattr__(self, "tracker_overrides", tuple(sorted(pairs.items())))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or \
-                self.seed < 0:
-            raise InvalidValue(f"{owner}.seed must be an integer >= 0, got {self.seed!r}")
-        if not (isinstance(self.duration_s, (int, float)) and math.isfinite(self.duration_s)
-                and self.duration_s > 0):
-            raise InvalidValue(f"{owner}.duration_s must be > 0, got {self.duration_s!r}")
+        check_fields(self)
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> LoopConfig:

@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from adtrack.errors import InvalidType, InvalidValue
-from envs._fields import from_mapping
+from adtrack.fields import check_fields, from_mapping, spec
 from envs.hud import compose, overlay_of
 from envs.loop import LoopConfig, LoopStep, PursuitLoop, loop_config_of
 from envs.loss import TrackStatus
@@ -32,44 +32,25 @@ MAX_OBS_CONFIDENCE = 10.0
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Weights and scales of the reward (see :class:`NightPursuitEnv`, Rewards).
+    """Weights and scales of the reward (see :class:`NightPursuitEnv`, Rewards)."""
 
-    Parameters
-    ----------
-    centre_weight, range_weight : float
-        Weights of the centring and range terms (their sum is the best step reward).
-    centre_sigma : float
-        Scale of the centring error, fraction of the image width.
-    range_sigma : float
-        Scale of the range error, in ``ln(d / d*)``.
-    desired_range_m : float or None
-        Wanted camera-to-target distance ``d*``, metres; None: the distance at reset.
-    smooth_weight : float
-        Weight of the action-change penalty.
-    loss_penalty : float
-        Reward of a step on which the target is lost (replaces the two terms).
-    crash_penalty : float
-        Added on the step the drone crashes.
-    """
-
-    centre_weight: float = 0.5
-    range_weight: float = 0.5
-    centre_sigma: float = 0.1
-    range_sigma: float = 0.25
-    desired_range_m: float | None = None
-    smooth_weight: float = 0.05
-    loss_penalty: float = 1.0
-    crash_penalty: float = 10.0
+    centre_weight: float = spec(0.5, "Weight of the centring term (centre_weight + "
+                                     "range_weight is the best step reward).", low=0.0)
+    range_weight: float = spec(0.5, "Weight of the range term.", low=0.0)
+    centre_sigma: float = spec(0.1, "Scale of the centring error, as a fraction of the image "
+                                    "width.", low=0.0, low_open=True)
+    range_sigma: float = spec(0.25, "Scale of the range error, in ln(d / d*).", low=0.0,
+                              low_open=True)
+    desired_range_m: float | None = spec(None, "Wanted camera-to-target distance d*; null: "
+                                               "the distance at reset.", unit="m", low=0.0,
+                                         low_open=True)
+    smooth_weight: float = spec(0.05, "Weight of the action-change penalty.", low=0.0)
+    loss_penalty: float = spec(1.0, "Reward of a step on which the target is lost (replaces "
+                                    "the two terms).", low=0.0)
+    crash_penalty: float = spec(10.0, "Added on the step the drone crashes.", low=0.0)
 
     def __post_init__(self) -> None:
-        owner = "RewardConfig"
-        for name in ("centre_weight", "range_weight", "smooth_weight", "loss_penalty",
-                     "crash_penalty"):
-            check.number(owner, name, getattr(self, name), low=0.0)
-        for name in ("centre_sigma", "range_sigma"):
-            check.positive(owner, name, getattr(self, name))
-        if self.desired_range_m is not None:
-            check.positive(owner, "desired_range_m", self.desired_range_m)
+        check_fields(self)
 
 
 class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):

@@ -47,9 +47,9 @@ from typing import Any
 import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
+from adtrack.fields import check_fields, invalid, spec
 from adtrack.tracker import TrackResult
 from envs.loss import ground_truth_lost
-from sim import validation as check
 from sim.lights import PointLight, SpotLight
 
 #: Lux added before taking logarithms of the light level (a moonless sky is ~0.002 lux).
@@ -114,74 +114,47 @@ def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> f
 class TrackerErrorModel:
     """Parameters of the tracker-error model (see the module docstring for the equations).
 
-    Parameters
-    ----------
-    centre_log_sigma : (c0, c1, c2)
-        ``ln sigma_c = c0 + c1 ln s + c2 ln(L + L0)``; ``sigma_c`` in target sides.
-    centre_rho : float
-        Lag-1 correlation of the centre error, [0, 1).
-    size_mean, size_sigma : float
-        Mean and standard deviation of ``ln(track side / visible side)``.
-    size_rho : float
-        Its lag-1 correlation, [0, 1).
-    loss_logit : (h0, h1, h2, h3)
-        Held -> lost hazard per frame, ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V))``.
-    recover_prob : float
-        Lost -> held probability per frame while the target is visible, [0, 1].
-    drift_px : float
-        Random walk of a lost box, pixels per frame and axis.
-    distractor_prob : float
-        Probability that a loss locks onto a visible distractor, [0, 1].
-    dropout_prob : float
-        Probability of a no-signal frame (box held, confidence 0) while held, [0, 1].
-    confidence_held, confidence_lost : (mean, sd)
-        Of the natural log of the confidence, held and lost.
-    silhouette_fill : (fw, fh)
-        Visible box size over projected 3-D box size (the privileged mode has no
-        segmentation mask: its visible box is the projected box shrunk by these).
-    noise_scale : float
-        Multiplies every standard deviation and probability, >= 0 (0: no error).
-    frames : int
-        Frames the parameters were fitted on (0: set by hand).
+    ``s`` is the visible target side (pixels), ``L`` the illuminance at the target (lux),
+    ``L0`` :data:`LUX_FLOOR` and ``V`` the visible fraction of the target.
     """
 
-    centre_log_sigma: tuple[float, float, float] = (-2.5, 0.0, 0.0)
-    centre_rho: float = 0.8
-    size_mean: float = 0.0
-    size_sigma: float = 0.1
-    size_rho: float = 0.9
-    loss_logit: tuple[float, float, float, float] = (-6.0, 0.0, 0.0, 0.0)
-    recover_prob: float = 0.05
-    drift_px: float = 1.0
-    distractor_prob: float = 0.0
-    dropout_prob: float = 0.0
-    confidence_held: tuple[float, float] = (0.0, 0.3)
-    confidence_lost: tuple[float, float] = (-0.7, 0.5)
-    silhouette_fill: tuple[float, float] = (1.0, 1.0)
-    noise_scale: float = 1.0
-    frames: int = 0
+    centre_log_sigma: tuple[float, float, float] = spec(
+        (-2.5, 0.0, 0.0), "(c0, c1, c2) of ln sigma_c = c0 + c1 ln s + c2 ln(L + L0), "
+                          "sigma_c in target sides.")
+    centre_rho: float = spec(0.8, "Lag-1 correlation of the centre error.", low=0.0,
+                             high=0.999)
+    size_mean: float = spec(0.0, "Mean of ln(track side / visible side).")
+    size_sigma: float = spec(0.1, "Standard deviation of ln(track side / visible side).",
+                             low=0.0)
+    size_rho: float = spec(0.9, "Lag-1 correlation of the size error.", low=0.0, high=0.999)
+    loss_logit: tuple[float, float, float, float] = spec(
+        (-6.0, 0.0, 0.0, 0.0), "(h0, h1, h2, h3) of the held -> lost hazard per frame, "
+                               "sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V)).")
+    recover_prob: float = spec(0.05, "Lost -> held probability per frame while the target "
+                                     "is visible.", low=0.0, high=1.0)
+    drift_px: float = spec(1.0, "Random walk of a lost box per frame and axis.", unit="px",
+                           low=0.0)
+    distractor_prob: float = spec(0.0, "Probability that a loss locks onto a visible "
+                                       "distractor.", low=0.0, high=1.0)
+    dropout_prob: float = spec(0.0, "Probability of a no-signal frame (box held, confidence "
+                                    "0) while held.", low=0.0, high=1.0)
+    confidence_held: tuple[float, float] = spec(
+        (0.0, 0.3), "(mean, sd >= 0) of the natural log of the confidence while held.")
+    confidence_lost: tuple[float, float] = spec(
+        (-0.7, 0.5), "(mean, sd >= 0) of the natural log of the confidence while lost.")
+    silhouette_fill: tuple[float, float] = spec(
+        (1.0, 1.0), "(fw, fh): visible box size over projected 3-D box size (the privileged "
+                    "mode shrinks the projected box by these).", low=0.0, high=1.0,
+        low_open=True)
+    noise_scale: float = spec(1.0, "Multiplies every standard deviation and probability (0: "
+                                   "no error).", low=0.0)
+    frames: int = spec(0, "Frames the parameters were fitted on (0: set by hand).", low=0)
 
     def __post_init__(self) -> None:
-        owner = "TrackerErrorModel"
-        for name, size in (("centre_log_sigma", 3), ("loss_logit", 4), ("confidence_held", 2),
-                           ("confidence_lost", 2), ("silhouette_fill", 2)):
-            object.__setattr__(self, name, tuple(check.vector(owner, name, getattr(self, name),
-                                                              size)))
-        for name in ("centre_rho", "size_rho"):
-            check.number(owner, name, getattr(self, name), low=0.0, high=0.999)
-        for name in ("recover_prob", "distractor_prob", "dropout_prob"):
-            check.number(owner, name, getattr(self, name), low=0.0, high=1.0)
-        for name in ("size_sigma", "drift_px", "noise_scale"):
-            check.number(owner, name, getattr(self, name), low=0.0)
-        check.number(owner, "size_mean", self.size_mean)
+        check_fields(self)
         for name in ("confidence_held", "confidence_lost"):
             if getattr(self, name)[1] < 0:
-                raise InvalidValue(f"{owner}.{name}: the sd must be >= 0, "
-                                   f"got {getattr(self, name)}")
-        if min(self.silhouette_fill) <= 0 or max(self.silhouette_fill) > 1:
-            raise InvalidValue(f"{owner}.silhouette_fill must be in (0, 1], "
-                             f"got {self.silhouette_fill}")
-        check.integer(owner, "frames", self.frames, low=0)
+                invalid(self, name, "(mean, sd) with sd >= 0")
 
     def centre_sigma(self, side_px: np.ndarray | float, lux: np.ndarray | float) -> np.ndarray:
         """Per-axis centre-error standard deviation, target sides (before ``noise_scale``)."""

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import pickle
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import gymnasium
 
 from adtrack.errors import InvalidType, InvalidValue
+from adtrack.fields import check_fields, spec_factory
 from adtrack.workers import limit_threads, one_thread_children
 from envs import NIGHT_PURSUIT_ID
 
@@ -37,13 +38,9 @@ START_METHODS = ("spawn", "forkserver")
 class EnvFactory:
     """Picklable constructor of one ``adtrack/NightPursuit-v0`` env.
 
-    Parameters
-    ----------
-    env_kwargs : mapping
-        Keyword arguments of :class:`envs.night_pursuit.NightPursuitEnv`. They travel
-        to the worker by pickle: give the scenario as a name, a path or an
-        :class:`envs.loop.LoopConfig` (``LoopConfig.from_scenario``), not as a
-        :class:`scenarios.schema.Scenario`.
+    ``env_kwargs`` travel to the worker by pickle: give the scenario as a name, a path or
+    an :class:`envs.loop.LoopConfig` (``LoopConfig.from_scenario``), not as a
+    :class:`scenarios.schema.Scenario`.
 
     Raises
     ------
@@ -51,12 +48,11 @@ class EnvFactory:
         When ``env_kwargs`` is not a mapping or one of its values cannot be pickled.
     """
 
-    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    env_kwargs: Mapping[str, Any] = spec_factory(dict, "Keyword arguments of "
+                                                       "envs.night_pursuit.NightPursuitEnv.")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.env_kwargs, Mapping):
-            raise InvalidType(f"EnvFactory.env_kwargs must be a mapping, "
-                            f"got {type(self.env_kwargs).__name__}")
+        check_fields(self)
         for name, value in self.env_kwargs.items():
             try:
                 pickle.dumps(value)
