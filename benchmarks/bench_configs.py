@@ -1,0 +1,72 @@
+"""Cost of building validated configs and per-frame values (CPU microseconds each).
+
+Usage::
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_configs.py [--reps 3000]
+
+Configs check every field through :func:`adtrack.fields.check_fields` when they are
+built; most are built once per run, a few per frame. This reports the median of five
+rounds of ``--reps`` constructions each, in process CPU time (``time.process_time``):
+
+* once per run: ``SensorConfig``, ``IspConfig``, ``LightingConfig``, ``CameraConfig``,
+  ``SessionConfig``;
+* per captured frame: ``Environment`` (``Session.environment`` replaces the ambient
+  and the sun), and the lights a world re-creates each frame (``PointLight`` /
+  ``SpotLight``: target lights, flickering lamps, the drone spotlight; 12 per frame
+  in ``urban_night_car``), which keep their own cheaper checks (``sim.lights``).
+
+Figures, not assertions: the machine is shared; compare ratios within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+from sim.camera import CameraConfig
+from sim.illumination import ENVIRONMENT_PRESETS, LightingConfig
+from sim.isp import IspConfig
+from sim.lights import AmbientLight, DirectionalLight, PointLight, SpotLight
+from sim.sensor_config import SensorConfig
+from sim.session import SessionConfig
+
+
+def per_call_us(build: Callable[[], object], reps: int) -> float:
+    """Median over five rounds of the CPU time of one ``build()``, microseconds."""
+    rounds = []
+    for _ in range(5):
+        start = time.process_time()
+        for _ in range(reps):
+            build()
+        rounds.append((time.process_time() - start) / reps * 1e6)
+    return statistics.median(rounds)
+
+
+def main() -> None:
+    """Print one line per config: name and CPU microseconds per construction."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reps", type=int, default=3000, help="constructions per round")
+    args = parser.parse_args()
+    sky = ENVIRONMENT_PRESETS["urban_night"]
+    ambient = AmbientLight(0.05, (0.3, 0.3, 0.4))
+    sun = DirectionalLight((0.0, 0.0, -1.0), 1.0)
+    cases: dict[str, Callable[[], object]] = {
+        "SensorConfig": SensorConfig,
+        "IspConfig": IspConfig,
+        "LightingConfig": LightingConfig,
+        "CameraConfig": CameraConfig,
+        "SessionConfig": SessionConfig,
+        "Environment (per frame)": lambda: replace(sky, ambient=ambient, celestial=(sun,)),
+        "PointLight (per frame)": lambda: PointLight((1.0, 2.0, 3.0), 10.0, (1.0, 0.1, 0.1)),
+        "SpotLight (per frame)": lambda: SpotLight((1.0, 2.0, 3.0), (1.0, 0.0, -0.2), 900.0,
+                                                   0.15, 0.45),
+    }
+    for name, build in cases.items():
+        print(f"{name:<26} {per_call_us(build, args.reps):8.1f} us")
+
+
+if __name__ == "__main__":
+    main()
