@@ -124,6 +124,19 @@ def test_cache_key_changes_with_params_and_seed():
     assert dk.cache_key(custom, 1).startswith("custom-seed1-")
 
 
+def test_cache_keys_of_the_presets_are_the_published_folders():
+    # The darkened datasets on disk and the DP published from them are keyed by these
+    # names (model version 1); a change of the parameters' form must not rename them.
+    keys = [dk.cache_key(dk.LOWLIGHT_PRESETS[name], seed) for name in ("night", "dark",
+                                                                       "very_dark")
+            for seed in (0, 3)]
+    assert keys == ["night-seed0-2da367f36f", "night-seed3-6d7a80502a",
+                    "dark-seed0-a13d722c62", "dark-seed3-3148c329a9",
+                    "very_dark-seed0-739e6ba7c6", "very_dark-seed3-160fc2f4fd"]
+    # An int given for a float field is stored as a float: the same key either way.
+    assert dk.cache_key(dk.LowLightParams(gain=2, full_well=4000), 0) == keys[0]
+
+
 def test_darken_sequence_caches_reproducible_frames(tmp_path, monkeypatch):
     frames, gt = moving_square(5)
     seq = load_otb_sequence(write_otb_sequence(tmp_path / "data", "sq", frames, gt))

@@ -137,7 +137,8 @@ def test_night_run_uses_cache_and_refuses_mixed_conditions(tmp_path):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"trackers": ()}, "non-empty"),
+        ({"trackers": ()}, r"BenchConfig\.trackers must be a list of at least 1 .*got 0 items"),
+        ({"trackers": ("a", "")}, r"BenchConfig\.trackers must be a list of non-empty names"),
         ({"trackers": ("a", "a")}, "repeat"),
         ({"workers": -1}, "workers"),
         ({"max_frames": 0}, "max_frames"),

@@ -40,7 +40,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import math
 import os
 import zlib
 from dataclasses import asdict, dataclass
@@ -51,6 +50,7 @@ import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.datasets import Sequence, read_frame
+from adtrack.fields import check_fields, spec
 from adtrack.files import atomic_write
 
 #: Version of the model; part of the cache key so a changed model never reuses old frames.
@@ -61,43 +61,19 @@ MODEL_VERSION = 1
 class LowLightParams:
     """Parameters of the low-light camera model (see the module docstring).
 
-    Attributes
-    ----------
-    exposure : float
-        Fraction of the day frame's light collected, in ``(0, 1]``.
-    gain : float
-        Analog gain (dimensionless, > 0); mean brightness is ``exposure * gain`` of the day
-        frame's linear value.
-    full_well : float
-        Electrons of a pixel shown as white in the day frame (> 0).
-    read_noise : float
-        Read-noise standard deviation, electrons RMS (>= 0).
-    adc_bits : int
-        Resolution of the converter, 1 to 16 bits.
+    Mean brightness is ``exposure * gain`` of the day frame's linear value.
     """
 
-    exposure: float = 1 / 16
-    gain: float = 2.0
-    full_well: float = 4000.0
-    read_noise: float = 4.0
-    adc_bits: int = 10
+    exposure: float = spec(1 / 16, "Fraction of the day frame's light collected.", low=0.0,
+                           high=1.0, low_open=True)
+    gain: float = spec(2.0, "Analog gain.", low=0.0, low_open=True)
+    full_well: float = spec(4000.0, "Electrons of a pixel shown as white in the day frame.",
+                            unit="e-", low=0.0, low_open=True)
+    read_noise: float = spec(4.0, "Read-noise standard deviation.", unit="e- RMS", low=0.0)
+    adc_bits: int = spec(10, "Resolution of the converter.", unit="bits", low=1, high=16)
 
     def __post_init__(self) -> None:
-        checks = (
-            ("exposure", self.exposure, lambda v: 0.0 < v <= 1.0, "in (0, 1]"),
-            ("gain", self.gain, lambda v: v > 0.0, "> 0"),
-            ("full_well", self.full_well, lambda v: v > 0.0, "> 0"),
-            ("read_noise", self.read_noise, lambda v: v >= 0.0, ">= 0"),
-        )
-        for name, value, ok, rule in checks:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise InvalidType(f"LowLightParams.{name} must be a number; got {value!r}")
-            if not math.isfinite(value) or not ok(value):
-                raise InvalidValue(f"LowLightParams.{name} must be {rule}; got {value!r}")
-        if isinstance(self.adc_bits, bool) or not isinstance(self.adc_bits, int):
-            raise InvalidType(f"LowLightParams.adc_bits must be an integer; got {self.adc_bits!r}")
-        if not 1 <= self.adc_bits <= 16:
-            raise InvalidValue(f"LowLightParams.adc_bits must be in 1..16; got {self.adc_bits}")
+        check_fields(self)
 
 
 #: Named settings, from a lit street at night to a scene barely above the noise floor

@@ -42,6 +42,7 @@ from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.darken import MODEL_VERSION, LowLightParams, darken_sequence
 from adtrack.eval.datasets import DatasetError, Problem, Sequence, discover, read_frame
 from adtrack.eval.trackers import resolve_tracker
+from adtrack.fields import check_fields, invalid, meta_of, required, spec
 from adtrack.files import atomic_write
 from adtrack.interface import Tracker
 from adtrack.workers import die_with_parent, one_thread_children
@@ -53,79 +54,39 @@ RESULTS_DIR = "results"
 class BenchConfig:
     """What to run and where.
 
-    Attributes
-    ----------
-    dataset : Path
-        Dataset folder (see :func:`adtrack.eval.datasets.discover`).
-    out : Path
-        Output folder.
-    trackers : tuple of str
-        Tracker names or ``module:factory`` specs (see :mod:`adtrack.eval.trackers`).
-    workers : int
-        Worker processes, one thread each, started with ``spawn`` (a calling script needs
-        the ``if __name__ == "__main__":`` guard); 0 runs in this process.
-    sequences : tuple of str or None
-        Shell patterns of sequence names to keep; None keeps all.
-    max_frames : int or None
-        Track only the first ``max_frames`` frames of each sequence.
-    darken : LowLightParams or None
-        Low-light model applied to every frame; None evaluates the frames as they are.
-    darken_seed : int
-        Seed of the low-light noise.
-    seq_config : Path or None
-        Sub-sequence frame ranges (UAV123 ``configSeqs.m`` or JSON).
-    attribute_names : tuple of str or None
-        Attribute column names overriding the dataset's.
-    cache_dir : Path or None
-        Where night frames are cached; default ``out / "cache"``.
-    progress : bool
-        Show a progress bar on standard error.
+    With ``workers`` > 0 the workers are started with ``spawn`` (a calling script needs
+    the ``if __name__ == "__main__":`` guard). ``dataset`` and ``out`` may be given as
+    strings; they are stored as paths.
     """
 
-    dataset: Path
-    out: Path
-    trackers: tuple[str, ...]
-    workers: int = 1
-    sequences: tuple[str, ...] | None = None
-    max_frames: int | None = None
-    darken: LowLightParams | None = None
-    darken_seed: int = 0
-    seq_config: Path | None = None
-    attribute_names: tuple[str, ...] | None = None
-    cache_dir: Path | None = None
-    progress: bool = True
+    dataset: Path = required("Dataset folder (see adtrack.eval.datasets.discover).")
+    out: Path = required("Output folder.")
+    trackers: tuple[str, ...] = required("Tracker names or module:factory specs (see "
+                                         "adtrack.eval.trackers), each once.", min_items=1)
+    workers: int = spec(1, "Worker processes, one thread each; 0 runs in this process.",
+                        low=0)
+    sequences: tuple[str, ...] | None = spec(None, "Shell patterns of sequence names to keep; "
+                                                   "null keeps all.")
+    max_frames: int | None = spec(None, "Track only the first this many frames of each "
+                                        "sequence.", unit="frames", low=1)
+    darken: LowLightParams | None = field(default=None, metadata=meta_of(
+        "Low-light model applied to every frame; null evaluates the frames as they are."))
+    darken_seed: int = spec(0, "Seed of the low-light noise.", low=0)
+    seq_config: Path | None = spec(None, "Sub-sequence frame ranges (UAV123 configSeqs.m or "
+                                         "JSON).")
+    attribute_names: tuple[str, ...] | None = spec(None, "Attribute column names overriding "
+                                                         "the dataset's.")
+    cache_dir: Path | None = spec(None, "Where night frames are cached; null: out / cache.")
+    progress: bool = spec(True, "Show a progress bar on standard error.")
 
     def __post_init__(self) -> None:
+        check_fields(self)
         object.__setattr__(self, "dataset", Path(self.dataset))
         object.__setattr__(self, "out", Path(self.out))
-        trackers = tuple(self.trackers)
-        if not trackers or any(not isinstance(t, str) or not t for t in trackers):
-            raise InvalidValue(f"trackers must be a non-empty list of names; got {self.trackers!r}")
-        if len(set(trackers)) != len(trackers):
-            raise InvalidValue(f"trackers must not repeat; got {', '.join(trackers)}")
-        object.__setattr__(self, "trackers", trackers)
-        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 0:
-            raise InvalidValue(f"workers must be a non-negative integer; got {self.workers!r}")
-        if self.max_frames is not None and (
-            isinstance(self.max_frames, bool)
-            or not isinstance(self.max_frames, int)
-            or self.max_frames < 1
-        ):
-            raise InvalidValue(
-                f"max_frames must be a positive integer or None; got {self.max_frames!r}"
-            )
-        if self.darken is not None and not isinstance(self.darken, LowLightParams):
-            raise InvalidType(
-                f"darken must be LowLightParams or None; got {type(self.darken).__name__}"
-            )
-        if (
-            isinstance(self.darken_seed, bool)
-            or not isinstance(self.darken_seed, int)
-            or (self.darken_seed < 0)
-        ):
-            raise InvalidValue(
-                f"darken_seed must be a non-negative integer; got {self.darken_seed!r}"
-            )
+        if any(not t for t in self.trackers):
+            invalid(self, "trackers", "a list of non-empty names")
+        if len(set(self.trackers)) != len(self.trackers):
+            invalid(self, "trackers", "a list of names that do not repeat")
 
     @property
     def results_dir(self) -> Path:
