@@ -87,7 +87,7 @@ class GeometrySession(Session):
     def __init__(self, world: World, config: Any, seed: int = 0,
                  silhouette_fill: tuple[float, float] = (1.0, 1.0)) -> None:
         super().__init__(world, config, seed)
-        self.silhouette_fill = np.asarray(silhouette_fill, dtype=np.float64)
+        self.silhouette_fill = (float(silhouette_fill[0]), float(silhouette_fill[1]))
         self._lux = math.nan
         # No frame is exposed, so the exposure stays the sensor's starting one.
         self._exposure_s = self.night.sensor.exposure.exposure_s

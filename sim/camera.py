@@ -429,8 +429,8 @@ class GimbalCamera:
 
     def pose_in(self, world: object) -> CameraPose:
         """Camera pose now, from the drone state of ``world`` (a :class:`sim.world.World`)."""
-        state = world.drone.state()  # type: ignore[attr-defined]
-        return self.gimbal.pose(state.position, state.quaternion)
+        position, quaternion = world.drone.pose()  # type: ignore[attr-defined]
+        return self.gimbal.pose(np.asarray(position), np.asarray(quaternion))
 
     def view(self, world: object) -> View:
         """Render the unlit scene of ``world`` from the camera's current pose."""

@@ -340,7 +340,10 @@ def ground_truth(
         hull = _hull(points)
         area = _polygon_area(hull)
         if area > 0.0:
-            fraction = min(1.0, _polygon_area(_clip_to_rect(hull, w, h)) / area)
+            # a hull inside the image clips to itself: the ratio is exactly 1
+            inside = lo[0] >= 0.0 and lo[1] >= 0.0 and hi[0] <= w and hi[1] <= h
+            fraction = 1.0 if inside else \
+                min(1.0, _polygon_area(_clip_to_rect(hull, w, h)) / area)
         rect = (max(math.floor(lo[0]), 0), max(math.floor(lo[1]), 0),
                 min(math.ceil(hi[0]), w), min(math.ceil(hi[1]), h))
         if depth_m is None:
