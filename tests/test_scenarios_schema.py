@@ -235,6 +235,8 @@ def test_scenario_is_frozen() -> None:
     (minimal(isp={"denoise": "nlmeans"}), "isp.denoise", "'none', 'gaussian', 'bilateral'"),
     (minimal(isp={"jpeg_quality": 0}), "isp.jpeg_quality", "an integer in [1, 100] or null"),
     (minimal(lighting={"glare_sigma_px": 60}), "lighting.glare_sigma_px", "(0, 50]"),
+    (minimal(tracker={"preset": "bacf", "learning_rate": "fast"}), "tracker.learning_rate",
+     "a number"),
     # values only the simulator can judge are reported at their key
     (minimal(sensor={"gain": 1000}), "sensor.gain", "what the message before states"),
     (minimal(targets=[{"kind": "drone", "motion": {"type": "road"}}]), "targets[0]",
