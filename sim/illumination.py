@@ -45,7 +45,7 @@ import numba
 import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
-from adtrack.fields import check_fields, required, spec
+from adtrack.fields import check_argument, check_fields, required, spec
 from sim.camera import CameraPose, Intrinsics
 from sim.kernels import VECTOR_KERNEL
 from sim.lights import (
@@ -433,8 +433,8 @@ def illuminance(
         Illuminance in lux per channel plane (a white light of ``E`` lux gives
         ``E`` in each channel).
     """
-    if not (math.isfinite(cull_floor_lux) and cull_floor_lux >= 0.0):
-        raise InvalidValue(f"cull_floor_lux must be >= 0, got {cull_floor_lux!r}")
+    cull_floor_lux = check_argument(cull_floor_lux, "illuminance.cull_floor_lux", unit="lx",
+                                    low=0.0)
     h, w = geometry.sky.shape
     up = pose.rotation.T @ np.array([0.0, 0.0, 1.0])
     ambient = environment.ambient

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 
 from adtrack.errors import InvalidValue
-from adtrack.fields import check_fields, invalid, spec
+from adtrack.fields import check_argument, check_fields, invalid, spec
 
 #: Rec. 709 luminance weights used for metering.
 LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
@@ -189,9 +189,8 @@ def longest_exposure_s(config: SensorConfig, frame_period_s: float | None) -> fl
     """
     if frame_period_s is None:
         return config.exposure_max_s
-    if not (math.isfinite(frame_period_s) and frame_period_s > 0.0):
-        raise InvalidValue(f"frame_period_s must be a positive number of seconds, "
-                         f"got {frame_period_s!r}")
+    frame_period_s = check_argument(frame_period_s, "longest_exposure_s.frame_period_s",
+                                    unit="s", low=0.0, low_open=True)
     return max(min(config.exposure_max_s, frame_period_s), config.exposure_min_s)
 
 

@@ -173,7 +173,8 @@ def test_sensor_bounds_even_a_manual_exposure_by_the_frame_period() -> None:
     sensor = Sensor(config, (4, 4), seed=0, frame_period_s=1 / 50)
     assert sensor.exposure.exposure_s == pytest.approx(1 / 50)
     assert longest_exposure_s(config, None) == pytest.approx(1 / 30)
-    with pytest.raises(ValueError, match="frame_period_s must be a positive"):
+    with pytest.raises(ValueError, match=r"^longest_exposure_s\.frame_period_s must be a number "
+                                         r"in \(0, inf\), got 0"):
         longest_exposure_s(config, 0.0)
 
 
