@@ -9,11 +9,15 @@ built; most are built once per run, a few per frame. This reports the median of 
 rounds of ``--reps`` constructions each, in process CPU time (``time.process_time``):
 
 * once per run: ``SensorConfig``, ``IspConfig``, ``LightingConfig``, ``CameraConfig``,
-  ``SessionConfig``;
+  ``SessionConfig``, and the world side: ``LayoutConfig`` (with its ``LampConfig`` and
+  ``EmissiveConfig``), ``QuadrotorParams``, ``ControllerGains``, a ``TargetSpec`` with its
+  ``RoadMotion``, ``WorldConfig`` (its parts built already);
 * per captured frame: ``Environment`` (``Session.environment`` replaces the ambient
   and the sun), and the lights a world re-creates each frame (``PointLight`` /
   ``SpotLight``: target lights, flickering lamps, the drone spotlight; 12 per frame
-  in ``urban_night_car``), which keep their own cheaper checks (``sim.lights``).
+  in ``urban_night_car``), which keep their own cheaper checks (``sim.lights``); the
+  servo's ``VelocitySetpoint`` (fields checked by ``check_argument``, no specs) and the
+  export pilot's ``PursuitGains``.
 
 Figures, not assertions: the machine is shared; compare ratios within one run.
 """
@@ -27,11 +31,18 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from sim.camera import CameraConfig
+from sim.control import ControllerGains, PursuitGains, VelocitySetpoint
+from sim.emissive import EmissiveConfig
 from sim.illumination import ENVIRONMENT_PRESETS, LightingConfig
 from sim.isp import IspConfig
+from sim.lamps import LampConfig
+from sim.layout import LayoutConfig
 from sim.lights import AmbientLight, DirectionalLight, PointLight, SpotLight
+from sim.quadrotor import QuadrotorParams
 from sim.sensor_config import SensorConfig
 from sim.session import SessionConfig
+from sim.target_specs import RoadMotion, TargetSpec
+from sim.world import WorldConfig
 
 
 def per_call_us(build: Callable[[], object], reps: int) -> float:
@@ -51,6 +62,8 @@ def main() -> None:
     parser.add_argument("--reps", type=int, default=3000, help="constructions per round")
     args = parser.parse_args()
     sky = ENVIRONMENT_PRESETS["urban_night"]
+    target, layout = TargetSpec("car", RoadMotion()), LayoutConfig()
+    quad, gains = QuadrotorParams(), ControllerGains()
     ambient = AmbientLight(0.05, (0.3, 0.3, 0.4))
     sun = DirectionalLight((0.0, 0.0, -1.0), 1.0)
     cases: dict[str, Callable[[], object]] = {
@@ -59,10 +72,18 @@ def main() -> None:
         "LightingConfig": LightingConfig,
         "CameraConfig": CameraConfig,
         "SessionConfig": SessionConfig,
+        "LayoutConfig": lambda: LayoutConfig(lamps=LampConfig(), emissive=EmissiveConfig()),
+        "QuadrotorParams": QuadrotorParams,
+        "ControllerGains": ControllerGains,
+        "TargetSpec + RoadMotion": lambda: TargetSpec("car", RoadMotion(cruise_speed_mps=9.0)),
+        "WorldConfig": lambda: WorldConfig(target, layout=layout, quadrotor=quad,
+                                           controller=gains),
         "Environment (per frame)": lambda: replace(sky, ambient=ambient, celestial=(sun,)),
         "PointLight (per frame)": lambda: PointLight((1.0, 2.0, 3.0), 10.0, (1.0, 0.1, 0.1)),
         "SpotLight (per frame)": lambda: SpotLight((1.0, 2.0, 3.0), (1.0, 0.0, -0.2), 900.0,
                                                    0.15, 0.45),
+        "VelocitySetpoint (frame)": lambda: VelocitySetpoint(3.0, 0.5, -0.2, 0.1),
+        "PursuitGains (export)": lambda: PursuitGains(standoff_m=15.0, height_m=12.0),
     }
     for name, build in cases.items():
         print(f"{name:<26} {per_call_us(build, args.reps):8.1f} us")
