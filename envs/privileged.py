@@ -128,9 +128,8 @@ class GeometrySession(Session):
         for target in world.targets:
             target.step_many(dt, chasers[:-1])
             target.place()
-        gimbal = self.camera.gimbal
-        for _ in range(steps):
-            gimbal.step(dt)
+        self.camera.gimbal.steps(dt, steps)
+        for _ in range(steps):  # the clock as World.step advances it
             world.time_s += dt
         drone.set_body_state(self.integrator.body, self.integrator.motor_speeds)
         p.performCollisionDetection(physicsClientId=world.client)

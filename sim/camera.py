@@ -304,18 +304,26 @@ class Gimbal:
 
     def step(self, dt_s: float) -> None:
         """Advance the gimbal by ``dt_s`` seconds (> 0)."""
+        self.steps(dt_s, 1)
+
+    def steps(self, dt_s: float, count: int) -> None:
+        """Advance the gimbal by ``count`` steps of ``dt_s`` seconds (> 0) each."""
         if not dt_s > 0.0:
             raise InvalidValue(f"dt_s must be > 0, got {dt_s!r}")
         cfg = self.config
-        if self._rates is not None:
-            pitch = self.pitch_rad + self._rates[0] * dt_s
-            yaw = self.yaw_rad + self._rates[1] * dt_s
-        else:
-            max_p, max_y = cfg.max_pitch_rate_rad_s * dt_s, cfg.max_yaw_rate_rad_s * dt_s
-            pitch = self.pitch_rad + _clamp(self._target[0] - self.pitch_rad, -max_p, max_p)
-            yaw = self.yaw_rad + _clamp(self._target[1] - self.yaw_rad, -max_y, max_y)
-        self.pitch_rad = _clamp(pitch, *cfg.pitch_limits_rad)
-        self.yaw_rad = _clamp(yaw, *cfg.yaw_limits_rad)
+        pitch_limits, yaw_limits = cfg.pitch_limits_rad, cfg.yaw_limits_rad
+        pitch, yaw = self.pitch_rad, self.yaw_rad
+        for _ in range(count):
+            if self._rates is not None:
+                new_pitch = pitch + self._rates[0] * dt_s
+                new_yaw = yaw + self._rates[1] * dt_s
+            else:
+                max_p, max_y = cfg.max_pitch_rate_rad_s * dt_s, cfg.max_yaw_rate_rad_s * dt_s
+                new_pitch = pitch + _clamp(self._target[0] - pitch, -max_p, max_p)
+                new_yaw = yaw + _clamp(self._target[1] - yaw, -max_y, max_y)
+            pitch = _clamp(new_pitch, *pitch_limits)
+            yaw = _clamp(new_yaw, *yaw_limits)
+        self.pitch_rad, self.yaw_rad = pitch, yaw
 
     def pose(self, drone_position: np.ndarray, drone_quaternion_xyzw: np.ndarray) -> CameraPose:
         """Camera pose for a drone at ``drone_position`` (m) with attitude ``(x, y, z, w)``."""

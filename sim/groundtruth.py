@@ -194,13 +194,12 @@ def projected_bounds(centres: np.ndarray, rotations: np.ndarray, half_extents: n
     uv = np.stack([intrinsics.fx * cam[..., 0] / z + intrinsics.cx,
                    intrinsics.fy * cam[..., 1] / z + intrinsics.cy], axis=-1)
     lo, hi = uv.min(axis=1), uv.max(axis=1)
-    for i in np.flatnonzero((z < near_m).any(axis=1)):  # crossing or behind the near plane
+    behind = z < near_m
+    lo[behind.all(axis=1)] = hi[behind.all(axis=1)] = math.nan  # no point, no crossing
+    for i in np.flatnonzero(behind.any(axis=1) & ~behind.all(axis=1)):  # crossing the plane
         points = clipped_projection(OrientedBox(centres[i], rotations[i], half_extents[i]),
                                     pose, intrinsics, near_m)
-        if len(points):
-            lo[i], hi[i] = points.min(axis=0), points.max(axis=0)
-        else:
-            lo[i] = hi[i] = math.nan
+        lo[i], hi[i] = points.min(axis=0), points.max(axis=0)
     distance = np.linalg.norm(pose.world_to_camera(centres), axis=1)
     return lo, hi, distance
 
