@@ -68,6 +68,7 @@ import numpy as np
 from adtrack.arguments import image_size_within, integer_at_least, integer_between
 from adtrack.errors import InvalidValue
 from adtrack.eval.datasets import UAV123_ATTRIBUTES
+from adtrack.fields import check_fields, spec
 from adtrack.files import current_umask
 
 if TYPE_CHECKING:
@@ -95,41 +96,23 @@ def _wrap(angle: float) -> float:
 
 @dataclass(frozen=True)
 class PilotConfig:
-    """The scripted follower: pursuit of the target and a gimbal aimed at it.
+    """The scripted follower: pursuit of the target and a gimbal aimed at it."""
 
-    Parameters
-    ----------
-    standoff_m, height_m : float
-        Horizontal distance behind the target and height above it, metres.
-    final_height_m : float or None
-        Height reached linearly by the last frame (None: constant ``height_m``).
-    gimbal_rate_deg_s : float
-        Gimbal slew-rate limit, degrees per second.
-    aim_wobble_deg : float
-        Amplitude of a sinusoidal aiming error added to the pan (half of it to the
-        tilt), degrees.
-    aim_wobble_period_s : float
-        Its period, seconds.
-    """
-
-    standoff_m: float = 15.0
-    height_m: float = 12.0
-    final_height_m: float | None = None
-    gimbal_rate_deg_s: float = 120.0
-    aim_wobble_deg: float = 0.0
-    aim_wobble_period_s: float = 3.0
+    standoff_m: float = spec(15.0, "Horizontal distance behind the target.", unit="m",
+                             low=0.0)
+    height_m: float = spec(12.0, "Height above the target.", unit="m", low=0.0, low_open=True)
+    final_height_m: float | None = spec(None, "Height reached linearly by the last frame "
+                                              "(null: constant height_m).", unit="m", low=0.0,
+                                        low_open=True)
+    gimbal_rate_deg_s: float = spec(120.0, "Gimbal slew-rate limit.", unit="deg/s", low=0.0,
+                                    low_open=True)
+    aim_wobble_deg: float = spec(0.0, "Amplitude of a sinusoidal aiming error added to the "
+                                      "pan (half of it to the tilt).", unit="deg", low=0.0)
+    aim_wobble_period_s: float = spec(3.0, "Period of the aiming error.", unit="s", low=0.0,
+                                      low_open=True)
 
     def __post_init__(self) -> None:
-        checks = (("standoff_m", self.standoff_m >= 0.0), ("height_m", self.height_m > 0.0),
-                  ("gimbal_rate_deg_s", self.gimbal_rate_deg_s > 0.0),
-                  ("aim_wobble_deg", self.aim_wobble_deg >= 0.0),
-                  ("aim_wobble_period_s", self.aim_wobble_period_s > 0.0))
-        for name, ok in checks:
-            if not ok:
-                raise InvalidValue(f"PilotConfig.{name} out of range, got {getattr(self, name)!r}")
-        if self.final_height_m is not None and not self.final_height_m > 0.0:
-            raise InvalidValue(f"PilotConfig.final_height_m must be > 0, "
-                               f"got {self.final_height_m!r}")
+        check_fields(self)
 
     def height_at(self, progress: float) -> float:
         """Height above the target at ``progress`` in [0, 1] of the sequence, metres."""
@@ -563,13 +546,13 @@ def run_benchmark(args: argparse.Namespace) -> int:
     specs = benchmark_specs(args.sequences, args.frames, args.seed, width, height)
     counts = dict.fromkeys(UAV123_ATTRIBUTES, 0)
     summaries = []
-    for spec in specs:
-        summary = export_sequence(spec, root, overwrite=args.overwrite)
+    for sequence_spec in specs:
+        summary = export_sequence(sequence_spec, root, overwrite=args.overwrite)
         summaries.append(summary)
         for name, flag in summary["attributes"].items():
             counts[name] += int(flag)
-        print(f"{spec.name}: " + (" ".join(k for k, v in summary["attributes"].items() if v)
-                                  or "-"), flush=True)
+        flagged = " ".join(k for k, v in summary["attributes"].items() if v)
+        print(f"{sequence_spec.name}: {flagged or '-'}", flush=True)
     (root / "benchmark.json").write_text(json.dumps(_jsonable(
         {"sequences": summaries, "attribute_counts": counts, "frames": args.frames,
          "seed": args.seed, "size": [width, height]}), indent=1) + "\n", encoding="utf-8")

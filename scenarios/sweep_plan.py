@@ -11,12 +11,12 @@ from __future__ import annotations
 import collections
 import hashlib
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from adtrack.errors import InvalidValue
+from adtrack.fields import check_fields, invalid, required, spec
 from adtrack.interface import check_spec
 from envs.controller import check_controller_spec
 
@@ -86,51 +86,29 @@ def parse_trackers(text: str) -> tuple[str, ...]:
 class SweepSpec:
     """What to sweep (the command line of ``adtrack sweep``).
 
-    Attributes
-    ----------
-    scenarios : tuple of str
-        Built-in scenario names or ``.yaml`` paths (the name is the file's stem).
-    seeds : tuple of int
-        Episode seeds, >= 0.
-    trackers : tuple of str
-        Tracker specs (:func:`parse_trackers`).
-    controller : str
-        ``"ibvs"``, ``"oracle"`` or ``"policy:PATH"``
-        (:func:`envs.controller.check_controller_spec`); the spec string is what the
-        store's settings and the report record.
-    resolution : (int, int) or None
-        Camera ``(width, height)``, pixels (None: each scenario's).
-    duration_s : float or None
-        Simulated seconds of every run (None: each scenario's).
+    ``controller``'s spec string is what the store's settings and the report record.
     """
 
-    scenarios: tuple[str, ...]
-    seeds: tuple[int, ...]
-    trackers: tuple[str, ...] = ("adtrack",)
-    controller: str = "ibvs"
-    resolution: tuple[int, int] | None = None
-    duration_s: float | None = None
+    scenarios: tuple[str, ...] = required("Built-in scenario names or .yaml paths (the name is "
+                                          "the file's stem), each once.", min_items=1)
+    seeds: tuple[int, ...] = required("Episode seeds, each once.", low=0, min_items=1)
+    trackers: tuple[str, ...] = spec(("adtrack",), "Tracker specs (parse_trackers), each "
+                                                   "once.", min_items=1)
+    controller: str = spec("ibvs", "ibvs, oracle or policy:PATH "
+                                   "(envs.controller.check_controller_spec).")
+    resolution: tuple[int, int] | None = spec(None, "Camera (width, height); null: each "
+                                                    "scenario's.", unit="px", low=1)
+    duration_s: float | None = spec(None, "Simulated time of every run; null: each "
+                                          "scenario's.", unit="s", low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         for name in ("scenarios", "seeds", "trackers"):
             values = getattr(self, name)
-            if not values:
-                raise InvalidValue(f"SweepSpec.{name} must not be empty")
             if len(set(values)) != len(values):
-                raise InvalidValue(f"SweepSpec.{name} must not repeat a value, got {values!r}")
-        bad = [s for s in self.seeds if not isinstance(s, int) or isinstance(s, bool) or s < 0]
-        if bad:
-            raise InvalidValue(f"SweepSpec.seeds must be integers >= 0, got {bad[0]!r}")
+                invalid(self, name, "a list that does not repeat a value")
         parse_trackers(",".join(self.trackers))
         check_controller_spec(self.controller)
-        if self.resolution is not None and (
-                len(self.resolution) != 2 or any(int(v) != v or v <= 0
-                                                 for v in self.resolution)):
-            raise InvalidValue(f"SweepSpec.resolution must be (width, height) > 0 pixels, "
-                             f"got {self.resolution!r}")
-        if self.duration_s is not None and not (math.isfinite(self.duration_s)
-                                                and self.duration_s > 0):
-            raise InvalidValue(f"SweepSpec.duration_s must be > 0 seconds, got {self.duration_s!r}")
 
 
 @dataclass(frozen=True)

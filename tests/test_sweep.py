@@ -84,7 +84,8 @@ def test_command_line_errors_name_the_value(tmp_path: Path, capsys) -> None:
 
 
 def test_spec_validation() -> None:
-    with pytest.raises(ValueError, match="seeds must not repeat"):
+    with pytest.raises(ValueError, match=r"SweepSpec\.seeds must be a list that does not repeat "
+                                         r"a value, got \(1, 1\)"):
         SweepSpec(scenarios=("urban_night_car",), seeds=(1, 1))
     with pytest.raises(ValueError, match="unknown tracker 'kcf'"):
         SweepSpec(scenarios=("urban_night_car",), seeds=(0,), trackers=("kcf",))
