@@ -347,7 +347,10 @@ def check_value(hint: Any, meta: Mapping[str, Any], value: object, where: str,
     if value is None:
         if optional:
             return None
-        raise InvalidFieldType(where, "got null", describe_type(hint, meta))
+        # A config field wants an instance; only the scenario reader builds one from YAML.
+        wanted = f"a {inner.__name__}" if kind == "dataclass" and nested is None else \
+            describe_type(hint, meta)
+        raise InvalidFieldType(where, "got null", wanted)
     is_union, is_mapping = kind == "union", kind == "mapping"
     if nested is not None and kind in ("union", "mapping", "dataclass"):
         return nested(inner, value, where)

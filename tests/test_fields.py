@@ -22,6 +22,7 @@ from adtrack.fields import (
     like,
     required,
     spec,
+    spec_factory,
 )
 
 
@@ -173,3 +174,21 @@ def test_a_union_of_config_classes_names_the_classes() -> None:
     with pytest.raises(InvalidFieldType, match=r"^Mount\.lens must be a Lens or LensSection, "
                                                r"got 'f2' \(str\)$"):
         Mount("f2")  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A config holding another config (as CameraConfig holds a GimbalConfig)."""
+
+    lens: Lens = spec_factory(Lens, "The lens.")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+def test_a_nested_config_field_asks_for_an_instance() -> None:
+    assert Camera().lens == Lens()
+    for value, shown_as in ((None, "null"), ({"f_number": 2.0}, "{'f_number': 2.0} (dict)")):
+        with pytest.raises(InvalidFieldType) as caught:
+            Camera(lens=value)  # type: ignore[arg-type]
+        assert str(caught.value) == f"Camera.lens must be a Lens, got {shown_as}"
