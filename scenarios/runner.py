@@ -46,7 +46,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -57,6 +57,7 @@ from tqdm import tqdm
 import adtrack
 from adtrack.arguments import image_size, integer_at_least
 from adtrack.errors import InvalidValue
+from adtrack.fields import check_fields, spec, spec_factory
 from adtrack.files import current_umask
 from adtrack.interface import check_spec
 from envs.controller import (
@@ -233,64 +234,43 @@ def staged_directory(destination: Path) -> Iterator[tuple[Path, list[Path]]]:
 class RunOptions:
     """Command-line choices of one run (None keeps the scenario's value).
 
-    Attributes
-    ----------
-    scenario : str
-        Built-in name or path of a scenario file.
-    tracker : str or None
-        Tracker spec (:mod:`adtrack.interface`: a preset of :data:`adtrack.PRESETS`, an
-        adapter, ``module:factory`` or a plugin name; docs/trackers.md).
-    controller : str
-        ``"ibvs"``, ``"oracle"`` or ``"policy:PATH"``, PATH an ``examples/train_ppo.py``
-        output folder (:func:`envs.controller.check_controller_spec`; the policy flies
-        through :class:`envs.controller.ControlledLoop` on the ibvs servo's loop).
-    seed : int or None
-    out : Path or None
-        Run directory (default ``runs/<scenario>-<tracker>-<controller>-seed<N>``,
-        ``policy-<folder name>`` for a policy).
-    video : bool
-    resolution : (int, int) or None
-        Camera ``(width, height)``, pixels.
-    duration_s : float or None
-        Simulated seconds (shorter or longer than the scenario's).
-    progress : bool
-        Show a tqdm progress bar.
-    mavlink : str or None
-        MAVLink connection string (e.g. ``udpout:127.0.0.1:14550``) of the bridge
-        (:class:`envs.mavlink.MavlinkBridge`: setpoints, camera tracking status, track
-        commands); overrides the scenario's ``mavlink.url``. See docs/mavlink.md.
-    realtime : bool
-        Pace the run to wall time (``mavlink.realtime``; only with a bridge).
-    mavlink_options : mapping
-        Further :class:`envs.mavlink.BridgeConfig` fields over the scenario's
-        ``mavlink`` mapping (e.g. ``{"component_id": 100}``); an error without a
-        MAVLink url (``mavlink`` or the scenario's ``mavlink.url``).
-    tracker_options : mapping
-        Tracker settings over the scenario's: ``TrackerConfig`` fields for a preset,
-        keyword arguments of the factory (``tracker.options``) for any other tracker
-        (docs/trackers.md).
-    controller_options : mapping
-        Further :class:`envs.servo.ServoConfig` fields over the scenario's
-        ``controller`` mapping (e.g. ``{"vehicle_max_speed_mps": 10.0}``: the
-        autopilot's limits, docs/mavlink.md).
+    The fields are checked for their type here; their ranges are the scenario file's
+    (:func:`configured_scenario` validates the scenario with them applied). A
+    ``controller`` ``policy:PATH`` names an ``examples/train_ppo.py`` output folder; the
+    policy flies through :class:`envs.controller.ControlledLoop` on the ibvs servo's
+    loop. ``mavlink_options`` without a MAVLink url (``mavlink`` or the scenario's
+    ``mavlink.url``) are an error.
     """
 
-    scenario: str = DEFAULT_SCENARIO
-    tracker: str | None = None
-    controller: str = "ibvs"
-    seed: int | None = None
-    out: Path | None = None
-    video: bool = True
-    resolution: tuple[int, int] | None = None
-    duration_s: float | None = None
-    progress: bool = True
-    mavlink: str | None = None
-    realtime: bool = False
-    mavlink_options: Mapping[str, Any] = field(default_factory=dict)
-    controller_options: Mapping[str, Any] = field(default_factory=dict)
-    tracker_options: Mapping[str, Any] = field(default_factory=dict)
+    scenario: str = spec(DEFAULT_SCENARIO, "Built-in name or path of a scenario file.")
+    tracker: str | None = spec(None, "Tracker spec: a preset, an adapter, module:factory or "
+                                     "a plugin name (docs/trackers.md).")
+    controller: str = spec("ibvs", "ibvs, oracle or policy:PATH "
+                                   "(envs.controller.check_controller_spec).")
+    seed: int | None = spec(None, "Episode seed.")
+    out: Path | None = spec(None, "Run directory (default runs/<scenario>-<tracker>-"
+                                  "<controller>-seed<N>, policy-<folder name> for a policy).")
+    video: bool = spec(True, "Write video.mp4.")
+    resolution: tuple[int, int] | None = spec(None, "Camera (width, height).", unit="px")
+    duration_s: float | None = spec(None, "Simulated time (shorter or longer than the "
+                                          "scenario's).", unit="s")
+    progress: bool = spec(True, "Show a tqdm progress bar.")
+    mavlink: str | None = spec(None, "MAVLink connection string of the bridge (e.g. "
+                                     "udpout:127.0.0.1:14550; docs/mavlink.md); overrides "
+                                     "the scenario's mavlink.url.")
+    realtime: bool = spec(False, "Pace the run to wall time (mavlink.realtime; only with a "
+                                 "bridge).")
+    mavlink_options: Mapping[str, Any] = spec_factory(dict, "Further BridgeConfig fields over "
+                                                            "the scenario's mavlink mapping.")
+    controller_options: Mapping[str, Any] = spec_factory(
+        dict, "Further ServoConfig fields over the scenario's controller mapping (e.g. "
+              "vehicle_max_speed_mps: the autopilot's limits, docs/mavlink.md).")
+    tracker_options: Mapping[str, Any] = spec_factory(
+        dict, "Tracker settings over the scenario's: TrackerConfig fields for a preset, the "
+              "factory's keyword arguments (tracker.options) for any other tracker.")
 
     def __post_init__(self) -> None:
+        check_fields(self)
         check_controller_spec(self.controller)
         if self.tracker is not None:
             check_spec(self.tracker)
