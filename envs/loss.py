@@ -55,8 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
-from adtrack.fields import check_fields, from_mapping, invalid, spec
-from sim import validation as check
+from adtrack.fields import check_argument, check_fields, from_mapping, invalid, spec
 
 
 class TrackStatus(enum.IntEnum):
@@ -157,7 +156,8 @@ class LossDetector:
     def __init__(self, config: LossConfig, frame_period_s: float) -> None:
         if not isinstance(config, LossConfig):
             raise InvalidType(f"config must be a LossConfig, got {type(config).__name__}")
-        period = check.positive("LossDetector", "frame_period_s", frame_period_s)
+        period = check_argument(frame_period_s, "LossDetector.frame_period_s", unit="s",
+                                low=0.0, low_open=True)
         self.config = config
         self._lost_frames = frames_for(config.lost_after_s, period)
         self._recover_frames = frames_for(config.recover_after_s, period)
@@ -291,9 +291,10 @@ def ground_truth_lost(ious: Sequence[float] | np.ndarray, frame_period_s: float,
     -------
     (N,) bool
     """
-    period = check.positive("ground_truth_lost", "frame_period_s", frame_period_s)
-    check.number("ground_truth_lost", "iou_threshold", iou_threshold, low=0.0, high=1.0)
-    check.number("ground_truth_lost", "min_duration_s", min_duration_s, low=0.0)
+    period = check_argument(frame_period_s, "ground_truth_lost.frame_period_s", low=0.0,
+                            low_open=True)
+    check_argument(iou_threshold, "ground_truth_lost.iou_threshold", low=0.0, high=1.0)
+    check_argument(min_duration_s, "ground_truth_lost.min_duration_s", low=0.0)
     values = np.asarray(ious, dtype=np.float64)
     if values.ndim != 1:
         raise InvalidValue(f"ious must be one-dimensional, got shape {values.shape}")

@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from adtrack.errors import InvalidType, InvalidValue
-from adtrack.fields import check_fields, from_mapping, spec
+from adtrack.fields import check_argument, check_fields, from_mapping, spec
 from envs.hud import compose, overlay_of
 from envs.loop import LoopConfig, LoopStep, PursuitLoop, loop_config_of
 from envs.loss import TrackStatus
@@ -21,7 +21,6 @@ from envs.privileged import PrivilegedLoop
 from envs.records import record_of
 from envs.scenario_loaders import load_loop_config
 from envs.tracker_model import TrackerErrorModel
-from sim import validation as check
 from sim.control import VelocitySetpoint
 
 #: Bound of the velocity observation, m/s (values are clipped to it).
@@ -240,13 +239,15 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise InvalidValue(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
-        owner = "NightPursuitEnv"
-        self.lost_timeout_s = check.number(owner, "lost_timeout_s", lost_timeout_s, low=0.0)
-        scales = [check.positive(owner, name, value) for name, value in (
+        self.lost_timeout_s = check_argument(lost_timeout_s, "NightPursuitEnv.lost_timeout_s",
+                                             low=0.0)
+        scales = [check_argument(value, f"NightPursuitEnv.{name}", low=0.0, low_open=True)
+                  for name, value in (
             ("max_speed_mps", max_speed_mps), ("max_lateral_mps", max_lateral_mps),
             ("max_climb_mps", max_climb_mps), ("max_yaw_rate", max_yaw_rate))]
         if agent_gimbal:
-            gimbal_scale = check.positive(owner, "max_gimbal_rate", max_gimbal_rate)
+            gimbal_scale = check_argument(max_gimbal_rate, "NightPursuitEnv.max_gimbal_rate",
+                                          low=0.0, low_open=True)
             scales += [gimbal_scale, gimbal_scale]
         self._scale = np.array(scales)
         if reward is None:

@@ -90,9 +90,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from adtrack.errors import InvalidType, InvalidValue
-from adtrack.fields import check_fields, from_mapping, invalid, spec
+from adtrack.fields import check_argument, check_fields, from_mapping, invalid, spec
 from envs.loss import TrackStatus
-from sim import validation as check
 from sim.camera import Intrinsics
 from sim.control import VelocitySetpoint
 
@@ -266,7 +265,8 @@ class ServoInput:
                                  f"got {self.box!r}")
             object.__setattr__(self, "box", box)
         for name in ("gimbal_pitch_rad", "gimbal_yaw_rad", "height_m", "heading_rad"):
-            object.__setattr__(self, name, check.number("ServoInput", name, getattr(self, name)))
+            value = check_argument(getattr(self, name), f"ServoInput.{name}")
+            object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True)
@@ -355,7 +355,8 @@ class VisualServo:
                             f"got {type(intrinsics).__name__}")
         self.config = config
         self.intrinsics = intrinsics
-        self.dt = check.positive("VisualServo", "frame_period_s", frame_period_s)
+        self.dt = check_argument(frame_period_s, "VisualServo.frame_period_s", low=0.0,
+                                 low_open=True)
         self.reset(None)
 
     def reset(self, initial_box: object | None) -> None:
