@@ -43,7 +43,7 @@ class PlusConfig:
     many reliable frames before it (copies are kept every ``rollback_frames`` reliable
     frames), so the search runs with a model learnt before the occluder came into view.
     ``illumination_step`` (1.5; 0: off): with "count", when the frame's log-average luminance
-    changes by this factor or more from one frame to the next (a lamp switching, a flash),
+    changes by this factor or more from one tracked frame to the next (a lamp switching),
     the reference PSR and the loss count restart (a warm-up of ``redetect_memory`` frames,
     :meth:`adtrack.plus.HysteresisRedetector.restart_reference`) and the kept copies of
     ``rollback_frames`` are dropped: PSR under the old light says nothing about the new.

@@ -20,6 +20,7 @@ Conventions: frames ``(H, W, 3)`` uint8 RGB or ``(H, W)`` uint8 gray; boxes
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,6 +51,15 @@ def judge_dark(log_average: float, was_dark: bool, threshold: float, bright_marg
     return was_dark
 
 
+def illumination_changed(before: float, after: float, step: float) -> bool:
+    """Whether a log-average luminance went from ``before`` to ``after`` by a factor ``step``.
+
+    True when ``after / before >= step`` or ``<= 1 / step`` (``step > 1``; levels > 0,
+    as :func:`frame_log_average` returns at least its offset 0.001).
+    """
+    return abs(math.log(after / before)) >= math.log(step)
+
+
 def frame_log_average(frame: np.ndarray) -> float:
     """Log-average luminance (0..1) of a frame read on a grid of at most ``_JUDGE_POINTS`` px.
 
@@ -58,7 +68,7 @@ def frame_log_average(frame: np.ndarray) -> float:
     stays bounded whatever the frame size.
     """
     step = [max(1, side // _JUDGE_POINTS) for side in frame.shape[:2]]
-    return log_average_luminance(np.ascontiguousarray(frame[:: step[0], :: step[1]]))
+    return log_average_luminance(frame[:: step[0], :: step[1]])  # read in place, no copy
 
 
 class HysteresisRedetector(Redetector):
@@ -74,18 +84,32 @@ class HysteresisRedetector(Redetector):
     """
 
     def __init__(
-        self, config: TrackerConfig, pos: np.ndarray, scale: float, doubtful_confidence: float
+        self, config: TrackerConfig, pos: np.ndarray, scale: float, plus: PlusConfig
     ) -> None:
         super().__init__(config, pos, scale)
-        self.doubtful_confidence = doubtful_confidence
+        self.doubtful_confidence = plus.doubtful_confidence
+        self.search_hysteresis = plus.search_hysteresis
         #: Confidence of the frame about to be judged (the tracker sets it).
         self.confidence = 1.0
+        #: Target centre ``(row, col)`` px the tracker had when the loss was declared.
+        self.tracked_at_loss: np.ndarray | None = None
         self._learn_only = False
+
+    def restart_reference(self) -> None:
+        """Forget the reference PSR and the loss count: the next frames build them anew.
+
+        For a change of the scene's illumination (:class:`ADTrackPlus`): the PSR of the
+        frames before it is no measure for those after.  The next ``redetect_memory``
+        frames are reliable (warm-up), as after :meth:`~adtrack.tracker.ADTrack.init`.
+        Only for a tracked frame: while searching, the acceptance keeps the reference of the
+        loss.
+        """
+        self._remembered, self.reference_psr, self._doubtful = 0, None, 0
 
     def judge(self, psr: float) -> Verdict:
         """Classify a tracked frame by its PSR and :attr:`confidence` (see the class docstring)."""
         warming_up = self.reliable_frames < self.config.redetect_memory
-        if (warming_up or psr >= self.config.redetect_below * self.reference_psr
+        if (warming_up or psr >= self.config.redetect_below * (self.reference_psr or 0.0)
                 or self.confidence >= self.doubtful_confidence):
             self._doubtful = max(self._doubtful - 1, 0)
             return Verdict.RELIABLE
@@ -103,6 +127,37 @@ class HysteresisRedetector(Redetector):
             self._learn_only = False
             return
         super().remember(pos, scale, psr)
+
+    def keep_psr(self) -> float:
+        """PSR continuing a confirmation: ``redetect_below`` x the reference (hysteresis).
+
+        With ``PlusConfig.search_hysteresis`` a candidate must reach ``redetect_accept``
+        x the reference once, and then only the level at which a tracked frame counts as
+        reliable; otherwise :attr:`accept_psr` on every frame (the base rule).
+        """
+        if self.search_hysteresis:
+            return self.config.redetect_below * (self.reference_psr or 0.0)
+        return self.accept_psr
+
+    def start_psr(self, centre: np.ndarray, target_hw: np.ndarray) -> float:
+        """PSR to start a confirmation: :meth:`keep_psr` near :attr:`tracked_at_loss`.
+
+        With ``search_hysteresis``, a candidate within one target side (``max(target_hw)``
+        px) of the centre tracked when the loss was declared needs only the reliable
+        level (the target may never have left: the loss was a dip, and the rolled-back
+        model sees it there); a jump anywhere else needs :attr:`accept_psr`.
+        """
+        if self.tracked_at_loss is not None and bool(
+                np.linalg.norm(centre - self.tracked_at_loss) <= float(np.max(target_hw))):
+            return self.keep_psr()
+        return self.accept_psr
+
+    def _anchors(self) -> list[np.ndarray]:
+        """As :meth:`Redetector._anchors`, and the centre tracked when the loss was declared."""
+        centres = super()._anchors()
+        if self.tracked_at_loss is not None:
+            centres.insert(1, self.tracked_at_loss)
+        return centres
 
 
 #: Immerkaer's noise-estimation mask (the difference of two Laplacians); its response to
@@ -143,8 +198,8 @@ class _Snapshot:
     g_m: np.ndarray | None
     xf: np.ndarray
     xf_m: np.ndarray | None
-    scale_num: np.ndarray
-    scale_den: np.ndarray
+    scale_num: np.ndarray | None
+    scale_den: np.ndarray | None
 
 
 class ADTrackPlus(ADTrack):
@@ -177,17 +232,22 @@ class ADTrackPlus(ADTrack):
         #: Frame indices (0 = the :meth:`init` frame) at which a loss was declared and the
         #: re-detection search began (``TrackerConfig.redetect``).
         self.loss_frames: list[int] = []
+        #: Frame indices at which the illumination changed by ``PlusConfig.illumination_step``
+        #: or more and the loss evidence restarted.
+        self.illumination_steps: list[int] = []
         self._dark = False
+        self._level = 0.0
 
     def init(self, frame: np.ndarray, box: Any) -> TrackResult:
         """Start tracking as :meth:`ADTrack.init`, the first frame judged first."""
-        self._dark = self._judge(validate_frame(frame), was_dark=True)
-        self.dark_history, self.loss_frames = [self._dark], []
+        self._level = frame_log_average(validate_frame(frame))
+        self._dark = self._judge(self._level, was_dark=True)
+        self.dark_history, self.loss_frames, self.illumination_steps = [self._dark], [], []
         self._snapshots: list[_Snapshot] = []
         result = super().init(frame, box)
         if self._redetector is not None and self.plus.loss_evidence == "count":
             self._redetector = HysteresisRedetector(
-                self.config, self._pos, self._scale, self.plus.doubtful_confidence
+                self.config, self._pos, self._scale, self.plus
             )
         return result
 
@@ -200,21 +260,40 @@ class ADTrackPlus(ADTrack):
 
     def update(self, frame: np.ndarray) -> TrackResult:
         """Track into ``frame`` as :meth:`ADTrack.update`, after judging its illumination."""
-        if self.plus.illumination == "frame" and self._initialised:
+        step, red = self.plus.illumination_step, self._redetector
+        if self._initialised and (self.plus.illumination == "frame" or step):
             frame = validate_frame(frame, self._frame_shape)
-            self._dark = self._judge(frame, was_dark=self._dark)
-            self._enhanced = self._dark or self.plus.bright_enhance
-        red = self._redetector
+            level, self._level = self._level, frame_log_average(frame)
+            if (step and isinstance(red, HysteresisRedetector) and not red.searching
+                    and illumination_changed(level, self._level, step)):
+                self.illumination_steps.append(len(self.dark_history))
+                red.restart_reference()
+                self._snapshots = []
+                self._restart_confidence()
+            if self.plus.illumination == "frame":
+                self._dark = self._judge(self._level, was_dark=self._dark)
+                self._enhanced = self._dark or self.plus.bright_enhance
         searching = red is not None and red.searching
         reliable = red.reliable_frames if red is not None else 0
         result = super().update(frame)
         if red is not None and red.searching and not searching:
             self.loss_frames.append(len(self.dark_history))
             self._roll_back()
+        elif red is not None and searching and not red.searching:
+            self._restart_confidence()
         elif red is not None and red.reliable_frames > reliable:
             self._keep_snapshot(red.reliable_frames)
         self.dark_history.append(self._dark)
         return result
+
+    def _restart_confidence(self) -> None:
+        """With ``PlusConfig.restart_confidence``: the APCE mean restarts (next confidence 1).
+
+        Called at a re-acquisition and at an illumination step: the confidence is then
+        relative to the frames since, not to a target seen elsewhere or under other light.
+        """
+        if self.plus.restart_confidence:
+            self._apce_sum, self._apce_count = 0.0, 0
 
     def _keep_snapshot(self, reliable_frames: int) -> None:
         """Every ``rollback_frames`` reliable frames, keep the model (the last two copies)."""
@@ -252,7 +331,19 @@ class ADTrackPlus(ADTrack):
             return cv2.GaussianBlur(image, (0, 0), sigma)
         return image
 
-    def _judge(self, frame: np.ndarray, was_dark: bool) -> bool:
-        """Dark verdict of a whole frame (:func:`frame_log_average`, with hysteresis)."""
-        level = frame_log_average(frame)
+    def _unlearnt(
+        self, verdict: Verdict, score: float, psr: float, apce: float, confidence: float,
+        response: np.ndarray,
+    ) -> TrackResult:
+        """As :meth:`ADTrack._unlearnt`; a declared loss also keeps the centre tracked so far.
+
+        The search then looks there in every frame too (:class:`HysteresisRedetector`),
+        besides the last reliable centre it goes back to.
+        """
+        if verdict is Verdict.LOST and isinstance(self._redetector, HysteresisRedetector):
+            self._redetector.tracked_at_loss = self._pos.copy()
+        return super()._unlearnt(verdict, score, psr, apce, confidence, response)
+
+    def _judge(self, level: float, was_dark: bool) -> bool:
+        """Dark verdict of a frame of log-average luminance ``level`` (with hysteresis)."""
         return judge_dark(level, was_dark, self.config.dark_threshold, self.plus.bright_margin)

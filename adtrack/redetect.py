@@ -103,7 +103,7 @@ class Redetector:
         model update reports its state with :meth:`remember`.
         """
         warming_up = self._remembered < self.config.redetect_memory
-        if warming_up or psr >= self.config.redetect_below * self.reference_psr:
+        if warming_up or psr >= self.config.redetect_below * (self.reference_psr or 0.0):
             self._doubtful = 0
             return Verdict.RELIABLE
         self._doubtful += 1
@@ -145,9 +145,7 @@ class Redetector:
         the next tiles in turn (the tiling is covered over successive frames when it
         has more windows than fit).
         """
-        centres = [self.reliable_pos]
-        if self._candidate is not None:
-            centres.append(self._candidate.centre)
+        centres = self._anchors()
         room = max(self.config.redetect_max_windows - len(centres), 0)
         count = min(room, len(self._tiles))
         for k in range(count):
@@ -156,21 +154,39 @@ class Redetector:
             self._next_tile = (self._next_tile + count) % len(self._tiles)
         return centres
 
+    def _anchors(self) -> list[np.ndarray]:
+        """Centres searched in every frame: the last reliable one, then the last candidate."""
+        centres = [self.reliable_pos]
+        if self._candidate is not None:
+            centres.append(self._candidate.centre)
+        return centres
+
+    def keep_psr(self) -> float:
+        """PSR a candidate after the first of a confirmation needs: :attr:`accept_psr`."""
+        return self.accept_psr
+
+    def start_psr(self, centre: np.ndarray, target_hw: np.ndarray) -> float:
+        """PSR a candidate at ``centre`` (row, col px) needs to start a confirmation.
+
+        :attr:`accept_psr` wherever it is.
+        """
+        return self.accept_psr
+
     def observe(self, best: Candidate, target_hw: np.ndarray) -> bool:
         """Record this frame's best candidate; True when it is confirmed (search ends).
 
-        A candidate counts when its PSR is at least :attr:`accept_psr` and,
-        after the first, it lies within one target side (``max(target_hw)`` px) of
-        the previous frame's counted candidate.
+        A candidate starts a confirmation when its PSR is at least :meth:`start_psr`,
+        and continues it when it lies within one target side (``max(target_hw)`` px) of
+        the previous frame's counted candidate with a PSR of at least :meth:`keep_psr`.
         """
-        accepted = best.psr >= self.accept_psr
-        near = self._confirmed and bool(
-            np.linalg.norm(best.centre - self._candidate.centre) <= float(np.max(target_hw))
+        previous = self._candidate if self._confirmed else None
+        near = previous is not None and bool(
+            np.linalg.norm(best.centre - previous.centre) <= float(np.max(target_hw))
         )
-        if not accepted:
-            self._confirmed = 0
-        elif near:
+        if near and best.psr >= self.keep_psr():
             self._confirmed += 1
+        elif best.psr < self.start_psr(best.centre, target_hw):
+            self._confirmed = 0
         else:
             self._confirmed = 1
         self._candidate = best
