@@ -17,7 +17,10 @@ rounds of ``--reps`` constructions each, in process CPU time (``time.process_tim
   ``SpotLight``: target lights, flickering lamps, the drone spotlight; 12 per frame
   in ``urban_night_car``), which keep their own cheaper checks (``sim.lights``); the
   servo's ``VelocitySetpoint`` (fields checked by ``check_argument``, no specs) and the
-  export pilot's ``PursuitGains``.
+  export pilot's ``PursuitGains``;
+* the tracker and loop side: ``TrackerConfig`` and ``PlusConfig`` (once per tracker
+  start), ``ServoConfig``, ``LossConfig``, ``BridgeConfig`` (no url) and ``LoopConfig``
+  (its parts built already) once per run, and the servo's per-frame ``ServoInput``.
 
 Figures, not assertions: the machine is shared; compare ratios within one run.
 """
@@ -30,6 +33,13 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 
+import numpy as np
+
+from adtrack.config import PlusConfig, TrackerConfig
+from envs.loop import LoopConfig
+from envs.loss import LossConfig, TrackStatus
+from envs.mavlink_config import BridgeConfig
+from envs.servo import ServoConfig, ServoInput
 from sim.camera import CameraConfig
 from sim.control import ControllerGains, PursuitGains, VelocitySetpoint
 from sim.emissive import EmissiveConfig
@@ -66,6 +76,9 @@ def main() -> None:
     quad, gains = QuadrotorParams(), ControllerGains()
     ambient = AmbientLight(0.05, (0.3, 0.3, 0.4))
     sun = DirectionalLight((0.0, 0.0, -1.0), 1.0)
+    world = WorldConfig(target, layout=layout, quadrotor=quad, controller=gains)
+    session, servo, loss = SessionConfig(), ServoConfig(), LossConfig()
+    box = np.array([10.0, 20.0, 30.0, 40.0])
     cases: dict[str, Callable[[], object]] = {
         "SensorConfig": SensorConfig,
         "IspConfig": IspConfig,
@@ -84,6 +97,14 @@ def main() -> None:
                                                    0.15, 0.45),
         "VelocitySetpoint (frame)": lambda: VelocitySetpoint(3.0, 0.5, -0.2, 0.1),
         "PursuitGains (export)": lambda: PursuitGains(standoff_m=15.0, height_m=12.0),
+        "TrackerConfig": TrackerConfig,
+        "PlusConfig": PlusConfig,
+        "ServoConfig": ServoConfig,
+        "LossConfig": LossConfig,
+        "BridgeConfig": BridgeConfig,
+        "LoopConfig": lambda: LoopConfig(world, session=session, servo=servo, loss=loss),
+        "ServoInput (per frame)": lambda: ServoInput(box, TrackStatus.TRACKING, -0.5, 0.1,
+                                                     12.0, 0.3),
     }
     for name, build in cases.items():
         print(f"{name:<26} {per_call_us(build, args.reps):8.1f} us")
