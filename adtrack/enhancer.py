@@ -58,8 +58,8 @@ def log_average_luminance(image: np.ndarray, delta: float = LOG_DELTA) -> float:
     This is also the all-day illumination judge's statistic (journal version):
     a frame with a value below 0.148 counts as dark.
     """
-    lw = luminance(image.astype(np.float64) / 255.0)
-    return float(np.exp(np.mean(np.log(delta + lw))))
+    planes = image if image.ndim == 3 else image[:, :, np.newaxis]
+    return float(np.exp(np.mean(np.log(delta + _luminance(planes, _DIVIDED)))))
 
 
 def enhance(patch: np.ndarray, delta: float = LOG_DELTA) -> Enhanced:
@@ -84,80 +84,107 @@ def enhance(patch: np.ndarray, delta: float = LOG_DELTA) -> Enhanced:
     zero.  Where ``Lw == 0`` the gain is 0, so an all-black patch stays black
     and no NaN appears; a uniform patch has gain 1.  The logarithms and the
     mean are numpy's (its SIMD ``log``); the per-pixel steps around them are
-    compiled (:func:`_luminance_u8`, :func:`_apply_gain`).
+    compiled (:func:`_luminance`, :func:`_gains`, :func:`_apply_gain`).
     """
     planes = patch if patch.ndim == 3 else patch[:, :, np.newaxis]
-    lw = _luminance_u8(planes)
+    lw = _luminance(planes, _SCALED)
     lw_max = float(lw.max())
     la = float(np.exp(np.mean(np.log(delta + lw))))
     denominator = np.log(lw_max / la + 1.0)
     log_gain = np.log(lw / la + 1.0)
-    image, change = _apply_gain(planes, lw, log_gain, denominator)
+    image, change = _apply_gain(planes, _gains(lw, log_gain, denominator))
     return Enhanced(
         image=image if patch.ndim == 3 else image[:, :, 0], delta=change, log_average=la
     )
 
 
-@numba.njit(cache=True, nogil=True)
-def _luminance_u8(planes: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """``Lw`` (H, W) float64 of ``(H, W, C)`` uint8 planes, ``C`` 3 (Rec. 601) or 1, in [0, 1].
+#: Every uint8 value on the unit scale, as the two reference formulas compute it:
+#: ``double(I) / 255`` (the judge, :func:`log_average_luminance`) and ``I * (1 / 255)``
+#: (the enhancer); tables make the per-pixel steps look-ups, with identical values.
+_DIVIDED = np.arange(256) / 255.0
+_SCALED = np.arange(256) * (1.0 / 255.0)
 
-    As :func:`luminance` of ``planes * (1 / 255)`` in float64: ``(R w0 + G w1) + B w2``.
+
+@numba.njit(cache=True, nogil=True)
+def _luminance(planes: np.ndarray, unit: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``Lw`` (H, W) float64 of ``(H, W, C)`` uint8 planes (any strides), ``C`` 3 or 1.
+
+    ``unit[v]`` is the value ``v`` on the unit scale (:data:`_DIVIDED` or
+    :data:`_SCALED`); colour: ``(unit[R] w0 + unit[G] w1) + unit[B] w2`` (Rec. 601),
+    the products taken from per-channel tables.
     """
     height, width, channels = planes.shape
-    w0, w1, w2 = LUMA_WEIGHTS[0], LUMA_WEIGHTS[1], LUMA_WEIGHTS[2]
-    unit = 1.0 / 255.0
     lw = np.empty((height, width))
+    if channels == 1:
+        for y in range(height):
+            for x in range(width):
+                lw[y, x] = unit[planes[y, x, 0]]
+        return lw
+    red, green, blue = unit * LUMA_WEIGHTS[0], unit * LUMA_WEIGHTS[1], unit * LUMA_WEIGHTS[2]
     for y in range(height):
         for x in range(width):
-            if channels == 1:
-                lw[y, x] = planes[y, x, 0] * unit
-            else:
-                red, green, blue = (planes[y, x, 0] * unit, planes[y, x, 1] * unit,
-                                    planes[y, x, 2] * unit)
-                lw[y, x] = (red * w0 + green * w1) + blue * w2
+            lw[y, x] = (red[planes[y, x, 0]] + green[planes[y, x, 1]]) + blue[planes[y, x, 2]]
     return lw
 
 
 @numba.njit(cache=True, nogil=True)
-def _apply_gain(
-    planes: np.ndarray, lw: np.ndarray, log_gain: np.ndarray, denominator: float
-) -> tuple:  # pragma: no cover - compiled
-    """Enhanced ``(H, W, C)`` uint8 planes and the change map ``(H, W)`` float64.
+def _gains(
+    lw: np.ndarray, log_gain: np.ndarray, denominator: float
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Per-pixel gain ``single(log_gain / denominator / Lw)`` (0 where ``Lw == 0``), float32.
 
-    ``gain = log_gain / denominator / Lw`` (0 where ``Lw == 0``) in float64, then in
-    float32 ``E = single(I / 255) * single(gain)`` and ``floor(clip(255 E, 0, 255) + 0.5)``;
-    the change map is the luminance of ``double(E - single(I / 255))``.
+    ``(H, W)``; in float64 before the rounding to single, as the reference.
     """
-    height, width, channels = planes.shape
-    w0, w1, w2 = LUMA_WEIGHTS[0], LUMA_WEIGHTS[1], LUMA_WEIGHTS[2]
-    image = np.empty((height, width, channels), np.uint8)
-    change = np.empty((height, width))
+    height, width = lw.shape
+    gains = np.empty((height, width), np.float32)
     for y in range(height):
         for x in range(width):
             level = lw[y, x]
-            gain = np.float32(0.0 if level == 0 else log_gain[y, x] / denominator / level)
-            if channels == 1:
-                change[y, x] = _enhance_value(planes, image, y, x, 0, gain)
-            else:
-                red = _enhance_value(planes, image, y, x, 0, gain)
-                green = _enhance_value(planes, image, y, x, 1, gain)
-                blue = _enhance_value(planes, image, y, x, 2, gain)
-                change[y, x] = (red * w0 + green * w1) + blue * w2
+            gains[y, x] = np.float32(0.0 if level == 0 else log_gain[y, x] / denominator / level)
+    return gains
+
+
+@numba.njit(cache=True, nogil=True)
+def _apply_gain(planes: np.ndarray, gains: np.ndarray) -> tuple:  # pragma: no cover - compiled
+    """Enhanced ``(H, W, C)`` uint8 planes and the change map ``(H, W)`` float64.
+
+    In float32 ``E = single(I / 255) * gain`` and the pixel ``floor(clip(255 E, 0, 255) +
+    0.5)`` (the argument is at least 0.5, so truncation is the floor); the change map is
+    the luminance of ``double(E - single(I / 255))`` (``C`` 3) or that difference (``C`` 1).
+    """
+    height, width, channels = planes.shape
+    w0, w1, w2 = LUMA_WEIGHTS[0], LUMA_WEIGHTS[1], LUMA_WEIGHTS[2]
+    unit = _SCALED.astype(np.float32)
+    image = np.empty((height, width, channels), np.uint8)
+    change = np.empty((height, width))
+    if channels == 1:
+        for y in range(height):
+            for x in range(width):
+                change[y, x] = _enhance_value(planes, image, y, x, 0, gains[y, x], unit)
+        return image, change
+    for y in range(height):
+        for x in range(width):
+            gain = gains[y, x]
+            red = _enhance_value(planes, image, y, x, 0, gain, unit)
+            green = _enhance_value(planes, image, y, x, 1, gain, unit)
+            blue = _enhance_value(planes, image, y, x, 2, gain, unit)
+            change[y, x] = (red * w0 + green * w1) + blue * w2
     return image, change
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _enhance_value(
-    planes: np.ndarray, image: np.ndarray, y: int, x: int, c: int, gain: np.float32
+    planes: np.ndarray, image: np.ndarray, y: int, x: int, c: int, gain: np.float32,
+    unit: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
     """Enhance one value: write ``floor(clip(255 E, 0, 255) + 0.5)`` to ``image``, return ``E - I``.
 
-    ``E = single(I / 255) * gain`` in float32; the difference is returned in float64.
-    The rounding argument is at least 0.5, so truncation is the floor.
+    ``E = unit[I] * gain`` in float32 (``unit``: :data:`_SCALED` in float32); the
+    difference is returned in float64.  The rounding argument is at least 0.5, so
+    truncation is the floor.
     """
-    original = np.float32(planes[y, x, c] * (1.0 / 255.0))
+    original = unit[planes[y, x, c]]
     enhanced = original * gain
     scaled = min(max(enhanced * np.float32(255.0), np.float32(0.0)), np.float32(255.0))
-    image[y, x, c] = np.uint8(int(scaled + np.float32(0.5)))
+    image[y, x, c] = np.uint8(np.int32(scaled + np.float32(0.5)))
     return np.float64(enhanced - original)

@@ -79,10 +79,10 @@ def target_aware_mask(
     centre = delta[window]
     mean = centre.mean()
     std = centre.std(ddof=1) if centre.size > 1 else 0.0
-    band = (delta > mean - sigmas * std) & (delta < mean + sigmas * std)
     mask = np.zeros((h, w), dtype=np.float32)
     rows, cols = target_window(h, target_hw[0]), target_window(w, target_hw[1])
-    mask[rows, cols] = band[rows, cols]
+    inside = delta[rows, cols]  # the band is tested only where it is kept
+    mask[rows, cols] = (inside > mean - sigmas * std) & (inside < mean + sigmas * std)
     return mask
 
 

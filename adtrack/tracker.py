@@ -31,7 +31,12 @@ import scipy.fft
 
 from adtrack.admm import DualFilterTrainer, blend_spectra
 from adtrack.config import TrackerConfig
-from adtrack.detection import fused_response_spectrum, newton_peak, response_map
+from adtrack.detection import (
+    fused_response_spectrum,
+    newton_peak,
+    response_map,
+    response_quality,
+)
 from adtrack.enhancer import enhance, log_average_luminance
 from adtrack.errors import InvalidValue
 from adtrack.features import FeatureExtractor, is_colour_frame
@@ -85,22 +90,6 @@ class TrackResult:
     response: np.ndarray | None = None
 
 
-def response_quality(response: np.ndarray) -> tuple[float, float]:
-    """``(psr, apce)`` of an unshifted response map; both 0 for a flat map."""
-    peak = float(response.max())
-    low = float(response.min())
-    energy = float(np.mean((response - low) ** 2))
-    apce = (peak - low) ** 2 / energy if energy > 0 else 0.0
-    shifted = np.fft.fftshift(response)
-    r, c = np.unravel_index(int(np.argmax(shifted)), shifted.shape)
-    keep = np.ones(shifted.shape, dtype=bool)
-    keep[max(r - 5, 0) : r + 6, max(c - 5, 0) : c + 6] = False
-    side = shifted[keep]
-    std = float(side.std()) if side.size else 0.0
-    psr = (peak - float(side.mean())) / std if std > 0 else 0.0
-    return psr, apce
-
-
 #: Grid points per side on which :func:`search_contrast` samples a window.
 _CONTRAST_POINTS = 64
 
@@ -143,7 +132,10 @@ def search_contrast(image: np.ndarray, centre: np.ndarray, size_hw: np.ndarray) 
     for c, n, limit in zip(centre, size_hw, image.shape[:2], strict=True):
         idx = centred_indices(float(c), max(int(n), 1), limit)
         picks.append(idx[np.linspace(0, idx.size - 1, min(idx.size, _CONTRAST_POINTS)).astype(int)])
-    return float(image[picks[0][:, None], picks[1][None, :]].std())
+    window = image.take(picks[0], axis=0).take(picks[1], axis=1).ravel().astype(np.int64)
+    # Exact integer sums (no float64 temporaries): n^2 var = n sum(x^2) - sum(x)^2.
+    n, total, squares = window.size, int(window.sum()), int(window @ window)
+    return float(np.sqrt((n * squares - total * total) / (n * n)))
 
 
 @dataclass(frozen=True)

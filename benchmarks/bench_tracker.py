@@ -1,17 +1,20 @@
 """Tracker speed: FPS per preset on the shared sequences, one thread, frames preloaded.
 
 Prints, per preset, the frames per second of the tracking loop (``init`` +
-``update`` calls only) measured as process CPU time (one thread, so this is
-the time one core needs, robust to other load on a shared machine) and as
-wall-clock time, and the mean milliseconds per frame of each stage
-(pretreatment, features, training, detection, scale; wall clock).  Run::
+``update`` calls only) measured as the thread's CPU time (one thread, so this
+is the time one core needs, robust to other load on a shared machine), its
+ratio to the first preset's, the wall-clock FPS, and the mean milliseconds per
+frame of each stage (pretreatment, features, training, detection, scale; wall
+clock, so inflated by other load).  Run::
 
-    python benchmarks/bench_tracker.py [--presets adtrack,bacf] [--frames 200]
+    python benchmarks/bench_tracker.py [--presets adtrack,bacf] [--frames 200] [--repeats 3]
 
-Figures are wall-clock on one thread; on a shared machine compare ratios
-within one run rather than absolute numbers across runs.  Each preset first
-tracks a few frames untimed, so loading numba's compiled kernels from their
-cache (or compiling them, on the very first run) stays out of the figures.
+With ``--repeats N`` every preset tracks all sequences N times, the presets taking
+turns, and the fastest repeat of each is reported (load on a shared machine only
+ever slows a repeat down).  Compare ratios within one run rather than absolute
+numbers across runs.  Each preset first tracks a few frames untimed, so loading
+numba's compiled kernels from their cache (or compiling them, on the very first
+run) stays out of the figures.
 """
 
 from __future__ import annotations
@@ -37,15 +40,29 @@ WARMUP_FRAMES = 10
 
 
 def run(name: str, frames: list[np.ndarray], box: np.ndarray) -> tuple[float, float, dict]:
-    """Track once; return CPU seconds, wall seconds and per-stage ms per frame."""
+    """Track once; return thread CPU seconds, wall seconds and per-stage ms per frame."""
     tracker = adtrack.create(name)
-    wall, cpu = time.perf_counter(), time.process_time()
+    wall, cpu = time.perf_counter(), time.thread_time()
     tracker.init(frames[0], box)
     for frame in frames[1:]:
         tracker.update(frame)
-    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    cpu, wall = time.thread_time() - cpu, time.perf_counter() - wall
     stages = {k: 1e3 * v / len(frames) for k, v in tracker.stage_seconds.items()}
     return cpu, wall, stages
+
+
+def run_all(name: str, data: list) -> tuple[int, float, float, dict[str, float]]:
+    """Track every sequence once: frames, CPU and wall seconds, stage ms summed over frames."""
+    frames_total, cpu_total, wall_total = 0, 0.0, 0.0
+    stage_sum = dict.fromkeys(STAGES, 0.0)
+    for _, frames, box in data:
+        cpu, wall, stages = run(name, frames, box)
+        frames_total += len(frames)
+        cpu_total += cpu
+        wall_total += wall
+        for k in STAGES:
+            stage_sum[k] += stages[k] * len(frames)
+    return frames_total, cpu_total, wall_total, stage_sum
 
 
 def main() -> None:
@@ -53,7 +70,12 @@ def main() -> None:
     parser.add_argument("--presets", default=",".join(adtrack.PRESETS))
     parser.add_argument("--frames", type=int, default=150, help="frames per sequence")
     parser.add_argument("--sequences", type=Path, default=SEQUENCES)
+    parser.add_argument(
+        "--repeats", type=int, default=1, help="runs per preset; the fastest counts"
+    )
     args = parser.parse_args()
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats must be at least 1, got {args.repeats}")
     cv2.setNumThreads(1)
     if not args.sequences.is_dir():
         raise SystemExit(f"no sequences at {args.sequences} (the shared test data)")
@@ -61,25 +83,27 @@ def main() -> None:
     for seq_dir in sorted(p.parent for p in args.sequences.glob("*/*/groundtruth_rect.txt")):
         seq = load_otb_sequence(seq_dir).head(args.frames)
         data.append((seq.name, [read_frame(p) for p in seq.frames], seq.ground_truth[0]))
-    print(f"{len(data)} sequences, up to {args.frames} frames each, one thread")
-    header = f"{'preset':16s} {'FPS cpu':>8s} {'ms cpu':>7s} {'FPS wall':>9s} " + " ".join(
-        f"{s:>12s}" for s in STAGES
-    )
-    print(header)
-    for name in args.presets.split(","):
-        frames_total, cpu_total, wall_total = 0, 0.0, 0.0
-        stage_sum = dict.fromkeys(STAGES, 0.0)
+    presets = args.presets.split(",")
+    print(f"{len(data)} sequences, up to {args.frames} frames each, one thread, "
+          f"best of {args.repeats}")
+    for name in presets:
         run(name, data[0][1][:WARMUP_FRAMES], data[0][2])
-        for _, frames, box in data:
-            cpu, wall, stages = run(name, frames, box)
-            frames_total += len(frames)
-            cpu_total += cpu
-            wall_total += wall
-            for k in STAGES:
-                stage_sum[k] += stages[k] * len(frames)
+    best: dict[str, tuple[int, float, float, dict[str, float]]] = {}
+    for _ in range(args.repeats):
+        for name in presets:
+            result = run_all(name, data)
+            if name not in best or result[1] < best[name][1]:
+                best[name] = result
+    header = f"{'preset':16s} {'FPS cpu':>8s} {'ms cpu':>7s} {'ratio':>6s} {'FPS wall':>9s} "
+    header += " ".join(f"{s:>12s}" for s in STAGES)
+    print(header)
+    first_fps = best[presets[0]][0] / best[presets[0]][1]
+    for name in presets:
+        frames_total, cpu_total, wall_total, stage_sum = best[name]
+        fps = frames_total / cpu_total
         cells = " ".join(f"{stage_sum[k] / frames_total:12.2f}" for k in STAGES)
         print(
-            f"{name:16s} {frames_total / cpu_total:8.1f} {1e3 * cpu_total / frames_total:7.2f} "
+            f"{name:16s} {fps:8.1f} {1e3 * cpu_total / frames_total:7.2f} {fps / first_fps:6.3f} "
             f"{frames_total / wall_total:9.1f} {cells}"
         )
 

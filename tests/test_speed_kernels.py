@@ -1,0 +1,86 @@
+"""The tracker's fast paths give what the plain formulas they replaced give.
+
+Each compiled or OpenCV-backed step is checked against an independent statement of
+what it computes: border replication as clamped indices, the log-average luminance
+formula, the standard deviation of the sampled grid, and the peak of an analytic
+Fourier series.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adtrack.detection import newton_peak
+from adtrack.enhancer import log_average_luminance
+from adtrack.frames import crop
+from adtrack.geometry import fft_frequencies
+from adtrack.tracker import search_contrast
+
+
+def clamped_crop(image: np.ndarray, centre: tuple[float, float], size: tuple[int, int]):
+    """Replicated borders stated directly: pixel index clamped to the image."""
+    rows = np.clip(int(np.floor(centre[0])) + 1 - size[0] // 2 + np.arange(size[0]), 0,
+                   image.shape[0] - 1)
+    cols = np.clip(int(np.floor(centre[1])) + 1 - size[1] // 2 + np.arange(size[1]), 0,
+                   image.shape[1] - 1)
+    return image[rows[:, None], cols[None, :]]
+
+
+@pytest.mark.parametrize(
+    ("centre", "size"),
+    [
+        ((1.0, 1.0), (2, 2)),  # inside: a view
+        ((0.0, 0.0), (5, 3)),  # over the top-left corner
+        ((3.7, 4.2), (9, 11)),  # larger than the image on both axes
+        ((-20.0, 2.0), (3, 3)),  # wholly above the image: its first row repeated
+        ((2.0, 30.0), (2, 4)),  # wholly right of it: its last column repeated
+    ],
+)
+def test_crop_replicates_borders(centre, size):
+    image = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
+    for picture in (image, image[:, :, 1]):
+        got = crop(picture, centre, size)
+        np.testing.assert_array_equal(got, clamped_crop(picture, centre, size))
+
+
+def test_crop_wholly_outside_repeats_the_nearest_pixels():
+    image = np.arange(4 * 5, dtype=np.uint8).reshape(4, 5)
+    # Columns floor(2) + 1 - 3 // 2 + (0, 1, 2) = 2, 3, 4 of the first row, three times.
+    np.testing.assert_array_equal(crop(image, (-20.0, 2.0), (3, 3)), np.tile([2, 3, 4], (3, 1)))
+
+
+def test_log_average_luminance_is_the_formula_on_strided_frames():
+    rng = np.random.default_rng(5)
+    frame = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    view = frame[::3, ::2]  # not contiguous: read in place
+    unit = view.astype(np.float64) / 255.0
+    lw = unit[..., 0] * 0.299 + unit[..., 1] * 0.587 + unit[..., 2] * 0.114
+    assert log_average_luminance(view) == float(np.exp(np.mean(np.log(0.001 + lw))))
+    gray = frame[:, :, 2]
+    expected = float(np.exp(np.mean(np.log(0.01 + gray / 255.0))))
+    assert log_average_luminance(gray, 0.01) == expected
+
+
+def test_search_contrast_is_the_standard_deviation_of_the_grid():
+    rng = np.random.default_rng(6)
+    frame = rng.integers(0, 256, (50, 70, 3), dtype=np.uint8)
+    # A 20 x 30 window at (25, 35) has fewer points than the grid: all its pixels count.
+    window = frame[25 + 1 - 10 : 25 + 1 + 10, 35 + 1 - 15 : 35 + 1 + 15]
+    got = search_contrast(frame, np.array([25.0, 35.0]), np.array([20, 30]))
+    assert got == pytest.approx(float(window.astype(np.float64).std()), rel=1e-12)
+    flat = np.full((50, 70, 3), 77, np.uint8)
+    assert search_contrast(flat, np.array([25.0, 35.0]), np.array([200, 300])) == 0.0
+
+
+def test_newton_peak_finds_the_peak_of_a_fourier_series():
+    n = 40
+    k = fft_frequencies(n)
+    true_row, true_col = 2.3, -4.6  # cells, off the grid
+    rows, cols = np.meshgrid(k, k, indexing="ij")  # unshifted displacements
+    response = (np.cos(2 * np.pi * (rows - true_row) / n)
+                + np.cos(2 * np.pi * (cols - true_col) / n)).astype(np.float32)
+    peak = newton_peak(response, k, k, 5)
+    assert peak.row == pytest.approx(true_row, abs=1e-5)
+    assert peak.col == pytest.approx(true_col, abs=1e-5)
+    assert peak.value == pytest.approx(2.0, abs=1e-6)
