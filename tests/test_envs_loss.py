@@ -110,7 +110,8 @@ def test_score_rejects_bad_input():
 
 
 def test_config_validation_names_fields():
-    with pytest.raises(ValueError, match=r"LossConfig\.lost_below must be at most uncertain_below \(0\.55\), got 0\.7"):
+    with pytest.raises(ValueError, match=r"LossConfig\.lost_below must be at most "
+                                         r"uncertain_below \(0\.55\), got 0\.7"):
         LossConfig(lost_below=0.7)
     with pytest.raises(ValueError, match=r"LossConfig\.recover_above"):
         LossConfig(recover_above=0.1)
