@@ -89,63 +89,36 @@ class PlusConfig:
 class TrackerConfig:
     """Parameters of :class:`adtrack.tracker.ADTrack` (units: pixels, cells of ``cell_size`` px).
 
-    Geometry
-        ``search_area_scale`` (5): search window side / target side.
-        ``template_size`` (160 px): side of the square resampled search window.
-        ``cell_size`` (4 px): feature cell; the feature map is 40 x 40 cells.
-        ``output_sigma_factor`` (0.051): label sigma per cell of filter support.
-    Features
-        ``use_gray``, ``use_hog``, ``use_cn`` (all True): grayscale, fHOG (31), colour names (10).
-        ``cn_table``: path of a 32768 x 10 colour-names table (``.npy``/``.mat``); ``None`` uses
-        ``$ADTRACK_CN_TABLE`` or the project's own table.
-    Pretreatment
-        ``enhance`` ("always"): use the enhanced image for features; "never" (BACF) or "auto"
-        (journal all-day mode: enhance iff the first frame's log-average luminance is below
-        ``dark_threshold`` = 0.148).
-        ``enhancer_delta`` (code 0.001; paper "a small value"): added before the logarithm
-        of the log-average luminance.
-        ``mask_sigmas`` (code 1.0; paper 3.0): band of the target-aware mask.
-        ``mask_centre_fraction`` ((0.45, 0.55)): statistics window of the mask (ICRA code).
-        ``mask_target_ratio`` (None): journal code: the statistics window is instead a
-        centred box of ``ratio`` x the target size (0.75 dark, 0.76 bright).
-        ``bright_overrides`` (None): with ``enhance="auto"``, field values that replace
-        these ones when the first frame is bright (the journal's second parameter set).
-    Filters (ADMM, SPEC section 4)
-        ``target_filter`` (True): train the target-focused filter on masked features.
-        ``response_weight`` (psi = 0.02): weight of the target-focused response.
-        ``coupling`` (code ``eta`` = 200; paper mu = 200): mutual constraint; 0 = unconstrained.
-        ``admm_iterations`` (3 each), ``admm_lambda`` (0.01), ``admm_penalty`` (1, x10 per
-        iteration up to 1e4), ``admm_schedule`` ("official": the code's order, see
-        :mod:`adtrack.admm`; "alternate": the paper's alternation with separate penalties).
-        ``learning_rate`` (code 0.024; paper 0.02).
-    Detection
-        ``motion_prior`` (True, code only): search at previous position + previous displacement.
-        ``newton_iterations`` (5): sub-cell peak refinement.
-    Scale (DSST, SPEC section 6)
-        ``num_scales`` (33), ``scale_step`` (1.03), ``scale_sigma_factor`` (0.5),
-        ``scale_lambda`` (1e-4), ``scale_learning_rate`` (code 0.023; paper 0.02),
-        ``scale_model_max_area`` (512 px).
-        ``scale_model_min_area`` (0 px, not in the ADTrack code): a target of a smaller area
-        is upsampled to this area (aspect kept) for the scale model, so a target a few
-        pixels wide still spans several fHOG cells; 0 keeps the code's model size.
-        ``scale_model_sample`` ("shift", code only): the scale model learns from the detection
-        sample shifted to the chosen scale, new edge columns cut from the raw frame (see
-        :func:`adtrack.scale.shift_scale_sample`); "resample" extracts a fresh sample at the
-        new position and scale, as DSST does.
+    Each field's meaning, range and default are in its spec (``field_rows(TrackerConfig)``,
+    the ``tracker`` keys of ``docs/scenarios.md``); what the specs do not say follows.
+
+    Paper and code (SPEC section 8)
+        The defaults are the ICRA code's. Where the paper differs: ``mask_sigmas`` 3.0
+        (code 1.0), ``coupling`` mu = 200 (the code's ``eta``), ``learning_rate`` 0.02
+        (code 0.024), ``scale_learning_rate`` 0.02 (code 0.023); ``enhancer_delta`` is
+        "a small value" in the paper. ``motion_prior`` and ``scale_model_sample="shift"``
+        are in the code only (:func:`adtrack.scale.shift_scale_sample`).
+        ``admm_schedule="official"`` is the code's order (:mod:`adtrack.admm`), with the
+        penalty ``admm_penalty`` x ``admm_penalty_growth`` per iteration up to
+        ``admm_penalty_max``. The feature map is ``template_size / cell_size`` = 40 x 40
+        cells.
+    Journal all-day mode
+        ``enhance="auto"`` enhances iff the first frame's log-average luminance is below
+        ``dark_threshold``. ``mask_target_ratio`` is the journal code's statistics window
+        (0.75 dark, 0.76 bright) instead of ``mask_centre_fraction`` (ICRA code);
+        ``bright_overrides`` is its second parameter set, used when the first frame is
+        bright.
     Re-detection (opt-in, not in the ADTrack code; :mod:`adtrack.redetect`)
-        ``redetect`` (False): after a loss, search the image with the frozen filters.
-        ``redetect_below`` (0.7): a frame whose peak-to-sidelobe ratio (PSR) is below this
-        fraction of the reference PSR (mean over the reliable frames, exponential with a
-        time constant of ``redetect_memory`` = 20 frames once that many) learns nothing.
-        ``redetect_after`` (3 frames): that many such frames in a row declare a loss.
-        ``redetect_accept`` (0.8): fraction of the reference PSR (frozen at the loss) a
-        searched window needs; ``>= redetect_below``.
-        ``redetect_confirm`` (2 frames): frames in a row it needs it to be re-acquired.
-        ``redetect_max_windows`` (8): windows searched per frame (>= 2; each ~4 ms with the
-        default geometry, plus one to refine the best).
+        The reference PSR is the mean over the reliable frames, exponential with a time
+        constant of ``redetect_memory`` frames once that many; it is frozen at a loss.
+        Each searched window costs ~4 ms with the default geometry, plus one to refine
+        the best.
     Ours (not in the paper or its code; ``adtrack_plus``, ``docs/adtrack_plus.md``)
-        ``plus`` (None): a :class:`PlusConfig` makes :func:`adtrack.create` build an
+        A :class:`PlusConfig` in ``plus`` makes :func:`adtrack.create` build an
         :class:`adtrack.plus.ADTrackPlus`; None (every faithful preset) the plain tracker.
+        ``scale_model_min_area`` is ours too: a target of a smaller area is upsampled to
+        it (aspect kept) for the scale model, so a target a few pixels wide still spans
+        several fHOG cells.
     Limits (not in the ADTrack code, which has none; on the recorded sequences only the
     centre clamp below is ever reached, on one run; ``docs/bad_input.md``)
         ``min_box_side`` (1 px): :meth:`~adtrack.tracker.ADTrack.init` raises ``ValueError``
