@@ -459,10 +459,82 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+#: A test of a field value: true when :func:`check_value` would return it unchanged.
+Ready = Callable[[Any], bool]
+
+
+def _never(value: Any) -> bool:
+    """The :data:`Ready` test of a field without a fast path (always :func:`check_value`)."""
+    return False
+
+
+def _scalar_ready(kind: Any, meta: Mapping[str, Any]) -> Ready | None:
+    """The :data:`Ready` test of a bool, int, float or str field (None for other kinds)."""
+    choices = meta.get("choices")
+    low = -math.inf if meta.get("low") is None else float(meta["low"])
+    high = math.inf if meta.get("high") is None else float(meta["high"])
+    low_open, high_open = bool(meta.get("low_open")), bool(meta.get("high_open"))
+
+    def number(value: Any) -> bool:
+        if type(value) is not kind or not low <= value <= high:  # NaN fails here
+            return False
+        return math.isfinite(value) and not ((low_open and value == low)
+                                             or (high_open and value == high))
+
+    def text(value: Any) -> bool:
+        return type(value) is str and (not choices or value in choices)
+
+    def flag(value: Any) -> bool:
+        return type(value) is bool
+
+    return {int: number, float: number, str: text, bool: flag}.get(kind)
+
+
+def _ready(hint: Any, meta: Mapping[str, Any]) -> Ready:
+    """A cheap test that a value is already what :func:`check_value` would return.
+
+    Values of the exact type (``float`` for a float field, a ``tuple`` of them for a
+    tuple field, an instance for a config field) inside the limits pass without a call
+    to :func:`check_value`; everything else (ints in float fields, lists, numpy
+    scalars, bad values) goes through it, which normalises or raises.
+    """
+    inner, optional, origin, args, kind = _shape(hint)
+    scalar = _scalar_ready(inner, meta)
+    variadic = origin is tuple and len(args) == 2 and args[1] is Ellipsis
+    parts = [_scalar_ready(a, meta) for a in (args[:1] if variadic else args)]
+    checks = [part for part in parts if part is not None]
+    least = meta.get("min_items") or 0
+
+    def instance(value: Any) -> bool:
+        return isinstance(value, inner)
+
+    def items(value: Any) -> bool:
+        return (type(value) is tuple and len(value) >= least
+                and all(map(checks[0], value)))
+
+    def fixed(value: Any) -> bool:
+        return (type(value) is tuple and len(value) == len(checks)
+                and all(c(v) for c, v in zip(checks, value, strict=True)))
+
+    test: Ready = _never
+    if scalar is not None:
+        test = scalar
+    elif kind == "dataclass":
+        test = instance
+    elif origin is tuple and args and len(checks) == len(parts):
+        test = items if variadic else fixed
+    if not optional or test is _never:
+        return test
+
+    def or_none(value: Any) -> bool:
+        return value is None or test(value)
+    return or_none
+
+
 @functools.cache
-def _specified(cls: type) -> tuple[tuple[str, Any, Mapping[str, Any]], ...]:
+def _specified(cls: type) -> tuple[tuple[str, Any, Mapping[str, Any], Ready], ...]:
     hints = _hints(cls)
-    return tuple((f.name, hints[f.name], f.metadata)
+    return tuple((f.name, hints[f.name], f.metadata, _ready(hints[f.name], f.metadata))
                  for f in dataclasses.fields(cls)
                  if "doc" in f.metadata)
 
@@ -479,8 +551,10 @@ def check_fields(config: object) -> None:
         For the first field that does not satisfy its spec (see :func:`check_value`).
     """
     cls: type = type(config)
-    for name, hint, meta in _specified(cls):
+    for name, hint, meta, ready in _specified(cls):
         value = getattr(config, name)
+        if ready(value):
+            continue
         checked = check_value(hint, meta, value, f"{cls.__name__}.{name}")
         if checked is not value:
             object.__setattr__(config, name, checked)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import re
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -15,6 +17,7 @@ from adtrack.fields import (
     InvalidFieldType,
     check_argument,
     check_fields,
+    check_value,
     describe_type,
     field_rows,
     from_mapping,
@@ -192,3 +195,30 @@ def test_a_nested_config_field_asks_for_an_instance() -> None:
         with pytest.raises(InvalidFieldType) as caught:
             Camera(lens=value)  # type: ignore[arg-type]
         assert str(caught.value) == f"Camera.lens must be a Lens, got {shown_as}"
+
+
+FAST_CASES = [0.0, 0.5, 64.0, 0.49, 64.5, 1.6, 2, float("nan"), float("inf"), -float("inf"),
+              True, None, np.float64(2.0), "2", (1.0, 1.0, 1.0), [1.0, 1.0, 1.0],
+              (1.0, -0.1, 1.0), (1.0, 1.0), (2.0,), (), 6, 3, 17, "auto", "sport"]
+
+
+@pytest.mark.parametrize("name", ["f_number", "focal_mm", "blades", "mode", "coated", "tint",
+                                  "stops", "note"])
+def test_checking_a_config_gives_what_check_value_gives(name: str) -> None:
+    # check_fields takes a shortcut for values already of the exact type and in range;
+    # whatever the value, the outcome must be check_value's: the same value and type,
+    # or the same error.
+    field = next(f for f in dataclasses.fields(Lens) if f.name == name)
+    hint = typing.get_type_hints(Lens)[name]
+    others = {} if name == "focal_mm" else {"focal_mm": 100.0}  # no cross-field failure
+    for value in FAST_CASES:
+        try:
+            expected = check_value(hint, field.metadata, value, f"Lens.{name}")
+        except (InvalidField, InvalidFieldType) as error:
+            with pytest.raises(type(error), match=f"^{re.escape(str(error))}$"):
+                Lens(**others, **{name: value})
+            continue
+        got = getattr(Lens(**others, **{name: value}), name)
+        assert got == expected and type(got) is type(expected), (name, value)
+        if isinstance(got, tuple):
+            assert [type(v) for v in got] == [type(v) for v in expected]
