@@ -22,10 +22,9 @@ or :meth:`SpotLight.moved`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
-from adtrack.errors import InvalidValue
-from sim import validation as check
+from adtrack.fields import check_argument, check_fields, invalid, required, spec
 
 Vec3 = tuple[float, float, float]
 
@@ -33,69 +32,37 @@ Vec3 = tuple[float, float, float]
 WHITE: Vec3 = (1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0)
 
 
-def _vec3(owner: str, name: str, value: object) -> Vec3:
-    """Return ``value`` as three finite floats or raise naming ``owner.name`` and the value."""
-    return check.vector(owner, name, value, 3)  # type: ignore[return-value]
-
-
-def _unit(owner: str, name: str, value: object) -> Vec3:
-    """Return ``value`` normalised to unit length; raise when it is not a non-zero 3-vector."""
-    x, y, z = _vec3(owner, name, value)
+def _to_unit(light: object, name: str) -> None:
+    """Scale the 3-vector field ``name`` of ``light`` to unit length, in place (zero fails)."""
+    x, y, z = getattr(light, name)
     norm = math.sqrt(x * x + y * y + z * z)
     if norm < 1e-12:
-        raise InvalidValue(f"{owner}.{name} must be a non-zero 3-vector, got {value!r}")
-    return (x / norm, y / norm, z / norm)
+        invalid(light, name, "a non-zero 3-vector")
+    object.__setattr__(light, name, (x / norm, y / norm, z / norm))
 
 
-def _colour(owner: str, value: object) -> Vec3:
-    """Return colour weights normalised to sum 1; raise on negative or all-zero weights."""
-    r, g, b = _vec3(owner, "colour", value)
-    if min(r, g, b) < 0.0 or r + g + b <= 0.0:
-        raise InvalidValue(
-            f"{owner}.colour must be non-negative weights with a positive sum, got {value!r}"
-        )
+def _to_weights(light: PointLight | SpotLight | AmbientLight | DirectionalLight) -> None:
+    """Scale the ``colour`` of ``light`` to sum 1, in place (all zero fails)."""
+    r, g, b = light.colour
     total = r + g + b
-    return (r / total, g / total, b / total)
-
-
-def _non_negative(owner: str, name: str, value: object) -> float:
-    """Return ``value`` as a finite float >= 0 or raise naming the field."""
-    return check.number(owner, name, value, low=0.0)
+    if total <= 0.0:
+        invalid(light, "colour", "non-negative weights with a positive sum")
+    object.__setattr__(light, "colour", (r / total, g / total, b / total))
 
 
 @dataclass(frozen=True)
 class PointLight:
-    """An isotropic point source (street lamp bulb, navigation light, tail light).
+    """An isotropic point source (street lamp bulb, navigation light, tail light)."""
 
-    Parameters
-    ----------
-    position : (3,) float
-        Source position in the world frame, metres.
-    intensity_cd : float
-        Luminous intensity in candela, >= 0, the same in every direction.
-    colour : (3,) float
-        Relative linear-RGB weights, normalised to sum 1 (default white).
-    name : str
-        Label for metadata and debugging.
-
-    Raises
-    ------
-    ValueError
-        When a field is missing, non-finite or out of range; the message names it.
-    """
-
-    position: Vec3
-    intensity_cd: float
-    colour: Vec3 = WHITE
-    name: str = ""
+    position: Vec3 = required("Source position in the world frame.", unit="m")
+    intensity_cd: float = required("Luminous intensity, the same in every direction.",
+                                   unit="cd", low=0.0)
+    colour: Vec3 = spec(WHITE, "Relative linear-RGB weights, normalised to sum 1.", low=0.0)
+    name: str = spec("", "Label for metadata and debugging.")
 
     def __post_init__(self) -> None:
-        owner = f"PointLight({self.name!r})"
-        object.__setattr__(self, "position", _vec3(owner, "position", self.position))
-        object.__setattr__(
-            self, "intensity_cd", _non_negative(owner, "intensity_cd", self.intensity_cd)
-        )
-        object.__setattr__(self, "colour", _colour(owner, self.colour))
+        check_fields(self)
+        _to_weights(self)
 
     def moved(self, position: object) -> PointLight:
         """Return a copy placed at ``position`` (world frame, metres)."""
@@ -104,8 +71,8 @@ class PointLight:
 
     def range_m(self, min_lux: float) -> float:
         """Distance in metres beyond which the illuminance is below ``min_lux`` (> 0)."""
-        if not min_lux > 0.0:
-            raise InvalidValue(f"min_lux must be > 0, got {min_lux!r}")
+        min_lux = check_argument(min_lux, "PointLight.range_m.min_lux", unit="lx", low=0.0,
+                                 low_open=True)
         return math.sqrt(self.intensity_cd / min_lux)
 
 
@@ -115,56 +82,26 @@ class SpotLight:
 
     The intensity is ``intensity_cd`` inside ``inner_angle_rad`` of the axis, falls
     smoothly (smoothstep in the cosine of the off-axis angle) to zero at
-    ``outer_angle_rad`` and is zero outside.
-
-    Parameters
-    ----------
-    position : (3,) float
-        Source position in the world frame, metres.
-    direction : (3,) float
-        Beam axis, any non-zero length; normalised on construction.
-    intensity_cd : float
-        On-axis luminous intensity in candela, >= 0.
-    inner_angle_rad, outer_angle_rad : float
-        Half-angles of the full-intensity core and of the cut-off, radians,
-        ``0 <= inner <= outer < pi``, ``outer > 0``.
-    colour : (3,) float
-        Relative linear-RGB weights, normalised to sum 1 (default white).
-    name : str
-        Label for metadata and debugging.
-
-    Raises
-    ------
-    ValueError
-        When a field is missing, non-finite or out of range; the message names it.
+    ``outer_angle_rad`` and is zero outside; ``inner_angle_rad <= outer_angle_rad``.
     """
 
-    position: Vec3
-    direction: Vec3
-    intensity_cd: float
-    inner_angle_rad: float
-    outer_angle_rad: float
-    colour: Vec3 = WHITE
-    name: str = ""
+    position: Vec3 = required("Source position in the world frame.", unit="m")
+    direction: Vec3 = required("Beam axis, any non-zero length; normalised on construction.")
+    intensity_cd: float = required("On-axis luminous intensity.", unit="cd", low=0.0)
+    inner_angle_rad: float = required("Half-angle of the full-intensity core.", unit="rad",
+                                      low=0.0)
+    outer_angle_rad: float = required("Half-angle of the cut-off.", unit="rad", low=0.0,
+                                      high=math.pi, low_open=True, high_open=True)
+    colour: Vec3 = spec(WHITE, "Relative linear-RGB weights, normalised to sum 1.", low=0.0)
+    name: str = spec("", "Label for metadata and debugging.")
 
     def __post_init__(self) -> None:
-        owner = f"SpotLight({self.name!r})"
-        object.__setattr__(self, "position", _vec3(owner, "position", self.position))
-        object.__setattr__(self, "direction", _unit(owner, "direction", self.direction))
-        object.__setattr__(
-            self, "intensity_cd", _non_negative(owner, "intensity_cd", self.intensity_cd)
-        )
-        inner = _non_negative(owner, "inner_angle_rad", self.inner_angle_rad)
-        outer = _non_negative(owner, "outer_angle_rad", self.outer_angle_rad)
-        if not 0.0 < outer < math.pi:
-            raise InvalidValue(f"{owner}.outer_angle_rad must be in (0, pi), got {outer!r}")
-        if inner > outer:
-            raise InvalidValue(
-                f"{owner}.inner_angle_rad must be <= outer_angle_rad ({outer!r}), got {inner!r}"
-            )
-        object.__setattr__(self, "inner_angle_rad", inner)
-        object.__setattr__(self, "outer_angle_rad", outer)
-        object.__setattr__(self, "colour", _colour(owner, self.colour))
+        check_fields(self)
+        _to_unit(self, "direction")
+        if self.inner_angle_rad > self.outer_angle_rad:
+            invalid(self, "inner_angle_rad", f"at most outer_angle_rad "
+                                             f"({self.outer_angle_rad:g})")
+        _to_weights(self)
 
     def moved(self, position: object, direction: object | None = None) -> SpotLight:
         """Return a copy at ``position`` pointing along ``direction`` (unchanged when None)."""
@@ -174,8 +111,8 @@ class SpotLight:
 
     def range_m(self, min_lux: float) -> float:
         """Distance in metres beyond which the on-axis illuminance is below ``min_lux`` (> 0)."""
-        if not min_lux > 0.0:
-            raise InvalidValue(f"min_lux must be > 0, got {min_lux!r}")
+        min_lux = check_argument(min_lux, "SpotLight.range_m.min_lux", unit="lx", low=0.0,
+                                 low_open=True)
         return math.sqrt(self.intensity_cd / min_lux)
 
 
@@ -184,61 +121,36 @@ class AmbientLight:
     """Sky / moon ambient light: a uniform hemisphere above the horizon.
 
     A surface with unit normal ``n`` receives ``illuminance_lux * (1 + n_z) / 2``
-    (horizontal ground gets the full value, a wall half, a downward face none).
-
-    Parameters
-    ----------
-    illuminance_lux : float
-        Illuminance on a horizontal surface, lux, >= 0 (full moon ~0.1-0.3 lux,
-        moonless clear sky ~0.002 lux, civil dusk ~3-10 lux, overcast day ~1e3-1e4).
-    colour : (3,) float
-        Relative linear-RGB weights, normalised to sum 1 (default white).
+    (horizontal ground gets the full value, a wall half, a downward face none). Full
+    moon gives ~0.1-0.3 lux, a moonless clear sky ~0.002 lux, civil dusk ~3-10 lux, an
+    overcast day ~1e3-1e4 lux.
     """
 
-    illuminance_lux: float
-    colour: Vec3 = WHITE
+    illuminance_lux: float = required("Illuminance on a horizontal surface.", unit="lx",
+                                      low=0.0)
+    colour: Vec3 = spec(WHITE, "Relative linear-RGB weights, normalised to sum 1.", low=0.0)
 
     def __post_init__(self) -> None:
-        owner = "AmbientLight"
-        object.__setattr__(
-            self,
-            "illuminance_lux",
-            _non_negative(owner, "illuminance_lux", self.illuminance_lux),
-        )
-        object.__setattr__(self, "colour", _colour(owner, self.colour))
+        check_fields(self)
+        _to_weights(self)
 
 
 @dataclass(frozen=True)
 class DirectionalLight:
-    """A distant source (sun, moon): parallel rays, no falloff, no shadows.
+    """A distant source (sun, moon): parallel rays, no falloff, no shadows."""
 
-    Parameters
-    ----------
-    direction : (3,) float
-        Direction the light travels (from the source towards the scene), any
-        non-zero length; normalised on construction. The sun overhead is ``(0, 0, -1)``.
-    illuminance_lux : float
-        Illuminance on a surface facing the source, lux, >= 0.
-    colour : (3,) float
-        Relative linear-RGB weights, normalised to sum 1 (default white).
-    name : str
-        Label for metadata and debugging.
-    """
-
-    direction: Vec3
-    illuminance_lux: float
-    colour: Vec3 = WHITE
-    name: str = field(default="")
+    direction: Vec3 = required("Direction the light travels (from the source towards the "
+                               "scene), any non-zero length; normalised on construction. The "
+                               "sun overhead is (0, 0, -1).")
+    illuminance_lux: float = required("Illuminance on a surface facing the source.", unit="lx",
+                                      low=0.0)
+    colour: Vec3 = spec(WHITE, "Relative linear-RGB weights, normalised to sum 1.", low=0.0)
+    name: str = spec("", "Label for metadata and debugging.")
 
     def __post_init__(self) -> None:
-        owner = f"DirectionalLight({self.name!r})"
-        object.__setattr__(self, "direction", _unit(owner, "direction", self.direction))
-        object.__setattr__(
-            self,
-            "illuminance_lux",
-            _non_negative(owner, "illuminance_lux", self.illuminance_lux),
-        )
-        object.__setattr__(self, "colour", _colour(owner, self.colour))
+        check_fields(self)
+        _to_unit(self, "direction")
+        _to_weights(self)
 
 
 #: A local light source with a position (what ``World.lights()`` returns).

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from adtrack.errors import InputError
@@ -17,7 +18,7 @@ from adtrack.fields import InvalidField, InvalidFieldType
 from sim.camera import CameraConfig, GimbalConfig, Intrinsics
 from sim.illumination import Environment, LightingConfig
 from sim.isp import IspConfig
-from sim.lights import AmbientLight
+from sim.lights import AmbientLight, DirectionalLight, PointLight, SpotLight
 from sim.sensor_config import SensorConfig
 from sim.session import SessionConfig
 
@@ -35,6 +36,12 @@ ACCEPTED = [
     (CameraConfig, {"near_m": 1e-6, "far_m": 2e-6, "renderer": "egl"}),
     (GimbalConfig, {"initial_pitch_rad": 3.0, "pitch_limits_rad": (-0.1, 0.1)}),
     (SessionConfig, {"camera_hz": 1e-3}),
+    (PointLight, {"position": (0.0, 0.0, -5.0), "intensity_cd": 0.0}),
+    (SpotLight, {"position": (0.0, 0.0, 1.0), "direction": (0.0, 0.0, -1.0),
+                 "intensity_cd": 1.0, "inner_angle_rad": 0.0, "outer_angle_rad": 3.14}),
+    (SpotLight, {"position": (0.0, 0.0, 1.0), "direction": (0.0, 0.0, -1.0),
+                 "intensity_cd": 1.0, "inner_angle_rad": 0.4, "outer_angle_rad": 0.4}),
+    (AmbientLight, {"illuminance_lux": 0.0, "colour": (0.0, 1.0, 0.0)}),
 ]
 
 REJECTED = [
@@ -64,6 +71,26 @@ REJECTED = [
     (GimbalConfig, {"yaw_limits_rad": (0.2, 0.2)}, "yaw_limits_rad"),
     (GimbalConfig, {"mount_offset_m": (0.0, 0.0, math.inf)}, "mount_offset_m[2]"),
     (SessionConfig, {"camera_hz": 0.0}, "camera_hz"),
+    (PointLight, {"position": (0.0, 0.0, 1.0), "intensity_cd": -1e-9}, "intensity_cd"),
+    (PointLight, {"position": (0.0, math.nan, 1.0), "intensity_cd": 1.0}, "position[1]"),
+    (PointLight, {"position": (0.0, 0.0, 1.0), "intensity_cd": 1.0,
+                  "colour": (0.0, 0.0, 0.0)}, "colour"),
+    (PointLight, {"position": (0.0, 0.0, 1.0), "intensity_cd": 1.0,
+                  "colour": (1.0, -0.1, 1.0)}, "colour[1]"),
+    (SpotLight, {"position": (0.0, 0.0, 1.0), "direction": (0.0, 0.0, 0.0),
+                 "intensity_cd": 1.0, "inner_angle_rad": 0.1, "outer_angle_rad": 0.2},
+     "direction"),
+    (SpotLight, {"position": (0.0, 0.0, 1.0), "direction": (0.0, 0.0, -1.0),
+                 "intensity_cd": 1.0, "inner_angle_rad": 0.1, "outer_angle_rad": math.pi},
+     "outer_angle_rad"),
+    (SpotLight, {"position": (0.0, 0.0, 1.0), "direction": (0.0, 0.0, -1.0),
+                 "intensity_cd": 1.0, "inner_angle_rad": 0.0, "outer_angle_rad": 0.0},
+     "outer_angle_rad"),
+    (SpotLight, {"position": (0.0, 0.0, 1.0), "direction": (0.0, 0.0, -1.0),
+                 "intensity_cd": 1.0, "inner_angle_rad": 0.5, "outer_angle_rad": 0.4},
+     "inner_angle_rad"),
+    (DirectionalLight, {"direction": (0.0, 0.0, 0.0), "illuminance_lux": 1.0}, "direction"),
+    (AmbientLight, {"illuminance_lux": math.inf}, "illuminance_lux"),
 ]
 
 
@@ -107,3 +134,13 @@ def test_values_are_normalised_and_the_sky_colour_sums_to_one() -> None:
     sky = Environment(AmbientLight(0.05), 1, sky_colour=(2.0, 1.0, 1.0))
     assert sky.sky_colour == pytest.approx((0.5, 0.25, 0.25))
     assert type(sky.sky_luminance_cd_m2) is float
+
+
+def test_lights_store_unit_directions_weights_summing_to_one_and_python_floats() -> None:
+    spot = SpotLight(np.array([1.0, 2.0, 3.0]), (0.0, 3.0, -4.0), 900, 0.1, 0.3,
+                     (2.0, 1.0, 1.0))
+    assert spot.direction == pytest.approx((0.0, 0.6, -0.8))
+    assert spot.colour == pytest.approx((0.5, 0.25, 0.25))
+    assert spot.position == (1.0, 2.0, 3.0)
+    assert all(type(v) is float for v in (*spot.position, *spot.direction, spot.intensity_cd))
+    assert spot.moved(np.array([0.0, 0.0, 9.0])).position == (0.0, 0.0, 9.0)

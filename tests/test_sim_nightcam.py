@@ -427,7 +427,8 @@ def test_sensor_config_rejects_bad_values(kwargs, field):
 
 
 def test_bad_lights_and_presets_are_named():
-    with pytest.raises(ValueError, match=r"position.*None"):
+    with pytest.raises(TypeError, match=r"^PointLight\.position must be a list of 3 numbers, "
+                                        r"got null"):
         PointLight(None, 100.0)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="intensity_cd"):
         PointLight((0, 0, 1), -5.0)
