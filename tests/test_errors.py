@@ -7,17 +7,18 @@ import argparse
 import pytest
 
 from adtrack.errors import InputError, InvalidType, InvalidValue
+from adtrack.fields import check_argument
 from scenarios import cli
 from scenarios.schema import ScenarioError
-from sim.validation import number
 
 
 def test_input_errors_are_value_and_type_errors() -> None:
     assert issubclass(InvalidValue, ValueError) and issubclass(InvalidValue, InputError)
     assert issubclass(InvalidType, TypeError) and issubclass(InvalidType, InputError)
     assert issubclass(ScenarioError, InvalidValue)
-    with pytest.raises(InvalidValue, match=r"Owner.speed must be a finite number in \[0, 1\]"):
-        number("Owner", "speed", 2.0, low=0.0, high=1.0)
+    with pytest.raises(InvalidValue, match=r"^Owner\.speed must be a number in \[0, 1\], "
+                                           r"got 2\.0$"):
+        check_argument(2.0, "Owner.speed", low=0.0, high=1.0)
 
 
 def _cli_raising(monkeypatch: pytest.MonkeyPatch, error: BaseException) -> None:
