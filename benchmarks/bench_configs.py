@@ -15,7 +15,7 @@ rounds of ``--reps`` constructions each, in process CPU time (``time.process_tim
 * per captured frame: ``Environment`` (``Session.environment`` replaces the ambient
   and the sun), and the lights a world re-creates each frame (``PointLight`` /
   ``SpotLight``: target lights, flickering lamps, the drone spotlight; 12 per frame
-  in ``urban_night_car``), which keep their own cheaper checks (``sim.lights``); the
+  in ``urban_night_car``; checked by ``check_fields`` like the configs); the
   servo's ``VelocitySetpoint`` (fields checked by ``check_argument``, no specs) and the
   export pilot's ``PursuitGains``;
 * the tracker and loop side: ``TrackerConfig`` and ``PlusConfig`` (once per tracker
