@@ -155,17 +155,18 @@ class Scenario:
                                                   "the rest are extra distractors; empty: the "
                                                   "preset's target.")
     tracker: TrackerSection = field(default_factory=TrackerSection, metadata=meta_of("Tracker."))
-    controller: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
-        "Visual-servo settings passed to envs.servo.ServoConfig.from_mapping (see "
-        "docs/envs.md)."))
+    controller: Mapping[str, Any] = field(default_factory=no_overrides, metadata={**meta_of(
+        "Visual-servo settings: any envs.servo.ServoConfig field (see docs/envs.md)."),
+        "keys_of": ServoConfig})
     success: SuccessSection = field(default_factory=SuccessSection,
                                    metadata=meta_of("Success criteria."))
     regression: RegressionSection = field(default_factory=RegressionSection,
                                          metadata=meta_of("Regression-suite runs and "
                                                            "expected outcomes."))
-    mavlink: Mapping[str, Any] = field(default_factory=no_overrides, metadata=meta_of(
-        "MAVLink bridge settings passed to envs.mavlink.BridgeConfig.from_mapping (see "
-        "docs/mavlink.md); empty or url null: no bridge (adtrack run --mavlink URL sets url)."))
+    mavlink: Mapping[str, Any] = field(default_factory=no_overrides, metadata={**meta_of(
+        "MAVLink bridge settings: any envs.mavlink.BridgeConfig field (see docs/mavlink.md); "
+        "empty or url null: no bridge (adtrack run --mavlink URL sets url)."),
+        "keys_of": BridgeConfig})
     name: str = field(default="", metadata={"internal": True})
     source: str = field(default="<mapping>", metadata={"internal": True})
 
@@ -559,14 +560,23 @@ def schema_reference() -> str:
             lines.append(f"| *any `{extra.__name__}` field* | {allowed} | "
                          f"the preset's | | {field_meta(cls, 'overrides')['doc']} |")
             if rows:
-                lines += ["", f"Override keys of `{prefix}` (`{extra.__name__}` fields; "
-                              f"default: the preset's value; limits between keys are "
-                              f"checked when the `{extra.__name__}` is built):", "",
-                          "| key | allowed values | unit | meaning |", "|---|---|---|---|"]
-                lines += [f"| `{row['name']}` | {row['allowed']} | {row['unit']} | "
-                          f"{row['doc'].replace('|', chr(92) + '|')} |" for row in rows]
+                lines += _key_table(f"Override keys of `{prefix}`", extra, "the preset's value")
+        for f in fields(cls):
+            keys_of = f.metadata.get("keys_of")
+            if keys_of is not None:
+                lines += _key_table(f"Keys of `{f.name}`", keys_of,
+                                    f"the `{keys_of.__name__}` default")
         lines.append("")
     return "\n".join(lines)
+
+
+def _key_table(title: str, config: type, default: str) -> list[str]:
+    """Markdown lines of a table of the keys a mapping takes from ``config``'s field specs."""
+    lines = ["", f"{title} (`{config.__name__}` fields; default: {default}; limits between "
+                 f"keys are checked when the `{config.__name__}` is built):", "",
+             "| key | allowed values | unit | meaning |", "|---|---|---|---|"]
+    return lines + [f"| `{row['name']}` | {row['allowed']} | {row['unit']} | "
+                    f"{row['doc'].replace('|', chr(92) + '|')} |" for row in field_rows(config)]
 
 
 def _default_text(f: dataclasses.Field) -> str:

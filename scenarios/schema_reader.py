@@ -146,7 +146,14 @@ class Reader:
         return cls(**values)
 
     def value(self, hint: Any, meta: Mapping[str, Any], data: object, path: str) -> Any:
-        """``data`` checked against a field (:func:`adtrack.fields.check_value`), sections built."""
+        """``data`` checked against a field (:func:`adtrack.fields.check_value`), sections built.
+
+        A mapping field whose metadata names ``keys_of`` (a config class) takes that
+        class's fields as its keys (:meth:`config_keys`).
+        """
+        keys_of = meta.get("keys_of")
+        if keys_of is not None:
+            return self.config_keys(keys_of, data, path)
         try:
             return check_value(hint, meta, data, path, nested=self.nested)
         except (InvalidField, InvalidFieldType) as exc:
@@ -166,6 +173,25 @@ class Reader:
             return check_value(typing.get_type_hints(config)[name], meta, freeze(data), path)
         except (InvalidField, InvalidFieldType) as exc:
             self.fail(exc.where, exc.problem, exc.allowed)
+
+    def config_keys(self, config: type, data: object, path: str) -> Mapping[str, Any]:
+        """A read-only mapping of fields of ``config`` (a scenario's ``controller``, ``mavlink``).
+
+        Each key must be a field of ``config`` and each value satisfy its spec
+        (:meth:`override`), reported at ``path.key``; limits between keys are the
+        config's own, checked when it is built.
+        """
+        names = [f.name for f in fields(config)]
+        if not isinstance(data, Mapping):
+            self.fail(path, f"expected a mapping, got {shown(data)}",
+                      f"a mapping of {config.__name__} fields")
+        values = {}
+        for key, value in data.items():
+            sub = f"{path}.{key_text(key)}"
+            if key not in names:
+                self.fail(sub, f"unknown key {excerpt(key)}", ", ".join(names))
+            values[key] = self.override(config, key, value, sub)
+        return MappingProxyType(values)
 
     def nested(self, hint: Any, data: object, path: str) -> Any:
         """A section, a tagged union of sections, or a frozen mapping from YAML data."""

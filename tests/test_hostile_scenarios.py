@@ -265,13 +265,25 @@ def test_partial_of_a_killed_run_is_cleaned_by_the_next(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("key, value", [
-    ("controller", {"x" * 100_000: 1}),
-    ("controller", {"yaw_gain": list(range(50_000))}),
     ("mavlink", {"url": "u" * 200_000}),
-], ids=["controller-long-key", "controller-long-list", "mavlink-long-url"])
+], ids=["mavlink-long-url"])
 def test_rewrapped_messages_are_clipped(key: str, value: object) -> None:
-    # controller and mavlink are validated by envs (ServoConfig, BridgeConfig), whose
-    # messages quote the value: the ScenarioError clips them.
+    # what only the config can judge (a url it parses, limits between keys) is checked
+    # by envs (BridgeConfig, ServoConfig), whose messages quote the value: the
+    # ScenarioError clips them.
     with pytest.raises(ScenarioError, match=rf"^big\.yaml: {key}: rejected: ") as info:
         scenario_from_mapping({"description": "x", key: value}, source="big.yaml")
     assert len(info.value.problem) <= 4 * MAX_EXCERPT_CHARS + len("rejected: ")
+
+
+@pytest.mark.parametrize("value, path", [
+    ({"x" * 100_000: 1}, "controller.'xxxx"),
+    ({"yaw_gain": list(range(50_000))}, "controller.yaw_gain"),
+], ids=["controller-long-key", "controller-long-list"])
+def test_controller_keys_are_reported_at_the_key_with_an_excerpt(value: object,
+                                                                  path: str) -> None:
+    # controller keys are checked against ServoConfig's field specs as the file is read
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_mapping({"description": "x", "controller": value}, source="big.yaml")
+    assert info.value.path.startswith(path)
+    assert len(str(info.value)) <= 8 * MAX_EXCERPT_CHARS

@@ -191,7 +191,8 @@ def test_scenario_is_frozen() -> None:
      "targets[1].motion.speed_mps", "cruise_speed_mps, lane"),
     (minimal(sensor={"gainn": 2}), "sensor.gainn", "any SensorConfig field"),
     (minimal(tracker={"lr": 2}), "tracker.lr", "learning_rate"),
-    (minimal(controller={"yaw_gainz": 2}), "controller", "yaw_gain"),
+    (minimal(controller={"yaw_gainz": 2}), "controller.yaw_gainz", "yaw_gain, yaw_integral_gain"),
+    (minimal(mavlink={"sysid": 3}), "mavlink.sysid", "url, system_id"),
     # wrong types
     (minimal(seed="3"), "seed", "an integer in [0, inf)"),
     (minimal(seed=1.5), "seed", "an integer"),
@@ -237,6 +238,15 @@ def test_scenario_is_frozen() -> None:
     (minimal(lighting={"glare_sigma_px": 60}), "lighting.glare_sigma_px", "(0, 50]"),
     (minimal(tracker={"preset": "bacf", "learning_rate": "fast"}), "tracker.learning_rate",
      "a number"),
+    (minimal(controller={"max_yaw_rate": 0}), "controller.max_yaw_rate", "a number in (0, inf)"),
+    (minimal(controller={"search_pitch_rad": [-1.2]}), "controller.search_pitch_rad",
+     "a list of 2 numbers"),
+    (minimal(mavlink={"stop_mode": "HOVER"}), "mavlink.stop_mode", "'LOITER', 'RTL'"),
+    (minimal(mavlink={"system_id": 256}), "mavlink.system_id", "an integer in [1, 255]"),
+    (minimal(controller="fast"), "controller", "a mapping of ServoConfig fields"),
+    # limits between keys are the config's own, checked when it is built
+    (minimal(controller={"min_height_m": 50, "max_height_m": 10}), "controller",
+     "keys yaw_gain"),
     # values only the simulator can judge are reported at their key
     (minimal(sensor={"gain": 1000}), "sensor.gain", "what the message before states"),
     (minimal(targets=[{"kind": "drone", "motion": {"type": "road"}}]), "targets[0]",
