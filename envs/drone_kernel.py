@@ -8,9 +8,11 @@ quadratic air drag against the wind, then PyBullet's integration of a free
 floating-base body (Bullet's ``btMultiBody``: semi-implicit Euler, gravity as a
 force ``m g``, the gyroscopic term ``w x I w`` in body axes, the base quaternion
 turned by the exponential of ``w dt``, clamped as Bullet clamps it, and normalised).
-It reproduces PyBullet's trajectory up to round-off (the bound is checked in
-``tests/test_drone_kernel.py``), contacts excepted: it has none, so the caller
-checks collisions itself (:mod:`envs.privileged`).
+It reproduces PyBullet's trajectory up to round-off, contacts excepted: it has none,
+so the caller checks collisions itself (:mod:`envs.privileged`). It is a second,
+compiled copy of that arithmetic: a change to the controller or the force model in
+:mod:`sim` must be made here too, and ``tests/test_drone_kernel.py``, which flies both
+for 10 s, fails until it is.
 
 Frames and units are those of :mod:`sim.quadrotor`: world ENU metres, quaternions
 ``(x, y, z, w)`` body FLU to world, angular velocity in world axes, rad/s.
@@ -71,6 +73,7 @@ def _fly(steps: int, scalars: np.ndarray, axes: np.ndarray, alloc: np.ndarray,
     w2 = np.empty(4)
     base = np.empty(4)
     yawt = np.empty(4)
+    wrench = np.empty(4)
     for k in range(steps):
         wind_x, wind_y, wind_z = winds[k, 0], winds[k, 1], winds[k, 2]
         # rotation rows (sim.quadrotor.rotation_rows)
@@ -178,7 +181,6 @@ def _fly(steps: int, scalars: np.ndarray, axes: np.ndarray, alloc: np.ndarray,
             gap = motors[j] - cmd
             mean_w2[j] = cmd * cmd + 2.0 * cmd * gap * scalars[_MEAN1] + gap * gap * scalars[_MEAN2]
             motors[j] = cmd + gap * scalars[_DECAY]
-        wrench = np.empty(4)
         for i in range(4):
             wrench[i] = (alloc[i, 0] * mean_w2[0] + alloc[i, 1] * mean_w2[1]
                          + alloc[i, 2] * mean_w2[2] + alloc[i, 3] * mean_w2[3])
