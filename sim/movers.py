@@ -215,7 +215,9 @@ def _follow(start: int, steps: int, dt: float, blend: float, rate: float, lookah
     ``_state`` and :func:`_kinematics` of :class:`WaypointMover` (``waypoint``) or of a
     :class:`RoadDriver` without evasion (its speed scale approaching 1 by ``rate`` per
     step), and the target's acceleration filter (``blend``, :meth:`sim.targets.Target.step`),
-    so bit for bit the Python steps. ``state`` holds (see ``_DISTANCE`` ...): distance,
+    so bit for bit the Python steps: a compiled copy of them, so a change there must be
+    made here too (``tests/test_drone_kernel.py`` compares the two). ``state`` holds (see
+    ``_DISTANCE`` ...): distance,
     segment, finished, scale, yaw, time, position (3), velocity (3), raw acceleration (3),
     filtered acceleration (3). Returns the first step not taken: ``steps``, or the step
     at which a road driver has less than ``lookahead`` metres of path left (its caller
