@@ -68,7 +68,7 @@ import numpy as np
 from adtrack.arguments import image_size_within, integer_at_least, integer_between
 from adtrack.errors import InvalidValue
 from adtrack.eval.datasets import UAV123_ATTRIBUTES
-from adtrack.fields import check_fields, spec
+from adtrack.fields import check_argument, check_fields, invalid, spec
 from adtrack.files import current_umask
 
 if TYPE_CHECKING:
@@ -149,12 +149,16 @@ class SequenceSpec:
     origin: dict[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        # Checked argument by argument: the world and session annotations name sim classes
+        # imported for type checking only (sim loads when a sequence is exported), which
+        # check_fields would have to resolve.
+        check_argument(self.name, "SequenceSpec.name", str)
         if not self.name or any(c in self.name for c in "/\\"):
-            raise InvalidValue(f"SequenceSpec.name must be a plain folder name, got {self.name!r}")
-        if isinstance(self.frames, bool) or not isinstance(self.frames, int) or self.frames < 2:
-            raise InvalidValue(f"SequenceSpec.frames must be an integer >= 2, got {self.frames!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InvalidValue(f"SequenceSpec.seed must be an integer >= 0, got {self.seed!r}")
+            invalid(self, "name", "a plain folder name")
+        object.__setattr__(self, "frames", check_argument(self.frames, "SequenceSpec.frames",
+                                                          int, low=2))
+        object.__setattr__(self, "seed", check_argument(self.seed, "SequenceSpec.seed", int,
+                                                        low=0))
 
 
 def _camera_for(pilot: PilotConfig, width: int, height: int, hfov_deg: float) -> CameraConfig:
