@@ -212,7 +212,8 @@ def test_uav123_config_matlab_and_json(tmp_path):
 def test_bad_config_names_file_and_line(tmp_path):
     cfg = tmp_path / "configSeqs.m"
     cfg.write_text("% header\nstruct('name','a','path','x','startFrame',5,'endFrame',2)\n")
-    with pytest.raises(ds.DatasetError, match=r"configSeqs.m:2: .*start <= end"):
+    with pytest.raises(ds.DatasetError, match=r"configSeqs.m:2: SubSequence\.end must be at "
+                                              r"least start \(5\) in sub-sequence a, got 2"):
         ds.read_sequence_config(cfg)
     (tmp_path / "c.json").write_text('[{"name": "a"}]')
     with pytest.raises(ds.DatasetError, match="needs name, path"):

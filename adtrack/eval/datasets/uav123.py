@@ -16,7 +16,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from adtrack.errors import InvalidValue
 from adtrack.eval.datasets.files import (
     NAMES_FILES,
     find_frame_dir,
@@ -27,6 +26,7 @@ from adtrack.eval.datasets.files import (
     seen_before,
 )
 from adtrack.eval.datasets.sequence import DatasetError, Loader, Sequence
+from adtrack.fields import check_fields, invalid, required
 
 __all__ = ["SubSequence", "read_sequence_config", "scan_uav_style"]
 
@@ -35,31 +35,18 @@ _ATTRIBUTE_DIRS = ("att", "attr", "attribute", "attributes")
 
 @dataclass(frozen=True)
 class SubSequence:
-    """A named frame range of a frame folder (UAV123's sub-sequences).
+    """A named frame range of a frame folder (UAV123's sub-sequences)."""
 
-    Attributes
-    ----------
-    name : str
-        Sub-sequence name (matches its annotation file stem).
-    folder : str
-        Name of the frame folder (last component of the configured path).
-    start, end : int
-        1-based inclusive frame range within the sorted frames of ``folder``.
-    """
-
-    name: str
-    folder: str
-    start: int
-    end: int
+    name: str = required("Sub-sequence name (matches its annotation file stem).")
+    folder: str = required("Name of the frame folder (last component of the configured "
+                           "path).")
+    start: int = required("First frame, 1-based, within the sorted frames of folder.", low=1)
+    end: int = required("Last frame, 1-based and inclusive (>= start).", low=1)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.start, int) and isinstance(self.end, int)) or not (
-            1 <= self.start <= self.end
-        ):
-            raise InvalidValue(
-                f"sub-sequence {self.name}: need 1 <= start <= end; got start={self.start}, "
-                f"end={self.end}"
-            )
+        check_fields(self)
+        if self.end < self.start:
+            invalid(self, "end", f"at least start ({self.start}) in sub-sequence {self.name}")
 
 
 _MATLAB_STRUCT = re.compile(
