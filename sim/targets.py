@@ -319,11 +319,11 @@ class Target:
         strobe = (self.time_s % STROBE_PERIOD_S) < STROBE_ON_S
         out: list[PointLight | SpotLight] = []
         for role, suffix, local, direction in self._lights:
-            pos = tuple(centre + rot @ np.asarray(local))
+            pos = tuple((centre + rot @ np.asarray(local)).tolist())  # floats: cheap checks
             name = f"{self.name} {suffix}"
             if role == "head":
-                out.append(SpotLight(pos, tuple(rot @ np.asarray(direction)), HEADLIGHT_CD,
-                                     0.15, 0.45, HEADLIGHT_COLOUR, name))
+                out.append(SpotLight(pos, tuple((rot @ np.asarray(direction)).tolist()),
+                                     HEADLIGHT_CD, 0.15, 0.45, HEADLIGHT_COLOUR, name))
             elif role == "tail":
                 out.append(PointLight(pos, BRAKE_CD if braking else TAIL_CD, RED_LIGHT, name))
             elif role == "port":
