@@ -8,6 +8,7 @@ away, e.g. ``adtrack.create("adtrack", mask_sigmas=3.0, learning_rate=0.02)``.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
@@ -30,8 +31,10 @@ class PlusConfig:
     False enhances dark frames only (the journal's rule, applied per frame).
     ``dark_denoise_sigma`` (0 px): standard deviation of a Gaussian blur of a dark frame
     before any feature is computed (frame pixels; 0: none), applied when the frame's
-    estimated noise (:func:`adtrack.plus.noise_sigma`) is above ``dark_denoise_above``
-    (2 gray levels).
+    estimated noise as the features see it (:meth:`adtrack.plus.ADTrackPlus._image`: the
+    frame's, :func:`adtrack.plus.noise_sigma`, over the scale when the window is
+    area-averaged down to the template) is above ``dark_denoise_above`` (2 gray levels),
+    and until it falls below ``dark_denoise_above / dark_denoise_margin`` (1.5: 1.33).
     ``loss_evidence`` ("count"): with ``TrackerConfig.redetect``, doubtful frames add to and
     reliable frames take from a count that declares the loss at ``redetect_after``
     (:class:`adtrack.plus.HysteresisRedetector`); "run": the faithful rule,
@@ -63,8 +66,11 @@ class PlusConfig:
     bright_enhance: bool = spec(True, "Enhance bright frames too (False: dark frames only).")
     dark_denoise_sigma: float = spec(0.0, "Gaussian blur of a noisy dark frame before the "
                                           "features (0: none).", unit="px", low=0.0)
-    dark_denoise_above: float = spec(2.0, "Estimated frame noise above which a dark frame is "
-                                          "blurred.", unit="gray levels", low=0.0)
+    dark_denoise_above: float = spec(2.0, "Estimated noise (as the features see it) above "
+                                          "which a dark frame is blurred.", unit="gray levels",
+                                     low=0.0)
+    dark_denoise_margin: float = spec(1.5, "Blurred until the noise falls below "
+                                           "dark_denoise_above / this (hysteresis).", low=1.0)
     rollback_frames: int = spec(10, "Age of the model copy a declared loss goes back to "
                                     "(0: off).", unit="frames", low=0)
     loss_evidence: str = spec("count", "Loss rule: count (doubtful add, reliable take) or run "
@@ -243,6 +249,8 @@ class TrackerConfig:
         "Our additions (ADTrackPlus); null: the plain tracker."))
 
     def __post_init__(self) -> None:
+        if isinstance(self.cn_table, os.PathLike):  # a path object is stored as its string
+            object.__setattr__(self, "cn_table", os.fspath(self.cn_table))
         check_fields(self)
         if self.template_size % self.cell_size:
             invalid(self, "template_size", f"a multiple of cell_size ({self.cell_size})")

@@ -30,9 +30,9 @@ import numpy as np
 from adtrack.config import PlusConfig, TrackerConfig
 from adtrack.enhancer import log_average_luminance
 from adtrack.errors import InvalidValue
-from adtrack.frames import validate_frame
+from adtrack.frames import validate_box, validate_frame
 from adtrack.redetect import Redetector, Verdict
-from adtrack.tracker import ADTrack, TrackResult
+from adtrack.tracker import ADTrack, TrackResult, limit_box
 
 #: Points per side (at least) on which a frame's luminance is judged.
 _JUDGE_POINTS = 128
@@ -235,14 +235,23 @@ class ADTrackPlus(ADTrack):
         #: Frame indices at which the illumination changed by ``PlusConfig.illumination_step``
         #: or more and the loss evidence restarted.
         self.illumination_steps: list[int] = []
+        #: Per frame since :meth:`init`: whether it was blurred as dark and noisy (:meth:`_image`).
+        self.noisy_history: list[bool] = []
+        self._noisy = False
         self._dark = False
         self._level = 0.0
 
     def init(self, frame: np.ndarray, box: Any) -> TrackResult:
         """Start tracking as :meth:`ADTrack.init`, the first frame judged first."""
-        self._level = frame_log_average(validate_frame(frame))
+        frame = validate_frame(frame)
+        w, h = limit_box(validate_box(box, frame.shape), frame.shape,
+                         self.base_config.min_box_side)[2:]
+        # The first frame's resampling factor (Geometry.initial_scale), for _image.
+        self._scale = math.sqrt(w * h) * self.config.search_area_scale / self.config.template_size
+        self._level = frame_log_average(frame)
         self._dark = self._judge(self._level, was_dark=True)
         self.dark_history, self.loss_frames, self.illumination_steps = [self._dark], [], []
+        self.noisy_history, self._noisy = [], False
         self._snapshots: list[_Snapshot] = []
         result = super().init(frame, box)
         if self._redetector is not None and self.plus.loss_evidence == "count":
@@ -324,12 +333,27 @@ class ADTrackPlus(ADTrack):
         return self._dark or self.plus.bright_enhance
 
     def _image(self, frame: np.ndarray) -> np.ndarray:
-        """The frame as the features see it; a dark, noisy frame blurred (``dark_denoise_*``)."""
+        """The frame as the features see it; a dark, noisy frame blurred (``dark_denoise_*``).
+
+        The noise the features see is the frame's (:func:`noise_sigma`) divided by the
+        current scale (frame pixels per patch pixel) when that is above 1, as the search
+        window is then area-averaged down to the template and its noise falls by that
+        factor.  The frame is noisy above ``dark_denoise_above``, no longer below
+        ``dark_denoise_above / dark_denoise_margin``, and in between as the last dark
+        frame was (:attr:`noisy_history`; one verdict per frame, this being called once
+        per frame by ``init`` and ``update``).
+        """
         image = super()._image(frame)
         sigma = self.plus.dark_denoise_sigma
-        if self._dark and sigma > 0 and noise_sigma(image) > self.plus.dark_denoise_above:
-            return cv2.GaussianBlur(image, (0, 0), sigma)
-        return image
+        if not (self._dark and sigma > 0):
+            self.noisy_history.append(False)
+            return image
+        seen = noise_sigma(image) / max(self._scale, 1.0)
+        above = self.plus.dark_denoise_above
+        if seen > above or seen < above / self.plus.dark_denoise_margin:
+            self._noisy = seen > above
+        self.noisy_history.append(self._noisy)
+        return cv2.GaussianBlur(image, (0, 0), sigma) if self._noisy else image
 
     def _unlearnt(
         self, verdict: Verdict, score: float, psr: float, apce: float, confidence: float,

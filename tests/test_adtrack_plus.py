@@ -182,3 +182,36 @@ def test_only_noisy_dark_frames_are_blurred():
         assert noise_sigma(frame) > 2.0 if blurred else noise_sigma(frame) < 1.0
         image = tracker._image(frame)
         assert (not np.array_equal(image, frame)) == blurred
+
+
+def test_the_blur_follows_the_noise_the_features_see():
+    # A dark gray frame with white noise of 4 gray levels.  A 20 x 20 px box has a 100 px
+    # search window, upsampled to the 160 px template: the features see the frame's
+    # noise (4 > 2) and the frame is blurred.  A 160 x 160 px box has an 800 px window,
+    # area-averaged 5 times down: they see 4 / 5 = 0.8 < 2, no blur.
+    rng = np.random.default_rng(1)
+    frame = np.clip(np.round(20 + rng.normal(0, 4, (480, 640))), 0, 255).astype(np.uint8)
+    assert noise_sigma(frame) == pytest.approx(4.0, rel=0.1)
+    for side, blurred in ((20, True), (160, False)):
+        tracker = adtrack.create("adtrack_plus")
+        tracker.init(frame, (240, 160, side, side))
+        assert tracker.dark_history == [True]
+        assert tracker._scale == pytest.approx(side * 5 / 160)
+        assert (not np.array_equal(tracker._image(frame), frame)) == blurred
+
+
+def test_the_blur_decision_has_hysteresis():
+    # Blurred above 2 gray levels of noise, no longer below 2 / 1.5 = 1.33, in between
+    # as the frame before: noise 4, 1.8, 1.0, 1.8, 2.5 -> blurred, blurred, not, not, blurred.
+    rng = np.random.default_rng(2)
+
+    def dark(noise: float) -> np.ndarray:
+        image = np.round(20 + rng.normal(0, noise, (240, 320)))
+        return np.clip(image, 0, 255).astype(np.uint8)
+
+    frames = [dark(n) for n in (4.0, 1.8, 1.0, 1.8, 2.5)]
+    tracker = adtrack.create("adtrack_plus")
+    tracker.init(frames[0], (150, 110, 20, 20))
+    for frame in frames[1:]:
+        tracker._image(frame)
+    assert tracker.noisy_history == [True, True, False, False, True]
