@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -80,3 +82,28 @@ def test_bad_option_values_are_named():
         TrackerConfig(enhance="auto", bright_overrides={"learning_rat": 0.1})
     with pytest.raises(ValueError, match="enhancer_delta"):
         TrackerConfig(enhancer_delta=0.0)
+
+
+def test_config_fields_keep_their_limits_and_kinds():
+    # the limits written next to the fields: a few hand-picked edges of each kind
+    with pytest.raises(ValueError, match=r"TrackerConfig\.template_size must be a multiple of "
+                                         r"cell_size \(4\), got 162"):
+        TrackerConfig(template_size=162)
+    with pytest.raises(ValueError, match=r"TrackerConfig\.redetect_max_windows must be an "
+                                         r"integer in \[2, inf\), got 1"):
+        TrackerConfig(redetect_max_windows=1)
+    with pytest.raises(ValueError, match=r"TrackerConfig\.mask_centre_fraction\[1\]"):
+        TrackerConfig(mask_centre_fraction=(0.4, 1.2))
+    with pytest.raises(ValueError, match=r"mask_centre_fraction must be \(lo, hi\) with lo < hi"):
+        TrackerConfig(mask_centre_fraction=(0.5, 0.5))
+    with pytest.raises(TypeError, match=r"TrackerConfig\.num_scales must be an integer"):
+        TrackerConfig(num_scales=33.0)
+    with pytest.raises(TypeError, match=r"TrackerConfig\.use_hog must be true or false"):
+        TrackerConfig(use_hog=1)
+    # accepted and normalised: ints in float fields, lists for tuples, a path object
+    config = TrackerConfig(coupling=0, mask_centre_fraction=[0.4, 0.6],
+                           cn_table=Path("tables") / "CNnorm.npy")
+    assert type(config.coupling) is float and config.mask_centre_fraction == (0.4, 0.6)
+    assert config.cn_table == str(Path("tables") / "CNnorm.npy")
+    assert config == TrackerConfig(coupling=0.0, mask_centre_fraction=(0.4, 0.6),
+                                   cn_table=str(Path("tables") / "CNnorm.npy"))
