@@ -270,6 +270,8 @@ class RunOptions:
               "factory's keyword arguments (tracker.options) for any other tracker.")
 
     def __post_init__(self) -> None:
+        if isinstance(self.scenario, os.PathLike):  # a path object is stored as its string
+            object.__setattr__(self, "scenario", os.fspath(self.scenario))
         check_fields(self)
         check_controller_spec(self.controller)
         if self.tracker is not None:
