@@ -64,10 +64,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="episode seeds, e.g. 20000-20009 (default; never trained on)")
     parser.add_argument("--mode", choices=("full", "privileged"), default="full")
     parser.add_argument("--resolution", type=image_size, default=(160, 120), metavar="WxH")
+    parser.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                        help="episode length of every scenario (default: each scenario's)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
     if "ppo" in args.controllers and args.policy is None:
         parser.error("the ppo controller needs --policy")
+    if args.duration is not None and not args.duration > 0:
+        parser.error(f"--duration must be > 0 seconds, got {args.duration}")
     if args.scenarios is None:
         from scenarios.schema import list_scenarios
 
@@ -76,7 +80,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def _env(name: str, servo: str, args: argparse.Namespace) -> NightPursuitEnv:
-    scenario = configured_scenario(RunOptions(scenario=name, resolution=args.resolution))
+    scenario = configured_scenario(RunOptions(scenario=name, resolution=args.resolution,
+                                              duration_s=args.duration))
     return NightPursuitEnv(LoopConfig.from_scenario(scenario), tracker=scenario.tracker.preset,
                            servo=servo,
                            observation_source="tracker" if args.mode == "full" else "model")
@@ -112,7 +117,8 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
                             print(f"{name} {label} seed {seed}: failed: {error}", flush=True)
                             continue
                         record = {"scenario": name, "controller": label, "seed": seed,
-                                  "mode": args.mode, "reward": result.reward,
+                                  "mode": args.mode, "duration_s": args.duration,
+                                  "reward": result.reward,
                                   "lock_fraction": result.lock_fraction,
                                   "first_loss_s": result.first_loss_s, "steps": result.steps,
                                   "terminated": result.terminated,
