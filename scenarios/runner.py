@@ -524,8 +524,11 @@ def _run_command(args: argparse.Namespace) -> int:
 
 
 def _list_command(args: argparse.Namespace) -> int:
-    from scenarios.schema import list_scenarios
+    from scenarios.schema import list_scenarios, schema_reference
 
+    if args.schema:
+        print(schema_reference())
+        return 0
     rows = list_scenarios()
     width = max(len(name) for name, _ in rows)
     for name, description in rows:
@@ -539,6 +542,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     listing = subparsers.add_parser("scenarios", help="list the built-in scenarios",
                                     description="List the built-in scenarios (name, "
                                                 "description).")
+    listing.add_argument("--schema", action="store_true",
+                         help="print the scenario file reference instead (Markdown: every key, "
+                              "its allowed values, default, unit and meaning, from the "
+                              "configs' field specs; the one in docs/scenarios.md)")
     listing.set_defaults(func=_list_command)
 
     parser = subparsers.add_parser(

@@ -253,6 +253,17 @@ def test_scenarios_command_lists_names(capsys: pytest.CaptureFixture[str]) -> No
     assert len(lines) >= 8
 
 
+def test_scenarios_command_prints_the_schema_reference(capsys: pytest.CaptureFixture[str]
+                                                       ) -> None:
+    from scenarios.schema import schema_reference
+
+    args = build_parser().parse_args(["scenarios", "--schema"])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert out == schema_reference() + "\n"
+    assert "| `max_yaw_rate` | a number in (0, inf) | rad/s |" in out  # a controller key
+
+
 # ----------------------------------------------------------------------------- video
 
 
