@@ -246,7 +246,8 @@ class TrackerConfig:
                                       unit="gray levels", low=0.0)
 
     plus: PlusConfig | None = field(default=None, metadata=meta_of(
-        "Our additions (ADTrackPlus); null: the plain tracker."))
+        "Our additions (ADTrackPlus); null: the plain tracker. In a scenario, a mapping of "
+        "PlusConfig fields replaces the preset's whole PlusConfig."))
 
     def __post_init__(self) -> None:
         if isinstance(self.cn_table, os.PathLike):  # a path object is stored as its string

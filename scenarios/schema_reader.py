@@ -143,7 +143,13 @@ class Reader:
                 self.fail(sub, "missing required key", describe_type(hints[f.name], f.metadata))
         if extra_cls:
             values["overrides"] = MappingProxyType(overrides)
-        return cls(**values)
+        try:
+            return cls(**values)
+        except (InvalidField, InvalidFieldType) as exc:  # a limit between its fields
+            field_name = exc.where.removeprefix(f"{cls.__name__}.")
+            if field_name == exc.where:
+                raise
+            self.fail(f"{path}.{field_name}" if path else field_name, exc.problem, exc.allowed)
 
     def value(self, hint: Any, meta: Mapping[str, Any], data: object, path: str) -> Any:
         """``data`` checked against a field (:func:`adtrack.fields.check_value`), sections built.
@@ -164,15 +170,13 @@ class Reader:
 
         Checked and normalised against the field's spec when it has one, so a bad value
         is reported at its key; cross-field limits are the config's own, checked when it
-        is built. Fields without a spec pass as frozen YAML data.
+        is built. A field holding a config (``TrackerConfig.plus``) takes a mapping of
+        that config's fields. Fields without a spec pass as frozen YAML data.
         """
         meta = field_meta(config, name)
         if "doc" not in meta:
             return freeze(data)
-        try:
-            return check_value(typing.get_type_hints(config)[name], meta, freeze(data), path)
-        except (InvalidField, InvalidFieldType) as exc:
-            self.fail(exc.where, exc.problem, exc.allowed)
+        return self.value(typing.get_type_hints(config)[name], meta, freeze(data), path)
 
     def config_keys(self, config: type, data: object, path: str) -> Mapping[str, Any]:
         """A read-only mapping of fields of ``config`` (a scenario's ``controller``, ``mavlink``).

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+from adtrack.config import PlusConfig
 from scenarios.schema import (
     DEFAULT_SCENARIO,
     Scenario,
@@ -329,6 +330,27 @@ def test_override_values_are_normalised_like_the_config_fields() -> None:
     assert dict(scenario.sensor.overrides) == {"gain_max": 48.0,
                                                "white_balance": (1.0, 1.1, 1.2)}
     assert type(scenario.sensor.overrides["gain_max"]) is float
+
+
+def test_tracker_plus_takes_a_mapping_of_plus_config_fields() -> None:
+    # TrackerConfig.plus holds a config: in a file it is a mapping of PlusConfig fields,
+    # read like a section (each key at its path, the config's own limits at theirs)
+    scenario = scenario_from_mapping(minimal(tracker={"preset": "adtrack",
+                                                      "plus": {"illumination": "sequence",
+                                                               "bright_margin": 2}}))
+    assert scenario.tracker_config().plus == PlusConfig(illumination="sequence",
+                                                        bright_margin=2.0)
+    again = scenario_from_mapping(scenario.to_dict(), source="again.yaml")
+    assert again.tracker_config() == scenario.tracker_config()
+    for plus, path, allowed in [({"illumination": "daily"}, "tracker.plus.illumination",
+                                 "one of 'frame', 'sequence'"),
+                                ({"illumination_step": 0.5}, "tracker.plus.illumination_step",
+                                 "0 (off) or > 1"),
+                                ({"bright": 2}, "tracker.plus.bright", "bright_margin"),
+                                ("on", "tracker.plus", "a mapping with keys illumination")]:
+        error = error_of(minimal(tracker={"preset": "adtrack", "plus": plus}))
+        assert error.path == path
+        assert allowed in error.allowed
 
 
 def test_scenarios_pickle_for_worker_processes() -> None:
