@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
-from adtrack.fields import check_fields, from_mapping, invalid, like, spec
+from adtrack.fields import InvalidField, check_fields, from_mapping, invalid, like, spec
 from envs.mavlink_camera import GeoOrigin
 from envs.mavlink_dialect import mavlink
 from envs.mavlink_link import check_binding, parse_url
@@ -83,8 +83,9 @@ class BridgeConfig:
         if self.url is not None:
             try:
                 endpoint = parse_url(self.url)
-            except ValueError as error:
-                invalid(self, "url", f"a connection string ({error})")
+            except ValueError as error:  # its message quotes the url
+                raise InvalidField("BridgeConfig.url", str(error),
+                                   "a connection string (envs.mavlink_link)") from None
             check_binding(endpoint, self.allow_remote)
         if self.signing_key_file is not None and self.signing_passphrase is not None:
             invalid(self, "signing_passphrase", "null when signing_key_file is given (not both)")
