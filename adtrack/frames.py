@@ -127,6 +127,8 @@ def crop(
     left = math.floor(centre[1]) + 1 - w // 2
     if top >= 0 and left >= 0 and top + h <= image.shape[0] and left + w <= image.shape[1]:
         return image[top : top + h, left : left + w]
+    if h < 1 or w < 1:  # an empty window (nothing to replicate)
+        return np.empty((max(h, 0), max(w, 0), *image.shape[2:]), image.dtype)
     first_row, stop_row, above, below = _replicated_span(top, h, image.shape[0])
     first_col, stop_col, before, after = _replicated_span(left, w, image.shape[1])
     inside = image[first_row:stop_row, first_col:stop_col]

@@ -44,6 +44,12 @@ def test_crop_replicates_borders(centre, size):
         np.testing.assert_array_equal(got, clamped_crop(picture, centre, size))
 
 
+def test_crop_of_an_empty_window_outside_is_empty():
+    image = np.zeros((4, 5, 3), np.uint8)
+    expected = clamped_crop(image, (-20.0, 2.0), (0, 3))
+    assert crop(image, (-20.0, 2.0), (0, 3)).shape == expected.shape == (0, 3, 3)
+
+
 def test_crop_wholly_outside_repeats_the_nearest_pixels():
     image = np.arange(4 * 5, dtype=np.uint8).reshape(4, 5)
     # Columns floor(2) + 1 - 3 // 2 + (0, 1, 2) = 2, 3, 4 of the first row, three times.
