@@ -448,8 +448,9 @@ class World:
             pos, quat = p.getBasePositionAndOrientation(self.drone.body_id,
                                                         physicsClientId=self.client)
             rot = rotation_from_quaternion(quat)
-            out.append(spot.moved(tuple(np.asarray(pos) + rot @ np.asarray(spot.position)),
-                                  tuple(rot @ np.asarray(spot.direction))))
+            position = np.asarray(pos) + rot @ np.asarray(spot.position)
+            direction = rot @ np.asarray(spot.direction)
+            out.append(spot.moved(tuple(position.tolist()), tuple(direction.tolist())))
         return out
 
     def body_ids_of_target(self, index: int) -> tuple[int, ...]:
