@@ -33,8 +33,9 @@ class PlusConfig:
     before any feature is computed (frame pixels; 0: none), applied when the frame's
     estimated noise as the features see it (:meth:`adtrack.plus.ADTrackPlus._image`: the
     frame's, :func:`adtrack.plus.noise_sigma`, over the scale when the window is
-    area-averaged down to the template) is above ``dark_denoise_above`` (2 gray levels),
-    and until it falls below ``dark_denoise_above / dark_denoise_margin`` (1.5: 1.33).
+    area-averaged down to the template) is above ``dark_denoise_above`` (2 gray levels);
+    where the window is area-averaged (scale > 1), until it falls below
+    ``dark_denoise_above / dark_denoise_margin`` (1.5: 1.33).
     ``loss_evidence`` ("count"): with ``TrackerConfig.redetect``, doubtful frames add to and
     reliable frames take from a count that declares the loss at ``redetect_after``
     (:class:`adtrack.plus.HysteresisRedetector`); "run": the faithful rule,

@@ -338,10 +338,11 @@ class ADTrackPlus(ADTrack):
         The noise the features see is the frame's (:func:`noise_sigma`) divided by the
         current scale (frame pixels per patch pixel) when that is above 1, as the search
         window is then area-averaged down to the template and its noise falls by that
-        factor.  The frame is noisy above ``dark_denoise_above``, no longer below
-        ``dark_denoise_above / dark_denoise_margin``, and in between as the last dark
-        frame was (:attr:`noisy_history`; one verdict per frame, this being called once
-        per frame by ``init`` and ``update``).
+        factor.  The frame is noisy above ``dark_denoise_above``; while the scale is above
+        1 (the seen noise then moves with the scale every frame) it stays noisy until the
+        noise falls below ``dark_denoise_above / dark_denoise_margin`` (hysteresis).
+        :attr:`noisy_history` keeps the verdicts (this is called once per frame, by
+        ``init`` and ``update``).
         """
         image = super()._image(frame)
         sigma = self.plus.dark_denoise_sigma
@@ -350,7 +351,8 @@ class ADTrackPlus(ADTrack):
             return image
         seen = noise_sigma(image) / max(self._scale, 1.0)
         above = self.plus.dark_denoise_above
-        if seen > above or seen < above / self.plus.dark_denoise_margin:
+        margin = self.plus.dark_denoise_margin if self._scale > 1 else 1.0
+        if seen > above or seen < above / margin:
             self._noisy = seen > above
         self.noisy_history.append(self._noisy)
         return cv2.GaussianBlur(image, (0, 0), sigma) if self._noisy else image
