@@ -63,7 +63,7 @@ regression:  # baseline: python -m scenarios.regression --baseline bridge_occlus
         flagged: true  # measured flagged at 6.44 s
     - tracker: adtrack_plus  # ours (docs/adtrack_plus.md): loss rule, model roll-back, search
       outcome: holds
-      min_lock_fraction: 0.65  # measured 0.707 (seed 0); margin 0.05
+      min_lock_fraction: 0.77  # measured 0.827 (seed 0); margin 0.05
       max_longest_loss_s: 1.9  # measured 1.360 s (seed 0); margin 0.5 s
       occlusion:
         min_hidden_s: 0.5
