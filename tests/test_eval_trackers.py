@@ -86,3 +86,48 @@ def test_module_spec_and_unknown_names():
 def test_adapter_refuses_missing_kinds():
     with pytest.raises(ValueError, match="has no NoSuch tracker"):
         tr.OpenCVTracker("NoSuch")
+
+
+def _track_small_box(kind: str, width: int, height: int, queue) -> None:
+    """Child process: track a width x height px blob moving 1 px right per frame (64 x 48)."""
+    frames, boxes = [], []
+    for i in range(12):
+        frame = np.full((48, 64, 3), 20, np.uint8)
+        frame[20:20 + height, 10 + i:10 + width + i] = 230
+        frames.append(frame)
+        boxes.append((10.0 + i, 20.0, float(width), float(height)))
+    tracker = tr.OpenCVTracker(kind)
+    tracker.init(frames[0], boxes[0])
+    queue.put([tracker.update(f).box for f in frames[1:]])
+
+
+@pytest.mark.parametrize("kind", sorted(tr.MIN_INIT_SIDE))
+def test_small_boxes_start_instead_of_hanging(kind: str) -> None:
+    # OpenCV 5.1's MIL and Boosting never return from init on a 5 x 2 box: the adapter
+    # starts them on the box grown to MIN_INIT_SIDE and reports the box's own size.
+    import multiprocessing
+
+    if f"cv2_{kind.lower()}" not in tr.opencv_trackers():
+        pytest.skip(f"this cv2 build has no {kind} tracker")
+    # a box under the least side: 5 x 2 for MIL and Boosting, 1 x 1 for the others
+    width, height = (5, 2) if tr.MIN_INIT_SIDE[kind] > 5 else (1, 1)
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    child = context.Process(target=_track_small_box, args=(kind, width, height, queue))
+    child.start()
+    child.join(120)
+    if child.is_alive():
+        child.kill()
+        pytest.fail(f"{kind}: init or update did not return within 120 s")
+    assert child.exitcode == 0
+    boxes = queue.get(timeout=5)
+    assert all(b[2:] == (width, height) for b in boxes)
+    if kind == "MIL":  # it follows the blob: 11 px right over the frames
+        assert abs(boxes[-1][0] - 21.0) < 3.0 and abs(boxes[-1][1] - 20.0) < 3.0
+
+
+def test_grown_rectangle_stays_inside_the_image() -> None:
+    assert tr._grown_rect((10, 20, 5, 2), 8, 64, 48) == (9, 17, 8, 8)
+    assert tr._grown_rect((0, 0, 2, 2), 8, 64, 48) == (0, 0, 8, 8)
+    assert tr._grown_rect((62, 46, 2, 2), 8, 64, 48) == (56, 40, 8, 8)
+    assert tr._grown_rect((10, 20, 12, 2), 8, 64, 48) == (10, 17, 12, 8)

@@ -45,6 +45,13 @@ from adtrack.interface import (
 OPENCV_CONTRIB = "opencv-contrib-python-headless"
 #: Kinds only the contrib build has.
 CONTRIB_KINDS = frozenset({"CSRT", "KCF", "MOSSE", "Boosting", "MedianFlow", "TLD"})
+#: Least width and height (pixels) each OpenCV tracker is started with. Measured with
+#: OpenCV 5.1 (main and contrib builds): MIL's and Boosting's ``init`` never returns on a
+#: box under about 8 px a side (5 x 2, 4 x 4; 8 x 8 returns), TLD's never returns on a
+#: 1 x 1 box, and CSRT and MOSSE raise on one. A smaller box is grown about its centre to
+#: this size (kept inside the image) for OpenCV, and reported at its own size about the
+#: tracked centre (:class:`OpenCVTracker`).
+MIN_INIT_SIDE: dict[str, int] = {"MIL": 8, "Boosting": 8, "TLD": 2, "CSRT": 2, "MOSSE": 2}
 #: OpenCV tracker kinds probed, in the order they are listed.
 OPENCV_KINDS: tuple[str, ...] = (
     "CSRT", "KCF", "MIL", "MOSSE", "Boosting", "MedianFlow", "TLD", "GOTURN",
@@ -66,6 +73,16 @@ def _opencv_constructor(kind: str) -> Callable[[], Any] | None:
     return None
 
 
+def _grown_rect(rect: tuple[int, int, int, int], least: int, width: int,
+                height: int) -> tuple[int, int, int, int]:
+    """``rect`` grown about its centre to at least ``least`` px a side, inside the image."""
+    x, y, w, h = rect
+    new_w, new_h = min(max(w, least), width), min(max(h, least), height)
+    new_x = min(max(x - (new_w - w) // 2, 0), width - new_w)
+    new_y = min(max(y - (new_h - h) // 2, 0), height - new_h)
+    return new_x, new_y, new_w, new_h
+
+
 class OpenCVTracker:
     """Adapter giving an OpenCV tracker the toolkit's interface.
 
@@ -73,6 +90,11 @@ class OpenCVTracker:
     the initial box is rounded to whole pixels (width and height at least 1), and the
     returned rectangle is reported as floats. When OpenCV reports a failure the last box
     is kept (OPE needs a box in every frame) and ``confidence`` is 0.
+
+    Small boxes: some OpenCV trackers hang or raise when started on a box of a few
+    pixels (:data:`MIN_INIT_SIDE`). Those start on the box grown about its centre to
+    that size, kept inside the image, and every reported box has the initial box's own
+    width and height and moves as OpenCV's rectangle moves.
 
     Confidence: OpenCV's trackers say only ok / not ok, so ``confidence`` is 1.0 when
     ``update`` succeeded (and on ``init``) and 0.0 when it failed; the declared
@@ -110,6 +132,8 @@ class OpenCVTracker:
         self.kind = kind
         self._tracker = tracker
         self._box: Box = (0.0, 0.0, 0.0, 0.0)
+        self._grown = False
+        self._offset = (0.0, 0.0)  # initial box centre minus the grown rectangle's centre
 
     @staticmethod
     def _bgr(frame: np.ndarray) -> np.ndarray:
@@ -121,6 +145,12 @@ class OpenCVTracker:
         """Initialise on ``frame`` (RGB or grey uint8) with 0-based ``(x, y, w, h)``."""
         x, y, w, h = (float(v) for v in box)
         rect = (round(x), round(y), max(1, round(w)), max(1, round(h)))
+        least = MIN_INIT_SIDE.get(self.kind, 1)
+        self._grown = rect[2] < least or rect[3] < least
+        if self._grown:
+            rect = _grown_rect(rect, least, frame.shape[1], frame.shape[0])
+            self._offset = (x + w / 2 - (rect[0] + rect[2] / 2),
+                            y + h / 2 - (rect[1] + rect[3] / 2))
         self._tracker.init(self._bgr(frame), rect)
         self._box = (x, y, w, h)
         return BoxResult(self._box, score=1.0, confidence=1.0)
@@ -129,7 +159,13 @@ class OpenCVTracker:
         """Track into ``frame``; see the class notes on failures."""
         ok, rect = self._tracker.update(self._bgr(frame))
         if ok:
-            self._box = tuple(float(v) for v in rect)  # type: ignore[assignment]
+            rx, ry, rw, rh = (float(v) for v in rect)
+            if self._grown:  # the initial box's own size, where its centre moved to
+                w, h = self._box[2], self._box[3]
+                cx, cy = rx + rw / 2 + self._offset[0], ry + rh / 2 + self._offset[1]
+                self._box = (cx - w / 2, cy - h / 2, w, h)
+            else:
+                self._box = (rx, ry, rw, rh)
         return BoxResult(self._box, score=float(ok), confidence=1.0 if ok else 0.0)
 
 
