@@ -168,15 +168,18 @@ class Reader:
     def override(self, config: type, name: str, data: object, path: str) -> Any:
         """``data`` for field ``name`` of ``config`` (a section's ``EXTRA`` class) at ``path``.
 
-        Checked and normalised against the field's spec when it has one, so a bad value
-        is reported at its key; cross-field limits are the config's own, checked when it
-        is built. A field holding a config (``TrackerConfig.plus``) takes a mapping of
-        that config's fields. Fields without a spec pass as frozen YAML data.
+        Checked against the field's spec when it has one, so a bad value is reported at
+        its key; cross-field limits are the config's own, checked when it is built. The
+        value is kept as written (frozen YAML data: ``2`` stays ``2``, so a scenario's
+        dump and its sweep digest do not depend on the check), except that a field
+        holding a config (``TrackerConfig.plus``) takes a mapping of that config's fields
+        and holds the config built from it.
         """
         meta = field_meta(config, name)
         if "doc" not in meta:
             return freeze(data)
-        return self.value(typing.get_type_hints(config)[name], meta, freeze(data), path)
+        checked = self.value(typing.get_type_hints(config)[name], meta, freeze(data), path)
+        return checked if dataclasses.is_dataclass(checked) else freeze(data)
 
     def config_keys(self, config: type, data: object, path: str) -> Mapping[str, Any]:
         """A read-only mapping of fields of ``config`` (a scenario's ``controller``, ``mavlink``).

@@ -324,12 +324,17 @@ def test_reference_lists_the_override_keys_from_the_config_specs() -> None:
             assert f"| `{f.name}` |" in reference, f.name
 
 
-def test_override_values_are_normalised_like_the_config_fields() -> None:
+def test_override_values_are_kept_as_written_and_normalised_by_the_config() -> None:
+    # The reader checks an override against its field's spec but keeps the value as
+    # written, so a scenario's dump (and its sweep digest) is what the file says; the
+    # config built from it normalises (48 -> 48.0, a list -> a tuple).
     scenario = scenario_from_mapping(minimal(sensor={"gain_max": 48,
                                                      "white_balance": [1, 1.1, 1.2]}))
-    assert dict(scenario.sensor.overrides) == {"gain_max": 48.0,
-                                               "white_balance": (1.0, 1.1, 1.2)}
-    assert type(scenario.sensor.overrides["gain_max"]) is float
+    assert dict(scenario.sensor.overrides) == {"gain_max": 48, "white_balance": (1, 1.1, 1.2)}
+    assert type(scenario.sensor.overrides["gain_max"]) is int
+    assert scenario.to_dict()["sensor"]["gain_max"] == 48
+    config = dataclasses.replace(SensorConfig(), **scenario.sensor.overrides)
+    assert type(config.gain_max) is float and config.white_balance == (1.0, 1.1, 1.2)
 
 
 def test_tracker_plus_takes_a_mapping_of_plus_config_fields() -> None:
