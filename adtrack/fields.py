@@ -57,8 +57,6 @@ T = TypeVar("T")
 #: Longest excerpt of an offending value in an error message, characters.
 MAX_EXCERPT_CHARS = 120
 
-#: Metadata keys of a field spec.
-SPEC_KEYS = ("doc", "unit", "low", "high", "low_open", "high_open", "choices", "min_items")
 
 
 # ----------------------------------------------------------------------------- declaring
