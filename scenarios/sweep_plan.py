@@ -137,12 +137,22 @@ class RunTask:
                 "duration_s": self.duration_s}
 
 
+#: Scenario sections that do not change a run (its text and its regression expectations):
+#: editing them keeps a sweep directory's results valid.
+NOT_RUN_KEYS = ("description", "regression")
+
+
 @dataclass(frozen=True)
 class _PlannedScenario:
     name: str
     source: str
     text: str | None
     fingerprint: str
+    legacy_fingerprint: str
+
+
+def _digest(content: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _plan_scenario(source: str, spec: SweepSpec) -> _PlannedScenario:
@@ -156,8 +166,9 @@ def _plan_scenario(source: str, spec: SweepSpec) -> _PlannedScenario:
     text = None
     if Path(source).suffix in (".yaml", ".yml"):
         text = Path(source).read_text(encoding="utf-8")
-    digest = hashlib.sha256(json.dumps(scenario.to_dict(), sort_keys=True).encode()).hexdigest()
-    return _PlannedScenario(scenario.name, source, text, digest[:16])
+    content = scenario.to_dict()
+    run_content = {key: value for key, value in content.items() if key not in NOT_RUN_KEYS}
+    return _PlannedScenario(scenario.name, source, text, _digest(run_content), _digest(content))
 
 
 def plan(spec: SweepSpec, scratch: Path | None = None
@@ -165,7 +176,10 @@ def plan(spec: SweepSpec, scratch: Path | None = None
     """The runs of a sweep, seed-major (an early stop leaves every cell some seeds).
 
     Returns the tasks and the settings that every invocation on the same ``OUT``
-    must share (:meth:`scenarios.sweep_store.SweepStore.prepare`).
+    must share (:meth:`scenarios.sweep_store.SweepStore.prepare`). A scenario's
+    fingerprint covers what changes its runs (not its ``description`` or
+    ``regression`` sections); ``legacy_scenarios`` holds the whole-file fingerprints
+    that directories swept before that distinction recorded.
 
     Raises
     ------
@@ -186,7 +200,8 @@ def plan(spec: SweepSpec, scratch: Path | None = None
     settings = {"controller": spec.controller,
                 "resolution": None if spec.resolution is None else list(spec.resolution),
                 "duration_s": spec.duration_s,
-                "scenarios": {s.name: s.fingerprint for s in scenarios}}
+                "scenarios": {s.name: s.fingerprint for s in scenarios},
+                "legacy_scenarios": {s.name: s.legacy_fingerprint for s in scenarios}}
     return tasks, settings
 
 

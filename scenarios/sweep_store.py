@@ -128,6 +128,9 @@ class SweepStore:
         ``settings`` holds ``controller``, ``resolution``, ``duration_s`` and
         ``scenarios`` (name -> fingerprint of the scenario as run). They must equal
         those of earlier invocations on ``OUT``; a scenario new to ``OUT`` is added.
+        An optional ``legacy_scenarios`` (name -> the fingerprint an older version
+        recorded for the same content) is accepted in place of the current one, and
+        the record is brought up to date.
 
         Raises
         ------
@@ -136,14 +139,17 @@ class SweepStore:
         """
         recorded = read_settings(self.out)
         merged = dict(settings)
+        legacy = merged.pop("legacy_scenarios", {})
         if recorded is not None:
-            for key, value in settings.items():
+            for key, value in merged.items():
                 if key != "scenarios" and recorded.get(key) != value:
                     raise SweepStoreError(
                         f"{self.out} holds a sweep with {key} = {recorded.get(key)!r}, this "
                         f"one asks {value!r}: use another --out (or the same {key})")
             scenarios = dict(recorded.get("scenarios", {}))
             for name, fingerprint in settings["scenarios"].items():
+                if name in legacy and scenarios.get(name) == legacy[name]:
+                    scenarios[name] = fingerprint
                 if scenarios.setdefault(name, fingerprint) != fingerprint:
                     raise SweepStoreError(
                         f"scenario {name!r} differs from the one swept into {self.out} (its "

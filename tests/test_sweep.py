@@ -108,6 +108,43 @@ def test_plan_is_seed_major_and_names_are_unique(tmp_path: Path) -> None:
         plan(SweepSpec(scenarios=("urban_night_car", str(copy)), seeds=(0,)))
 
 
+def test_fingerprint_ignores_description_and_regression(tmp_path: Path) -> None:
+    """Editing a scenario's text or its regression expectations keeps its sweeps valid."""
+    source = Path("scenarios/urban_night_car.yaml").read_text(encoding="utf-8")
+    assert "\nregression:" in source and "\ndescription:" in source
+
+    def fingerprints(text: str) -> tuple[str, str]:
+        path = tmp_path / "urban_night_car.yaml"
+        path.write_text(text, encoding="utf-8")
+        settings = plan(SweepSpec(scenarios=(str(path),), seeds=(0,)))[1]
+        return settings["scenarios"]["urban_night_car"], \
+            settings["legacy_scenarios"]["urban_night_car"]
+
+    base, legacy = fingerprints(source)
+    edited = source.replace("\ndescription:", "\ndescription: edited,", 1) \
+        .replace("  duration_s: 6\n  seeds: [0]", "  duration_s: 5\n  seeds: [0]", 1)
+    assert edited.count("duration_s: 5") == 1
+    same, other_legacy = fingerprints(edited)
+    assert same == base and other_legacy != legacy
+    changed, _ = fingerprints(source.replace("\nduration_s: 20", "\nduration_s: 19", 1))
+    assert "\nduration_s: 20" in source and changed != base
+
+
+def test_store_accepts_a_legacy_fingerprint_and_updates_it(tmp_path: Path) -> None:
+    settings = {"controller": "ibvs", "resolution": [96, 72], "duration_s": 1.0,
+                "scenarios": {"a": "old"}}
+    with SweepStore(tmp_path) as store:
+        store.prepare(settings)  # a directory swept with whole-file fingerprints
+    with SweepStore(tmp_path) as store:
+        store.prepare({**settings, "scenarios": {"a": "new"}, "legacy_scenarios": {"a": "old"}})
+        assert json.loads((tmp_path / "sweep.json").read_text())["scenarios"] == {"a": "new"}
+        store.prepare({**settings, "scenarios": {"a": "new"}, "legacy_scenarios": {"a": "x"}})
+        with pytest.raises(SweepStoreError, match="scenario 'a' differs"):
+            store.prepare({**settings, "scenarios": {"a": "newer"},
+                           "legacy_scenarios": {"a": "old"}})
+    assert "legacy_scenarios" not in json.loads((tmp_path / "sweep.json").read_text())
+
+
 # ----------------------------------------------------------------------------- store
 
 
