@@ -58,6 +58,12 @@ class PlusConfig:
     re-acquisition and at an illumination step (as at ``init``: the next frame reads 1), so
     the confidence compares the target with itself since then, not with how it looked
     before the loss or under the old light (the loop's loss detector reads it).
+    ``camera_motion`` (False): use the camera's rotation since the previous frame when the
+    caller gives it (:meth:`adtrack.plus.ADTrackPlus.camera_motion`, the closed loop's IMU
+    and gimbal): the search centre is the previous centre mapped by that homography plus
+    the target's own image velocity measured in the rotation-compensated frame; the
+    re-detection's remembered centres move with the image. Recorded sequences give no
+    rotation, so this changes nothing there.
     """
 
     illumination: str = spec("frame", "When a frame is judged dark: every frame, or once on "
@@ -85,6 +91,8 @@ class PlusConfig:
                                          "reference (False: redetect_accept).")
     restart_confidence: bool = spec(True, "Restart the confidence's running APCE mean at a "
                                           "re-acquisition and an illumination step.")
+    camera_motion: bool = spec(False, "Move the search centre by the camera's rotation "
+                                      "since the previous frame, when given.")
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -14,8 +14,26 @@ where ``result`` has ``.box`` (``(x, y, w, h)``, 0-based float pixels) and
 ``.confidence`` (float; higher is surer). :class:`adtrack.tracker.ADTrack` returns
 :class:`adtrack.tracker.TrackResult`; adapters return :class:`BoxResult`. Optional:
 ``retarget(frame, box)`` restarts the tracker on another region (without it the loop
-builds a fresh tracker from the spec and calls ``init``), and ``confidence_level``
-(see :func:`confidence_level`).
+builds a fresh tracker from the spec and calls ``init``), ``confidence_level``
+(see :func:`confidence_level`), and ``camera_motion(homography)`` (below).
+
+Camera motion
+-------------
+A tracker with a ``camera_motion(homography)`` method is told, before each
+``update``, how the camera rotated since the previous frame: ``homography`` is the
+(3, 3) float64 image-to-image map of that rotation, ``H = K R K^-1``
+(:mod:`adtrack.camera_motion`), from the previous frame to the one ``update`` is about
+to get, in the boxes' coordinates (``(u, v, 1)``, 0-based continuous pixels, ``u`` the
+column), scaled to ``H[2, 2] = 1``. It holds the intrinsics, so the tracker needs
+nothing else. It maps far scene points exactly and near ones up to the camera's
+translation, so a static point moves by it; a target the camera follows moves by it
+plus its own image motion. The closed loop (:class:`envs.loop.PursuitLoop`) computes it
+from the drone's attitude and the gimbal angles (what an IMU and the gimbal encoders
+give) and calls the method only on trackers that have it; the OPE runner (recorded
+sequences) never calls it. Trackers without it (plugins, OpenCV, dlib, the faithful
+presets) are unaffected; ``adtrack_plus`` uses it with ``PlusConfig.camera_motion``
+(:meth:`adtrack.plus.ADTrackPlus.camera_motion`). An implementation should check the
+matrix with :func:`adtrack.camera_motion.check_homography` (3x3, finite, invertible).
 
 Specs
 -----

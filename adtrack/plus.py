@@ -27,6 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from adtrack.camera_motion import check_homography, map_centre
 from adtrack.config import PlusConfig, TrackerConfig
 from adtrack.enhancer import log_average_luminance
 from adtrack.errors import InvalidValue
@@ -294,6 +295,40 @@ class ADTrackPlus(ADTrack):
             self._keep_snapshot(red.reliable_frames)
         self.dark_history.append(self._dark)
         return result
+
+    def camera_motion(self, homography: Any) -> None:
+        """Take the camera's rotation since the previous frame, before the next :meth:`update`.
+
+        ``homography`` is the 3x3 image-to-image map of that rotation, previous frame ->
+        the frame about to be tracked (pixels, 0-based, :mod:`adtrack.camera_motion`).
+        With ``PlusConfig.camera_motion`` the centre (and, with re-detection, its last
+        reliable centre and the centre tracked at a loss) is mapped by it; the next
+        search then starts at the mapped centre plus the motion prior's velocity, which
+        is thereby the target's own image motion in the rotation-compensated frame.
+        Without it, or before :meth:`init`, the matrix is checked and ignored.
+
+        Raises
+        ------
+        InvalidValue
+            For a matrix that is not 3x3, finite and invertible.
+        """
+        matrix = check_homography(homography)
+        if not (self.plus.camera_motion and self._initialised):
+            return
+        self._pos = self._moved(matrix, self._pos)
+        red = self._redetector
+        if red is not None:
+            red.reliable_pos = self._moved(matrix, red.reliable_pos)
+            if isinstance(red, HysteresisRedetector) and red.tracked_at_loss is not None:
+                red.tracked_at_loss = self._moved(matrix, red.tracked_at_loss)
+
+    def _moved(self, homography: np.ndarray, centre: np.ndarray) -> np.ndarray:
+        """``centre`` (row, col px) mapped by ``homography``, kept near the image (``_inside``).
+
+        A centre the rotation sends to infinity (behind the camera) stays where it was.
+        """
+        mapped = map_centre(homography, centre)
+        return self._inside(mapped) if np.all(np.isfinite(mapped)) else centre
 
     def _restart_confidence(self) -> None:
         """With ``PlusConfig.restart_confidence``: the APCE mean restarts (next confidence 1).

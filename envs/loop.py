@@ -7,7 +7,9 @@ One :meth:`PursuitLoop.step` is one camera frame:
    frame time, the gimbal moving at its commanded rates
    (:meth:`sim.session.Session.step`: physics, render, night camera model, truth);
 2. the tracker updates on the 8-bit frame (any tracker of :mod:`adtrack.interface`,
-   named by a spec: an ADTrack preset, an adapter or a plugin);
+   named by a spec: an ADTrack preset, an adapter or a plugin); a tracker with a
+   ``camera_motion`` method is first given the homography of the camera's rotation
+   since the previous frame (:attr:`LoopStep.camera_homography`);
 3. the loss detector turns its confidence into a status (:mod:`envs.loss`);
 4. the controller (:mod:`envs.servo`) computes the next vehicle setpoint and gimbal
    rates from the tracked box (``"ibvs"``) or from the ground-truth box
@@ -26,12 +28,20 @@ with status ``TRACKING`` while that box overlaps the image and ``LOST`` otherwis
 the tracker, if any, still runs on every frame so that it can be scored on an
 ideally flown trajectory.
 
-A tracker that fails on a frame (its ``update`` raises, or returns a box that is not
-finite, has no area or lies wholly outside the image, or a confidence that is not
-finite) does not stop the loop: the frame has no track and status ``LOST``, the
-failure is logged once per run (tracker spec, frame index, reason) and counted
-(:attr:`PursuitLoop.tracker_errors`, :attr:`LoopStep.tracker_error`), and the
-tracker is asked again on the next frame.
+A tracker that fails on a frame (its ``camera_motion`` or ``update`` raises, or
+``update`` returns a box that is not finite, has no area or lies wholly outside the
+image, or a confidence that is not finite) does not stop the loop: the frame has no
+track and status ``LOST``, the failure is logged once per run (tracker spec, frame
+index, reason) and counted (:attr:`PursuitLoop.tracker_errors`,
+:attr:`LoopStep.tracker_error`), and the tracker is asked again on the next frame.
+
+The camera-motion homography is ``K R K^-1``
+(:func:`adtrack.camera_motion.rotation_homography`) of the rotation between the camera
+orientations of the two frames, from the drone's attitude and the gimbal angles as the
+simulator has them: what an IMU and the gimbal encoders measure.
+``LoopConfig.gyro_noise_rad`` adds a measurement error: each frame's rotation is
+composed with a random rotation whose axis-angle vector has that standard deviation per
+axis (seeded by the episode seed, as the world is).
 
 Coordinates and units are those of :mod:`sim`: boxes ``(x, y, w, h)`` in 0-based
 pixels, world ENU metres, setpoints in the body-yaw frame (:mod:`sim.control`).
@@ -48,7 +58,9 @@ from typing import Any, TypeVar
 
 import numpy as np
 import pybullet as p
+from scipy.spatial.transform import Rotation
 
+from adtrack.camera_motion import rotation_homography
 from adtrack.errors import InvalidType, InvalidValue
 from adtrack.eval.metrics import iou as box_iou
 from adtrack.fields import InvalidFieldType, check_fields, excerpt, required, spec, spec_factory
@@ -71,6 +83,9 @@ LOG = logging.getLogger(__name__)
 _Loop = TypeVar("_Loop", bound="LoopBase")
 #: Stages timed per frame, milliseconds, in :attr:`LoopStep.stage_ms`.
 STAGES = ("physics", "render", "night", "truth", "tracker", "controller")
+#: Stream of the gyro-noise generator among the episode seed's children (apart from the
+#: world's and the sensor's streams).
+_GYRO_STREAM = 0x67797230
 
 
 @dataclass(frozen=True)
@@ -93,6 +108,9 @@ class LoopConfig:
     duration_s: float = spec(30.0, "Episode length (the env's truncation; the loop itself "
                                    "runs as long as it is stepped).", unit="s", low=0.0,
                              low_open=True)
+    gyro_noise_rad: float = spec(0.0, "Error of the camera rotation given to the tracker: "
+                                      "standard deviation per axis and frame (IMU and "
+                                      "gimbal encoders).", unit="rad", low=0.0)
 
     def __post_init__(self) -> None:
         try:  # a mapping or pairs, made the stored form before the field checks
@@ -213,6 +231,10 @@ class LoopStep:
         shared machine CPU time does not include waiting for a core).
     tracker_error : str or None
         Why the tracker failed on this frame (see the module docstring), else None.
+    camera_homography : (3, 3) float64 or None
+        Image-to-image homography of the camera's rotation from the previous frame to
+        this one (pixels, 0-based; with ``LoopConfig.gyro_noise_rad``, as measured), the
+        matrix a tracker's ``camera_motion`` got; None on frame 0.
     """
 
     index: int
@@ -231,6 +253,7 @@ class LoopStep:
     crashed: bool
     stage_ms: dict[str, float]
     tracker_error: str | None = None
+    camera_homography: np.ndarray | None = None
 
     @property
     def terminated(self) -> bool:
@@ -390,6 +413,10 @@ class PursuitLoop(LoopBase):
         self.tracker_errors = 0
         self.first_tracker_error: dict[str, Any] | None = None
         self._tracking = False
+        self._camera_matrix = self.intrinsics.matrix()
+        self._rotation = np.eye(3)
+        self._gyro_episodes = np.random.SeedSequence([config.seed, _GYRO_STREAM])
+        self._gyro = np.random.default_rng(0)
 
     @property
     def tracking(self) -> bool:
@@ -412,6 +439,10 @@ class PursuitLoop(LoopBase):
             or the gimbal's initial pitch).
         """
         frame = self.session.reset(seed)
+        if seed is not None:
+            self._gyro_episodes = np.random.SeedSequence([int(seed), _GYRO_STREAM])
+        self._gyro = np.random.default_rng(self._gyro_episodes.spawn(1)[0])
+        self._rotation = self.session.camera.pose_in(self.world).rotation
         truth = frame.truth
         box = _finite_box(truth.visible_box)
         if box is None:
@@ -462,10 +493,11 @@ class PursuitLoop(LoopBase):
         self._override(setpoint, gimbal_rates)
         frame = self.session.step()
         truth = frame.truth
+        homography = self._camera_homography()
 
         start = time.thread_time()
-        track, error = self._update_tracker(frame.image, frame.index) if self._tracking else \
-            (None, None)
+        track, error = self._update_tracker(frame.image, frame.index, homography) \
+            if self._tracking else (None, None)
         tracker_ms = 1e3 * (time.thread_time() - start)
 
         start = time.thread_time()
@@ -485,7 +517,7 @@ class PursuitLoop(LoopBase):
         controller_ms = 1e3 * (time.thread_time() - start)
         iou = math.nan if track is None else self._iou(track.box, truth)
         self.last = self._record(frame, track, status, iou, command, tracker_ms, controller_ms,
-                                 error)
+                                 error, homography)
         return self.last
 
     def retarget(self, box: object) -> None:
@@ -573,14 +605,38 @@ class PursuitLoop(LoopBase):
         self.loss.reset(confidence_level(tracker))
         return tracker, result
 
-    def _update_tracker(self, image: np.ndarray, index: int) -> tuple[Any, str | None]:
-        """The tracker's result on this frame, or ``(None, reason)`` when it failed."""
+    def _camera_homography(self) -> np.ndarray:
+        """The homography of the camera's rotation since the last frame, as measured.
+
+        From the camera orientation (drone attitude and gimbal angles) at the last frame
+        and now, the current one composed with the gyro error (see the module docstring).
+        """
+        rotation = self.session.camera.pose_in(self.world).rotation
+        previous, self._rotation = self._rotation, rotation
+        sigma = self.config.gyro_noise_rad
+        if sigma > 0:
+            error = Rotation.from_rotvec(self._gyro.normal(0.0, sigma, 3)).as_matrix()
+            rotation = rotation @ error.T
+        return rotation_homography(self._camera_matrix, previous, rotation)
+
+    def _update_tracker(self, image: np.ndarray, index: int,
+                        homography: np.ndarray) -> tuple[Any, str | None]:
+        """The tracker's result on this frame, or ``(None, reason)`` when it failed.
+
+        A tracker with a ``camera_motion`` method gets ``homography`` first (its failure
+        there is a failure on the frame too).
+        """
         assert self.tracker is not None
+        method = "camera_motion"
         try:
+            move = getattr(self.tracker, "camera_motion", None)
+            if callable(move):
+                move(homography)
+            method = "update"
             result = self.tracker.update(image)
             reason = self._bad_result(result)
         except Exception as exc:  # a plugin's failure is a lost frame, not a crashed run
-            reason = f"update raised {type(exc).__name__}: {exc}"
+            reason = f"{method} raised {type(exc).__name__}: {exc}"
         if reason is None:
             return result, None
         self.tracker_errors += 1
@@ -632,7 +688,8 @@ class PursuitLoop(LoopBase):
 
     def _record(self, frame: Any, track: TrackOutput | None, status: TrackStatus, iou: float,
                 command: ServoCommand | None, tracker_ms: float,
-                controller_ms: float, tracker_error: str | None = None) -> LoopStep:
+                controller_ms: float, tracker_error: str | None = None,
+                homography: np.ndarray | None = None) -> LoopStep:
         drone = self.world.drone.state()
         gimbal = self.session.camera.gimbal
         stage = {name: float(self.session.last_timing_ms.get(name, 0.0)) for name in STAGES}
@@ -645,4 +702,5 @@ class PursuitLoop(LoopBase):
             servo_mode=None if command is None else command.mode,
             gimbal_pitch_rad=gimbal.pitch_rad, gimbal_yaw_rad=gimbal.yaw_rad, drone=drone,
             crashed=self._crashed(drone), stage_ms=stage, tracker_error=tracker_error,
+            camera_homography=homography,
         )
