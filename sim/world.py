@@ -155,6 +155,14 @@ def _seed_sequence(seed: object) -> np.random.SeedSequence:
     return np.random.SeedSequence(check_argument(seed, "World.seed", int, low=0))
 
 
+#: How many times :meth:`World.reset` draws the targets for a drone start in free space.
+DRONE_START_DRAWS = 20
+
+
+class DroneStartBlocked(InvalidValue):
+    """The drone's start position is inside an obstacle."""
+
+
 class World:
     """The night world: one PyBullet DIRECT client, reset without rebuilding it.
 
@@ -329,10 +337,17 @@ class World:
             New episode seed; None continues the sequence of episodes from the last
             seed (so a fixed first seed gives a fixed sequence of episodes).
 
+        A drone start that follows the first target (no fixed ``drone_start.position``)
+        and falls inside an obstacle (a bridge deck above a pedestrian, say) draws the
+        targets again from their generators, up to :data:`DRONE_START_DRAWS` times: the
+        episode stays a function of the seed, and a seed whose first draw was free is
+        unchanged.
+
         Raises
         ------
         ValueError
-            When a target or the drone would start inside an obstacle.
+            When a target would start inside an obstacle, or the drone would after every
+            draw.
         """
         if seed is not None:
             self._episodes = _seed_sequence(seed)
@@ -341,9 +356,24 @@ class World:
         self.time_s = 0.0
         self.wind.reset(np.random.default_rng(wind_seq))
         self._reset_flicker(episode.spawn(1)[0])
+        rngs = [np.random.default_rng(seq) for seq in target_seqs]
+        draws = 1 if self.config.drone_start.position is not None else DRONE_START_DRAWS
+        for draw in range(draws):
+            self._place_targets(rngs)
+            try:
+                self._place_drone()
+                return
+            except DroneStartBlocked as exc:
+                if draws == 1:
+                    raise
+                if draw == draws - 1:
+                    raise DroneStartBlocked(f"{exc} (after {draws} draws of the targets)") \
+                        from exc
+
+    def _place_targets(self, rngs: list[np.random.Generator]) -> None:
+        """Spawn every target from its generator, apart from each other and obstacles."""
         placed: list[tuple[np.ndarray, np.ndarray]] = []
-        for target, seq in zip(self.targets, target_seqs, strict=True):
-            rng = np.random.default_rng(seq)
+        for target, rng in zip(self.targets, rngs, strict=True):
             for _ in range(20):
                 target.reset(rng)
                 lo, hi = target.aabb()
@@ -351,7 +381,6 @@ class World:
                     break
             self._check_spawn(target)
             placed.append(target.aabb())
-        self._place_drone()
 
     def _reset_flicker(self, seq: np.random.SeedSequence) -> None:
         """New flicker processes for the episode (a child of the episode seed).
@@ -394,7 +423,7 @@ class World:
         half = np.asarray(self.config.quadrotor.half_extents_m)
         obstacle = self._obstacles.first_overlap(position - half, position + half)
         if obstacle is not None:
-            raise InvalidValue(
+            raise DroneStartBlocked(
                 f"drone start at position {_fmt(position)} m is inside {obstacle.name} (spans "
                 f"{_fmt(obstacle.lower)} to {_fmt(obstacle.upper)} m); change "
                 f"WorldConfig.drone_start"

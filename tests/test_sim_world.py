@@ -232,6 +232,35 @@ def test_drone_start_inside_a_building_is_named():
         World(cfg)
 
 
+def test_a_drone_start_under_the_bridge_draws_the_targets_again(monkeypatch):
+    """pedestrian_street_lamps, episode seed 26: the first draw puts the pedestrian under the
+    bridge deck, and the drone (6.18 m up, behind it) inside the deck.
+    """
+    import sim.world
+    from scenarios.schema import load_scenario
+
+    config = load_scenario("pedestrian_street_lamps").world_config()
+    world = World(config)
+    monkeypatch.setattr(sim.world, "DRONE_START_DRAWS", 1)
+    with pytest.raises(ValueError, match=r"drone start at position .* is inside bridge deck "
+                                         r"\(spans \(-3\.00, 24\.00, 5\.50\) to"):
+        world.reset(26)
+    world.reset(0)  # a free first draw: the same episode with one draw or many
+    one_draw = world.drone.state().position.copy(), world.targets[0].state.position.copy()
+    monkeypatch.undo()
+    world.reset(0)
+    assert np.array_equal(world.drone.state().position, one_draw[0])
+    assert np.array_equal(world.targets[0].state.position, one_draw[1])
+    world.reset(26)
+    x, y, z = world.drone.state().position
+    assert not (-3.0 < x < 3.0 and 24.0 < y < 46.0 and 5.5 - 0.2 < z < 6.5 + 0.2)
+    again = World(config)
+    again.reset(26)
+    assert np.array_equal(again.drone.state().position, world.drone.state().position)
+    world.close()
+    again.close()
+
+
 @pytest.mark.parametrize(
     ("factory", "field", "value"),
     [
