@@ -251,7 +251,7 @@ class PrivilegedLoop(LoopBase):
         self.servo: VisualServo
         self.controller_name = controller
         self.tracker_name = f"model of {imitated}"
-        self.tracker = ModelTracker(self.model, config.seed)
+        self.tracker = ModelTracker(self.model, config.seed, (self.width, self.height))
 
     def reset(self, seed: int | None = None) -> LoopStep:
         """Start an episode (the world's episode ``seed``); the model starts on the truth.
@@ -269,7 +269,8 @@ class PrivilegedLoop(LoopBase):
             raise InvalidValue(f"the target is not visible in the first frame (projected box "
                              f"{frame.truth.projected_box})")
         episode = self.config.seed if seed is None else int(seed)
-        self.tracker = ModelTracker(self.model, np.random.SeedSequence([episode, 1]))
+        self.tracker = ModelTracker(self.model, np.random.SeedSequence([episode, 1]),
+                                    (self.width, self.height))
         track = self.tracker.init(box)
         self.loss.reset()
         self.servo.reset(box if self.controller_name == "ibvs" else

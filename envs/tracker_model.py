@@ -8,17 +8,23 @@ per-episode state :class:`ModelTracker`) and its fit to frames of the real loop
 
 Model (one update per camera frame; ``s = sqrt(w h)`` the side of the target's visible
 box in pixels, ``L`` the light level at the target in lux, :func:`light_level_lux`,
-``V`` its visibility in [0, 1]):
+``V`` its visibility in [0, 1]; two covariates the controller changes: ``m`` the
+target's image motion since the previous frame in target sides, ``|dc| / s`` capped at
+:data:`MOTION_CAP` (:func:`image_motion`; 0 when the target was not visible in the
+previous frame), and ``r`` the distance of its centre from the image centre over the
+half-diagonal, in [0, 1] (:func:`centre_offset`)):
 
 * two states, *held* and *lost* (the project's loss rule: lost is a run of IoU < 0.1
   lasting at least 0.5 s; the fit counts shorter dips as held frames);
-* held -> lost with probability ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V))``
-  per frame (``L0`` = :data:`LUX_FLOOR`); the target leaving the image or becoming
-  invisible is a loss too; lost -> held with probability ``recover_prob`` per frame
-  while the target is visible;
+* held -> lost with probability
+  ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V) + h4 m + h5 r)`` per frame
+  (``L0`` = :data:`LUX_FLOOR`; the covariates of the frame being tracked); the target
+  leaving the image or becoming invisible is a loss too; lost -> held with probability
+  ``recover_prob`` per frame while the target is visible;
 * held: the box centre is the visible box's centre plus ``s * e``, ``e`` a 2-D AR(1)
   process with lag-1 correlation ``centre_rho`` and stationary standard deviation
-  ``sigma_c = exp(c0 + c1 ln s + c2 ln(L + L0))`` per axis; the box side is the
+  ``sigma_c = exp(c0 + c1 ln s + c2 ln(L + L0) + c3 m)`` per axis (the innovation's
+  deviation is ``sqrt(1 - rho^2) sigma_c`` of the frame); the box side is the
   visible side times ``exp(z)``, ``z`` an AR(1) process (mean ``size_mean``, standard
   deviation ``size_sigma``, correlation ``size_rho``); the aspect ratio is the visible
   box's;
@@ -70,6 +76,34 @@ LOSS_MIN_S = 0.5
 #: Frame period the fit assumes by default, seconds: the 25 Hz camera of every shipped
 #: scenario (a scenario file's ``camera.fps`` default; the collected rows carry no times).
 FRAME_PERIOD_S = 1.0 / 25.0
+#: Largest image motion the model sees, target sides per frame (:func:`image_motion`):
+#: beyond it a correlation filter's search window has long lost the target, and a
+#: jump of the truth's box (a silhouette split by an occluder) stays bounded.
+MOTION_CAP = 4.0
+
+
+def image_motion(previous_box: np.ndarray | None, box: np.ndarray | None) -> float:
+    """The target's image motion since the previous frame, in target sides: ``|dc| / s``.
+
+    ``dc`` is the displacement of the visible box's centre (pixels), ``s`` the side
+    ``sqrt(w h)`` of ``box`` (pixels); capped at :data:`MOTION_CAP`. 0 when either
+    box is None (not visible).
+    """
+    if previous_box is None or box is None:
+        return 0.0
+    dx = box[0] + 0.5 * box[2] - previous_box[0] - 0.5 * previous_box[2]
+    dy = box[1] + 0.5 * box[3] - previous_box[1] - 0.5 * previous_box[3]
+    return min(math.hypot(dx, dy) / math.sqrt(box[2] * box[3]), MOTION_CAP)
+
+
+def centre_offset(box: np.ndarray, width: int, height: int) -> float:
+    """Distance of the box's centre from the image centre over the half-diagonal, [0, 1].
+
+    ``box`` is ``(x, y, w, h)`` in pixels, ``width`` and ``height`` the image's size.
+    """
+    dx = box[0] + 0.5 * box[2] - 0.5 * width
+    dy = box[1] + 0.5 * box[3] - 0.5 * height
+    return min(math.hypot(dx, dy) / (0.5 * math.hypot(width, height)), 1.0)
 
 
 def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> float:
@@ -115,21 +149,25 @@ class TrackerErrorModel:
     """Parameters of the tracker-error model (see the module docstring for the equations).
 
     ``s`` is the visible target side (pixels), ``L`` the illuminance at the target (lux),
-    ``L0`` :data:`LUX_FLOOR` and ``V`` the visible fraction of the target.
+    ``L0`` :data:`LUX_FLOOR`, ``V`` the visible fraction of the target, ``m`` its image
+    motion (target sides per frame) and ``r`` its offset from the image centre
+    (half-diagonals). A parameter file of the earlier form (3 centre and 4 hazard
+    coefficients) reads with ``c3 = h4 = h5 = 0`` (:meth:`from_json`).
     """
 
-    centre_log_sigma: tuple[float, float, float] = spec(
-        (-2.5, 0.0, 0.0), "(c0, c1, c2) of ln sigma_c = c0 + c1 ln s + c2 ln(L + L0), "
-                          "sigma_c in target sides.")
+    centre_log_sigma: tuple[float, float, float, float] = spec(
+        (-2.5, 0.0, 0.0, 0.0), "(c0, c1, c2, c3) of ln sigma_c = c0 + c1 ln s + "
+                               "c2 ln(L + L0) + c3 m, sigma_c in target sides.")
     centre_rho: float = spec(0.8, "Lag-1 correlation of the centre error.", low=0.0,
                              high=0.999)
     size_mean: float = spec(0.0, "Mean of ln(track side / visible side).")
     size_sigma: float = spec(0.1, "Standard deviation of ln(track side / visible side).",
                              low=0.0)
     size_rho: float = spec(0.9, "Lag-1 correlation of the size error.", low=0.0, high=0.999)
-    loss_logit: tuple[float, float, float, float] = spec(
-        (-6.0, 0.0, 0.0, 0.0), "(h0, h1, h2, h3) of the held -> lost hazard per frame, "
-                               "sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V)).")
+    loss_logit: tuple[float, float, float, float, float, float] = spec(
+        (-6.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        "(h0, ..., h5) of the held -> lost hazard per frame, sigmoid(h0 + h1 ln s + "
+        "h2 ln(L + L0) + h3 (1 - V) + h4 m + h5 r).")
     recover_prob: float = spec(0.05, "Lost -> held probability per frame while the target "
                                      "is visible.", low=0.0, high=1.0)
     drift_px: float = spec(1.0, "Random walk of a lost box per frame and axis.", unit="px",
@@ -156,15 +194,21 @@ class TrackerErrorModel:
             if getattr(self, name)[1] < 0:
                 invalid(self, name, "(mean, sd) with sd >= 0")
 
-    def centre_sigma(self, side_px: np.ndarray | float, lux: np.ndarray | float) -> np.ndarray:
+    def centre_sigma(self, side_px: np.ndarray | float, lux: np.ndarray | float,
+                     motion: np.ndarray | float = 0.0) -> np.ndarray:
         """Per-axis centre-error standard deviation, target sides (before ``noise_scale``)."""
-        c0, c1, c2 = self.centre_log_sigma
-        return np.exp(c0 + c1 * np.log(side_px) + c2 * np.log(np.asarray(lux) + LUX_FLOOR))
+        return np.exp(_centre_features(side_px, lux, motion) @ np.array(self.centre_log_sigma))
 
     def loss_hazard(self, side_px: np.ndarray | float, lux: np.ndarray | float,
-                    visibility: np.ndarray | float) -> np.ndarray:
-        """Held -> lost probability per frame (before ``noise_scale``)."""
-        return _sigmoid(_hazard_features(side_px, lux, visibility) @ np.array(self.loss_logit))
+                    visibility: np.ndarray | float, motion: np.ndarray | float = 0.0,
+                    offset: np.ndarray | float = 0.0) -> np.ndarray:
+        """Held -> lost probability per frame (before ``noise_scale``).
+
+        ``motion`` in target sides per frame, ``offset`` in image half-diagonals (module
+        docstring).
+        """
+        return _sigmoid(_hazard_features(side_px, lux, visibility, motion, offset)
+                        @ np.array(self.loss_logit))
 
     def to_json(self) -> str:
         """The parameters as a JSON object (the format of :data:`DEFAULT_PARAMETERS`)."""
@@ -181,6 +225,10 @@ class TrackerErrorModel:
         if not isinstance(data, dict) or set(data) - names:
             raise InvalidValue(f"{source}: unknown keys {sorted(set(data) - names)}"
                              if isinstance(data, dict) else f"{source}: not a JSON object")
+        for key, earlier, now in (("centre_log_sigma", 3, 4), ("loss_logit", 4, 6)):
+            value = data.get(key)
+            if isinstance(value, list) and len(value) == earlier:  # the earlier form
+                data[key] = value + [0.0] * (now - earlier)
         try:
             return cls(**data)
         except (TypeError, ValueError) as error:
@@ -197,11 +245,22 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-np.clip(x, -50.0, 50.0)))
 
 
-def _hazard_features(side_px: Any, lux: Any, visibility: Any) -> np.ndarray:
-    side, light, vis = np.broadcast_arrays(np.asarray(side_px, float), np.asarray(lux, float),
-                                           np.asarray(visibility, float))
-    return np.stack([np.ones_like(side), np.log(side), np.log(light + LUX_FLOOR), 1.0 - vis],
+def _centre_features(side_px: Any, lux: Any, motion: Any) -> np.ndarray:
+    """``[1, ln s, ln(L + L0), m]`` (last axis) of the centre noise's log deviation."""
+    side, light, move = np.broadcast_arrays(np.asarray(side_px, float), np.asarray(lux, float),
+                                            np.asarray(motion, float))
+    return np.stack([np.ones_like(side), np.log(side), np.log(light + LUX_FLOOR), move],
                     axis=-1)
+
+
+def _hazard_features(side_px: Any, lux: Any, visibility: Any, motion: Any,
+                     offset: Any) -> np.ndarray:
+    """``[1, ln s, ln(L + L0), 1 - V, m, r]`` (last axis) of the hazard's logit."""
+    side, light, vis, move, off = np.broadcast_arrays(
+        np.asarray(side_px, float), np.asarray(lux, float), np.asarray(visibility, float),
+        np.asarray(motion, float), np.asarray(offset, float))
+    return np.stack([np.ones_like(side), np.log(side), np.log(light + LUX_FLOOR), 1.0 - vis,
+                     move, off], axis=-1)
 
 
 def _centre(box: np.ndarray) -> np.ndarray:
@@ -220,14 +279,23 @@ class ModelTracker:
     model : TrackerErrorModel
     seed : int or numpy.random.SeedSequence
         Seeds its generator (deterministic episodes).
+    image_size : (int, int)
+        The image's ``(width, height)``, pixels (for the target's offset from its centre).
     """
 
-    def __init__(self, model: TrackerErrorModel, seed: int | np.random.SeedSequence) -> None:
+    def __init__(self, model: TrackerErrorModel, seed: int | np.random.SeedSequence,
+                 image_size: tuple[int, int]) -> None:
         if not isinstance(model, TrackerErrorModel):
             raise InvalidType(f"model must be a TrackerErrorModel, got {type(model).__name__}")
+        width, height = image_size
+        if not (width > 0 and height > 0):
+            raise InvalidValue(f"image_size must be (width, height) > 0 pixels, got "
+                               f"{image_size!r}")
         self.model = model
+        self.image_size = (int(width), int(height))
         self.rng = np.random.default_rng(seed)
         self.box = np.zeros(4)
+        self._previous: np.ndarray | None = None  # the visible box of the previous frame
         self.lost = False
         self.lost_frames = 0
         self._centre_err = np.zeros(2)
@@ -237,6 +305,7 @@ class ModelTracker:
     def init(self, box: np.ndarray) -> TrackResult:
         """Start on ``box`` (the truth's visible box, ``(x, y, w, h)`` pixels)."""
         self.box = np.asarray(box, dtype=np.float64).copy()
+        self._previous = self.box.copy()
         self.lost = False
         self.lost_frames = 0
         self._centre_err = np.zeros(2)
@@ -261,6 +330,8 @@ class ModelTracker:
             fixed order (the world's targets after the first).
         """
         m, k, rng = self.model, self.model.noise_scale, self.rng
+        motion = image_motion(self._previous, visible_box)
+        self._previous = visible_box
         if self.lost:
             self.lost_frames += 1
             if visible_box is not None and rng.random() < k * m.recover_prob:
@@ -270,7 +341,8 @@ class ModelTracker:
             self._lose(distractors)
         else:
             side = float(_side(visible_box))
-            if rng.random() < k * float(m.loss_hazard(side, lux, visibility)):
+            offset = centre_offset(visible_box, *self.image_size)
+            if rng.random() < k * float(m.loss_hazard(side, lux, visibility, motion, offset)):
                 self._lose(distractors)
         if self.lost:
             return self._lost_result(distractors)
@@ -278,7 +350,7 @@ class ModelTracker:
         side = float(_side(visible_box))
         if rng.random() < k * m.dropout_prob:
             return TrackResult(self.box.copy(), 0.0, math.nan, math.nan, 0.0)
-        sigma = k * float(m.centre_sigma(side, lux))
+        sigma = k * float(m.centre_sigma(side, lux, motion))
         rho = m.centre_rho
         self._centre_err = rho * self._centre_err + \
             math.sqrt(1.0 - rho * rho) * sigma * rng.standard_normal(2)
@@ -345,6 +417,10 @@ class ErrorSample:
         Best IoU of the track with a visible distractor (0 when none).
     distractor_visible : (n,) bool
         Whether a distractor was visible.
+    motion, offset : (n,) float
+        The target's image motion since the previous frame (:func:`image_motion`,
+        target sides) and its offset from the image centre (:func:`centre_offset`,
+        half-diagonals; NaN when not visible).
     """
 
     episode: np.ndarray
@@ -357,6 +433,8 @@ class ErrorSample:
     iou: np.ndarray
     distractor_iou: np.ndarray
     distractor_visible: np.ndarray
+    motion: np.ndarray
+    offset: np.ndarray
 
     @classmethod
     def concatenate(cls, samples: list[ErrorSample]) -> ErrorSample:
@@ -380,12 +458,14 @@ def _ar1(values: np.ndarray, episode: np.ndarray, valid: np.ndarray) -> float:
 
 
 def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1.0,
-                  iterations: int = 100) -> np.ndarray:
+                  iterations: int = 100) -> tuple[np.ndarray, np.ndarray]:
     """Logistic regression by damped Newton steps on standardised features.
 
     Column 0 of ``x`` is the intercept; the others are standardised, given a Gaussian
     prior of unit variance (``ridge``; loss onsets are rare, a few dozen, and can
     separate the data), and the coefficients transformed back to the raw features.
+    Returns the coefficients and their standard errors (the inverse curvature of the
+    penalised log-likelihood at the optimum, transformed likewise).
     """
     mean = x[:, 1:].mean(axis=0)
     scale = x[:, 1:].std(axis=0)
@@ -405,10 +485,13 @@ def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1.0,
         beta += step
         if np.max(np.abs(step)) < 1e-8:
             break
-    raw = beta.copy()
-    raw[1:] = beta[1:] / scale
-    raw[0] = beta[0] - float(np.sum(beta[1:] * mean / scale))
-    return raw
+    # raw = T beta: raw_j = beta_j / scale_j, raw_0 = beta_0 - sum_j beta_j mean_j / scale_j
+    transform = np.diag(np.concatenate([[1.0], 1.0 / scale]))
+    transform[0, 1:] = -mean / scale
+    p = _sigmoid(z @ beta)
+    hess = (z * (p * (1 - p))[:, None]).T @ z + penalty + 1e-9 * np.eye(x.shape[1])
+    cov = transform @ np.linalg.inv(hess) @ transform.T
+    return transform @ beta, np.sqrt(np.diag(cov))
 
 
 def _transitions(sample: ErrorSample, frame_period_s: float,
@@ -431,8 +514,29 @@ def _transitions(sample: ErrorSample, frame_period_s: float,
     return held, same, visible
 
 
+def _hazard_frames(held: np.ndarray, same: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """Indices of the frames at risk of a loss onset: held before, target visible in both.
+
+    A frame whose target is not visible is a loss by rule (no hazard); frame ``t`` is
+    an onset when it is lost.
+    """
+    at_risk = np.zeros(len(held), bool)
+    at_risk[1:] = held[:-1] & visible[:-1] & same[1:] & visible[1:]
+    return np.flatnonzero(at_risk)
+
+
 def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
                     min_loss_s: float = LOSS_MIN_S) -> TrackerErrorModel:
+    """Fit every parameter of :class:`TrackerErrorModel` to measured frames.
+
+    The parameters of :func:`fit_with_errors`, without their standard errors.
+    """
+    return fit_with_errors(sample, frame_period_s, min_loss_s)[0]
+
+
+def fit_with_errors(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
+                    min_loss_s: float = LOSS_MIN_S
+                    ) -> tuple[TrackerErrorModel, dict[str, tuple[float, ...]]]:
     """Fit every parameter of :class:`TrackerErrorModel` to measured frames.
 
     Held and lost are the project's loss rule: lost frames are runs of IoU
@@ -440,12 +544,21 @@ def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     the camera frame period, seconds); shorter dips are held frames, their errors
     part of the centre/size noise and dropouts, not loss onsets.
 
-    Centre noise: least squares of ``ln |e|^2`` on ``[1, ln s, ln(L + L0)]`` over held
-    frames, corrected by ``E[ln chi^2_2]``; AR(1) coefficients: lag-1 correlations
-    within episodes; hazard: logistic regression of held -> lost onsets on the
-    previous frame's features; recovery, distractor and dropout probabilities and
-    the confidence log-normals: their frequencies and moments; drift: the robust
-    (MAD) spread of a lost box's frame-to-frame centre steps.
+    Centre noise: least squares of ``ln |e|^2`` on ``[1, ln s, ln(L + L0), m]`` over
+    held frames, corrected by ``E[ln chi^2_2]``; AR(1) coefficients: lag-1
+    correlations within episodes; hazard: logistic regression of held -> lost onsets
+    on the covariates of the frame of the onset (:func:`_hazard_frames`); recovery,
+    distractor and dropout probabilities and the confidence log-normals: their
+    frequencies and moments; drift: the robust (MAD) spread of a lost box's
+    frame-to-frame centre steps.
+
+    Returns
+    -------
+    model : TrackerErrorModel
+    errors : dict
+        Standard errors of ``centre_log_sigma`` (least squares, the frames taken as
+        independent: with the error's lag-1 correlation near 0.8 they understate it)
+        and of ``loss_logit`` (the penalised likelihood's inverse curvature).
 
     Raises
     ------
@@ -470,11 +583,14 @@ def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     update = good & (conf > 0)
     err = (_centre(track) - _centre(np.nan_to_num(vis))) / side[:, None]
     r2 = np.sum(err ** 2, axis=1)
-    x = np.column_stack([np.ones(update.sum()), np.log(side[update]),
-                         np.log(lux[update] + LUX_FLOOR)])
-    beta, *_ = np.linalg.lstsq(x, np.log(r2[update] + 1e-12), rcond=None)
+    x = _centre_features(side[update], lux[update], sample.motion[update])
+    y = np.log(r2[update] + 1e-12)
+    beta, *_ = np.linalg.lstsq(x, y, rcond=None)
     c = 0.5 * beta
     c[0] = 0.5 * (beta[0] - _LOG_CHI2_2)
+    dof = max(len(y) - x.shape[1], 1)
+    c_se = 0.5 * np.sqrt(np.diag(np.linalg.pinv(x.T @ x)) *
+                         float(np.sum((y - x @ beta) ** 2)) / dof)
     rho_c = 0.5 * (_ar1(err[:, 0], sample.episode, update) +
                    _ar1(err[:, 1], sample.episode, update))
     log_size = np.log(np.where(update, _side(np.nan_to_num(track, nan=1.0)), 1.0) /
@@ -482,13 +598,11 @@ def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     size_mean = float(np.mean(log_size[update]))
     size_sigma = float(np.std(log_size[update]))
     rho_s = _ar1(log_size, sample.episode, update)
-    # hazard: frames t whose frame t-1 was held with the target visible
-    prev = np.zeros(len(held), bool)
-    prev[1:] = held[:-1] & visible[:-1] & same[1:]
-    idx = np.flatnonzero(prev)
-    features = _hazard_features(side[idx - 1], lux[idx - 1], sample.visibility[idx - 1])
+    idx = _hazard_frames(held, same, visible)
+    features = _hazard_features(side[idx], lux[idx], sample.visibility[idx],
+                                sample.motion[idx], sample.offset[idx])
     onset = (~held[idx]).astype(float)
-    logit = _logistic_fit(features, onset)
+    logit, logit_se = _logistic_fit(features, onset)
     # recovery while lost and visible
     lost_prev = np.zeros(len(held), bool)
     lost_prev[1:] = ~held[:-1] & same[1:]
@@ -507,15 +621,18 @@ def fit_error_model(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     conf_held = np.log(conf[update])
     lost_conf = ~held & np.isfinite(conf) & (conf > 0)
     conf_lost = np.log(conf[lost_conf]) if lost_conf.any() else conf_held
-    return TrackerErrorModel(
-        centre_log_sigma=(float(c[0]), float(c[1]), float(c[2])), centre_rho=rho_c,
-        size_mean=size_mean, size_sigma=size_sigma, size_rho=rho_s,
-        loss_logit=(float(logit[0]), float(logit[1]), float(logit[2]), float(logit[3])),
+    model = TrackerErrorModel(
+        centre_log_sigma=(float(c[0]), float(c[1]), float(c[2]), float(c[3])),
+        centre_rho=rho_c, size_mean=size_mean, size_sigma=size_sigma, size_rho=rho_s,
+        loss_logit=(float(logit[0]), float(logit[1]), float(logit[2]), float(logit[3]),
+                    float(logit[4]), float(logit[5])),
         recover_prob=recover, drift_px=drift,
         distractor_prob=distractor, dropout_prob=dropout,
         confidence_held=(float(conf_held.mean()), float(conf_held.std())),
         confidence_lost=(float(conf_lost.mean()), float(conf_lost.std())),
         silhouette_fill=(fw, fh), frames=len(held))
+    return model, {"centre_log_sigma": tuple(float(v) for v in c_se),
+                   "loss_logit": tuple(float(v) for v in logit_se)}
 
 
 def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6,
@@ -528,9 +645,11 @@ def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6
     dict
         ``centre_z`` (per-axis centre error over the model's sigma, held frames;
         ~N(0, 1) when the fit is right), ``centre_z_sd``; ``size_bins`` (side, measured
-        and model per-axis sigma per quantile bin of the side); ``lux_bins`` (light
-        level, measured and model loss onsets per held frame); ``onsets_measured``,
-        ``onsets_model`` (total, model: the sum of its hazards on the same frames).
+        and model per-axis sigma per quantile bin of the side); ``hazard_bins`` (the
+        calibration of the hazard: for each covariate ``side_px``, ``lux``, ``motion``
+        and ``offset``, per quantile bin of the frames at risk, the median ``value``,
+        the ``frames``, the ``measured_onsets`` and the ``model_onsets``, the sum of the
+        model's hazards); ``onsets_measured``, ``onsets_model`` (totals).
         Held and lost as in :func:`fit_error_model`.
     """
     held, same, visible = _transitions(sample, frame_period_s, min_loss_s)
@@ -539,10 +658,11 @@ def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6
     side = _side(vis)
     lux = np.asarray(sample.lux, float)
     err = (_centre(track) - _centre(vis)) / side[:, None]
-    sigma = model.centre_sigma(side, lux)
+    sigma = model.centre_sigma(side, lux, sample.motion)
     z = (err / sigma[:, None])[good].ravel()
 
     def quantile_bins(values: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
+        """Masks of the quantile bins of ``values[mask]`` (ties merge bins)."""
         edges = np.unique(np.quantile(values[mask], np.linspace(0, 1, bins + 1)))
         which = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, len(edges) - 2)
         return [mask & (which == b) for b in range(len(edges) - 1)]
@@ -554,24 +674,27 @@ def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6
         size_bins["side_px"].append(float(np.median(side[mask])))
         size_bins["measured_sigma"].append(float(np.sqrt(np.mean(err[mask] ** 2))))
         size_bins["model_sigma"].append(float(np.sqrt(np.mean(sigma[mask] ** 2))))
-    prev = np.zeros(len(held), bool)
-    prev[1:] = held[:-1] & visible[:-1] & same[1:]
-    idx = np.flatnonzero(prev)
-    hazard = model.loss_hazard(side[idx - 1], lux[idx - 1], sample.visibility[idx - 1])
+    idx = _hazard_frames(held, same, visible)
+    covariates = {"side_px": side[idx], "lux": lux[idx], "motion": sample.motion[idx],
+                  "offset": sample.offset[idx]}
+    hazard = model.loss_hazard(covariates["side_px"], covariates["lux"],
+                               sample.visibility[idx], covariates["motion"],
+                               covariates["offset"])
     onset = ~held[idx]
-    lux_bins: dict[str, list[float]] = {"lux": [], "measured_loss_rate": [],
-                                        "model_loss_rate": []}
-    in_idx = np.zeros(len(held), bool)
-    in_idx[idx] = True
-    for mask in quantile_bins(lux, in_idx):
-        chosen = mask[idx]
-        if chosen.sum() < 5:
-            continue
-        lux_bins["lux"].append(float(np.median(lux[idx][chosen])))
-        lux_bins["measured_loss_rate"].append(float(onset[chosen].mean()))
-        lux_bins["model_loss_rate"].append(float(hazard[chosen].mean()))
+    hazard_bins: dict[str, dict[str, list[float]]] = {}
+    for name, values in covariates.items():
+        rows: dict[str, list[float]] = {"value": [], "frames": [], "measured_onsets": [],
+                                        "model_onsets": []}
+        for chosen in quantile_bins(values, np.ones(len(idx), bool)):
+            if chosen.sum() < 5:
+                continue
+            rows["value"].append(float(np.median(values[chosen])))
+            rows["frames"].append(float(chosen.sum()))
+            rows["measured_onsets"].append(float(onset[chosen].sum()))
+            rows["model_onsets"].append(float(hazard[chosen].sum()))
+        hazard_bins[name] = rows
     return {"centre_z": z, "centre_z_sd": float(np.std(z)),
             "centre_z_median_abs": float(np.median(np.abs(z))),
-            "size_bins": size_bins, "lux_bins": lux_bins,
+            "size_bins": size_bins, "hazard_bins": hazard_bins,
             "onsets_measured": float(onset.sum()), "onsets_model": float(hazard.sum()),
             "held_fraction": float(held.mean())}

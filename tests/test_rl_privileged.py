@@ -25,11 +25,16 @@ from envs.tracker_model import (
     ErrorSample,
     ModelTracker,
     TrackerErrorModel,
+    centre_offset,
     error_residuals,
     fit_error_model,
+    fit_with_errors,
+    image_motion,
 )
 
 SMALL = (64, 48)
+#: The image of the model-only tests, pixels (half-diagonal 100 px).
+IMAGE = (160, 120)
 
 
 def exact_model() -> TrackerErrorModel:
@@ -86,8 +91,8 @@ def test_privileged_mode_flies_the_same_dynamics_as_the_full_loop():
 
 
 def test_dropout_rate_is_within_binomial_bounds():
-    model = TrackerErrorModel(dropout_prob=0.2, loss_logit=(-60.0, 0.0, 0.0, 0.0))
-    tracker = ModelTracker(model, seed=11)
+    model = TrackerErrorModel(dropout_prob=0.2, loss_logit=(-60.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    tracker = ModelTracker(model, seed=11, image_size=IMAGE)
     box = np.array([40.0, 30.0, 20.0, 16.0])
     tracker.init(box)
     n = 4000
@@ -102,7 +107,7 @@ def test_same_seed_same_track_other_seed_other_track():
     box = np.array([40.0, 30.0, 20.0, 16.0])
 
     def run(seed):
-        tracker = ModelTracker(model, seed)
+        tracker = ModelTracker(model, seed, IMAGE)
         tracker.init(box)
         return [tracker.update(box, 0.8, 2.0, []).box for _ in range(50)]
 
@@ -111,23 +116,32 @@ def test_same_seed_same_track_other_seed_other_track():
 
 
 def synthetic_sample(model: TrackerErrorModel, episodes: int, frames: int) -> ErrorSample:
-    """Frames of ``model`` on targets of varied size and light (the truth is known)."""
+    """Frames of ``model`` on targets of varied size, light, motion and offset.
+
+    Each episode's target circles the image centre (radius up to 60 px, up to 0.25
+    rad per frame), so its image motion and its offset from the centre vary from
+    episode to episode as a controller would make them; the truth is known.
+    """
     rng = np.random.default_rng(0)
     columns: dict[str, list] = {k: [] for k in ("episode", "vis", "track", "conf", "lux",
-                                                "visibility")}
+                                                "visibility", "motion", "offset")}
     for e in range(episodes):
-        tracker = ModelTracker(model, seed=e)
-        side0, lux = rng.uniform(6.0, 60.0), float(np.exp(rng.uniform(-3, 4)))
-        box = np.array([100.0, 80.0, side0, side0])
-        tracker.init(box)
-        for t in range(frames):
+        tracker = ModelTracker(model, seed=e, image_size=IMAGE)
+        side0, lux = rng.uniform(6.0, 40.0), float(np.exp(rng.uniform(-3, 4)))
+        radius, omega = rng.uniform(0.0, 60.0), rng.uniform(0.0, 0.25)
+        previous = np.array([80.0 + radius - 0.5 * side0, 60.0 - 0.5 * side0, side0, side0])
+        tracker.init(previous)
+        for t in range(1, frames + 1):
             side = side0 * (1.0 + 0.3 * math.sin(0.01 * t + e))
-            truth = np.array([100.0 + 10 * math.sin(0.02 * t), 80.0, side, side])
+            cx, cy = 80.0 + radius * math.cos(omega * t), 60.0 + radius * math.sin(omega * t)
+            truth = np.array([cx - 0.5 * side, cy - 0.5 * side, side, side])
             result = tracker.update(truth, 1.0, lux, [])
             for key, value in (("episode", e), ("vis", truth), ("track", result.box),
                                ("conf", result.confidence), ("lux", lux),
-                               ("visibility", 1.0)):
+                               ("visibility", 1.0), ("motion", image_motion(previous, truth)),
+                               ("offset", centre_offset(truth, *IMAGE))):
                 columns[key].append(value)
+            previous = truth
     vis, track = np.array(columns["vis"]), np.array(columns["track"])
     from adtrack.eval.metrics import iou
 
@@ -136,17 +150,20 @@ def synthetic_sample(model: TrackerErrorModel, episodes: int, frames: int) -> Er
         episode=np.array(columns["episode"]), visible_box=vis, projected_box=vis / 1.0,
         visibility=np.array(columns["visibility"]), lux=np.array(columns["lux"]),
         track_box=track, confidence=np.array(columns["conf"]), iou=iou(track, vis),
-        distractor_iou=np.zeros(n), distractor_visible=np.zeros(n, bool))
+        distractor_iou=np.zeros(n), distractor_visible=np.zeros(n, bool),
+        motion=np.array(columns["motion"]), offset=np.array(columns["offset"]))
 
 
 def test_fit_recovers_known_parameters_from_synthetic_data():
-    truth = TrackerErrorModel(centre_log_sigma=(-1.2, -0.4, -0.1), centre_rho=0.7,
+    truth = TrackerErrorModel(centre_log_sigma=(-1.2, -0.4, -0.1, 0.5), centre_rho=0.7,
                               size_mean=-0.05, size_sigma=0.08, size_rho=0.8,
-                              loss_logit=(-3.0, -0.6, -0.2, 0.0), recover_prob=0.1,
+                              loss_logit=(-3.0, -0.6, -0.2, 0.0, 1.5, 2.0), recover_prob=0.1,
                               dropout_prob=0.03, confidence_held=(-0.1, 0.3),
                               confidence_lost=(-0.9, 0.5))
+    sample = synthetic_sample(truth, episodes=60, frames=400)
+    assert np.ptp(sample.motion) > 0.5 and np.ptp(sample.offset) > 0.4  # the design varies
     # the model's own states have no minimum duration: fit them frame by frame
-    fitted = fit_error_model(synthetic_sample(truth, episodes=60, frames=400), min_loss_s=0.0)
+    fitted, errors = fit_with_errors(sample, min_loss_s=0.0)
     assert fitted.centre_log_sigma == pytest.approx(truth.centre_log_sigma, abs=0.08)
     assert fitted.centre_rho == pytest.approx(0.7, abs=0.05)
     assert fitted.size_mean == pytest.approx(-0.05, abs=0.01)
@@ -155,10 +172,58 @@ def test_fit_recovers_known_parameters_from_synthetic_data():
     assert fitted.recover_prob == pytest.approx(0.1, abs=0.03)
     assert fitted.confidence_held == pytest.approx((-0.1, 0.3), abs=0.03)
     assert fitted.confidence_lost == pytest.approx((-0.9, 0.5), abs=0.05)
-    # hazard: the fitted curve matches the true one over the sizes and lights seen
-    for side, lux in ((8.0, 0.1), (20.0, 3.0), (50.0, 40.0)):
-        assert float(fitted.loss_hazard(side, lux, 1.0)) == pytest.approx(
-            float(truth.loss_hazard(side, lux, 1.0)), rel=0.35)
+    # the controllable coefficients: within 3 standard errors, and those errors small
+    for name, index in (("centre_log_sigma", 3), ("loss_logit", 4), ("loss_logit", 5)):
+        estimate, se = getattr(fitted, name)[index], errors[name][index]
+        assert abs(estimate - getattr(truth, name)[index]) < 3.0 * se
+        assert se < 0.25 * abs(getattr(truth, name)[index])
+    # hazard: the fitted curve matches the true one over the covariates seen
+    for side, lux, motion, offset in ((8.0, 0.1, 0.0, 0.1), (20.0, 3.0, 0.5, 0.3),
+                                      (30.0, 40.0, 1.0, 0.5)):
+        assert float(fitted.loss_hazard(side, lux, 1.0, motion, offset)) == pytest.approx(
+            float(truth.loss_hazard(side, lux, 1.0, motion, offset)), rel=0.35)
+
+
+def test_hazard_and_covariates_by_hand():
+    model = TrackerErrorModel(loss_logit=(-2.0, 0.5, -0.1, 1.0, 2.0, -1.0),
+                              centre_log_sigma=(-1.0, 0.0, 0.0, 0.5))
+    # s = 16, L + L0 = 1, V = 0.75, m = 0.25, r = 0.5:
+    # logit = -2 + 0.5 ln 16 + 0 + 0.25 + 0.5 - 0.5 = -0.363706, sigmoid = 0.410063
+    assert float(model.loss_hazard(16.0, 0.99, 0.75, 0.25, 0.5)) == pytest.approx(
+        0.410063, abs=1e-6)
+    assert float(model.centre_sigma(16.0, 0.99, 2.0)) == pytest.approx(1.0, abs=1e-12)
+    # centre (12, 12) -> (15, 16): 5 px over a side of 4 px
+    assert image_motion(np.array([10.0, 10.0, 4.0, 4.0]), np.array([13.0, 14.0, 4.0, 4.0])) \
+        == pytest.approx(1.25)
+    assert image_motion(np.array([0.0, 0.0, 4.0, 4.0]), np.array([90.0, 0.0, 4.0, 4.0])) == 4.0
+    assert image_motion(None, np.array([13.0, 14.0, 4.0, 4.0])) == 0.0
+    # centre (110, 100) in 160 x 120: 50 px from (80, 60), half-diagonal 100 px
+    assert centre_offset(np.array([105.0, 95.0, 10.0, 10.0]), 160, 120) == pytest.approx(0.5)
+
+
+def test_the_tracker_loses_a_target_that_moves_or_sits_off_centre_as_its_hazard_says():
+    # hazard sigmoid(-60 + 120 m) or sigmoid(-60 + 120 r): 0 at rest or centred, 1 at 0.6
+    still_or_moving = TrackerErrorModel(loss_logit=(-60.0, 0.0, 0.0, 0.0, 120.0, 0.0),
+                                        recover_prob=0.0)
+    off_centre = TrackerErrorModel(loss_logit=(-60.0, 0.0, 0.0, 0.0, 0.0, 120.0),
+                                   recover_prob=0.0)
+    centred = np.array([75.0, 55.0, 10.0, 10.0])
+    for model in (still_or_moving, off_centre):  # a still, centred target is kept
+        tracker = ModelTracker(model, seed=1, image_size=IMAGE)
+        tracker.init(centred)
+        for _ in range(200):
+            tracker.update(centred, 1.0, 5.0, [])
+        assert not tracker.lost
+    tracker = ModelTracker(still_or_moving, seed=1, image_size=IMAGE)
+    tracker.init(centred)
+    tracker.update(centred + np.array([6.0, 0.0, 0.0, 0.0]), 1.0, 5.0, [])  # 0.6 sides
+    assert tracker.lost
+    tracker = ModelTracker(off_centre, seed=1, image_size=IMAGE)
+    tracker.init(centred)
+    tracker.update(centred + np.array([30.0, 0.0, 0.0, 0.0]), 1.0, 5.0, [])  # r = 0.3: kept
+    assert not tracker.lost  # sigmoid(-24): motion 3 sides has no weight in this model
+    tracker.update(centred + np.array([60.0, 0.0, 0.0, 0.0]), 1.0, 5.0, [])  # r = 0.6
+    assert tracker.lost
 
 
 def test_fit_counts_only_losses_of_half_a_second_as_onsets():
@@ -175,7 +240,8 @@ def test_fit_counts_only_losses_of_half_a_second_as_onsets():
         episode=np.zeros(frames, int), visible_box=vis, projected_box=vis,
         visibility=np.ones(frames), lux=np.full(frames, 2.0), track_box=track,
         confidence=np.full(frames, 0.9), iou=iou, distractor_iou=np.zeros(frames),
-        distractor_visible=np.zeros(frames, bool))
+        distractor_visible=np.zeros(frames, bool), motion=np.zeros(frames),
+        offset=np.zeros(frames))
     fitted = fit_error_model(sample, frame_period_s=1.0 / 30.0)
     assert fitted.recover_prob == pytest.approx(1.0 / 30.0)
     residuals = error_residuals(fitted, sample, frame_period_s=1.0 / 30.0)
@@ -196,6 +262,12 @@ def test_model_parameters_round_trip_and_bad_files_name_the_key(tmp_path):
     path.write_text(json.dumps({**data, "recover_prob": 1.5}))
     with pytest.raises(ValueError, match=r"bad.json.*recover_prob"):
         TrackerErrorModel.load(path)
+    # a file of the earlier form (no motion or offset terms) reads with those terms 0
+    path.write_text(json.dumps({**data, "centre_log_sigma": [-1.0, 0.1, 0.2],
+                                "loss_logit": [-5.0, 0.3, -0.1, 0.6]}))
+    earlier = TrackerErrorModel.load(path)
+    assert earlier.centre_log_sigma == (-1.0, 0.1, 0.2, 0.0)
+    assert earlier.loss_logit == (-5.0, 0.3, -0.1, 0.6, 0.0, 0.0)
 
 
 def test_model_mode_rejects_images_and_bad_sources():
@@ -248,8 +320,8 @@ def test_privileged_loop_rejects_an_unknown_controller():
 
 def test_a_loss_onto_a_distractor_follows_it_until_it_hides():
     model = TrackerErrorModel(distractor_prob=1.0, recover_prob=0.0,
-                              loss_logit=(60.0, 0.0, 0.0, 0.0))  # lost on the first frame
-    tracker = ModelTracker(model, seed=0)
+                              loss_logit=(60.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # lost at once
+    tracker = ModelTracker(model, seed=0, image_size=IMAGE)
     target = np.array([40.0, 30.0, 10.0, 10.0])
     near, far = np.array([55.0, 30.0, 8.0, 8.0]), np.array([140.0, 90.0, 8.0, 8.0])
     tracker.init(target)
