@@ -18,6 +18,9 @@ What it does, in order:
 2. with ``--residual S`` (default 0.5) the policy outputs corrections of the visual
    servo, ``a = clip(servo + S * a_policy)`` (:class:`envs.controller.ServoResidual`;
    the observation gains the servo's action); ``--residual 0``: the policy flies alone;
+   ``--head-init zero`` (default) zeroes the policy's action layer, so the mean
+   correction starts at exactly 0 and the untrained policy is the servo (its gradient
+   is not zero: the layer learns from the first update);
 3. normalises observations and rewards (SB3's ``VecNormalize``; the Discrete status
    is left alone), trains PPO for ``--steps`` env steps (torch on one thread, seeded),
    with ``OUT/monitor`` (episode reward, length, time per sub-env), ``OUT/progress.csv``
@@ -143,6 +146,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="PPO epochs per rollout (default 10)")
     parser.add_argument("--learning-rate", type=float, default=3e-4,
                         help="Adam step size (default 3e-4)")
+    parser.add_argument("--head-init", choices=("zero", "random"), default="zero",
+                        help="the policy's action layer at the start: zero (the mean "
+                             "action 0: the servo, with --residual; default) or SB3's "
+                             "random orthogonal init")
     parser.add_argument("--log-std-init", type=float, default=-1.0,
                         help="initial log standard deviation of the actions (default -1)")
     parser.add_argument("--max-minutes", type=float, default=None,
@@ -299,6 +306,15 @@ def plot_curve(monitor: Path, out: Path, servo_mean: float | None) -> None:
     fig.savefig(out, dpi=90)
 
 
+def zero_action_head(model: PPO) -> None:
+    """Zero the weights and bias of the policy's action layer (mean action 0 everywhere)."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     limit_threads()  # this process too: torch (PPO's updates) and OpenCV on one thread
@@ -311,6 +327,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                     batch_size=args.batch_size, n_epochs=args.epochs,
                     learning_rate=args.learning_rate, seed=args.seed, device="cpu",
                     policy_kwargs={"log_std_init": args.log_std_init}, verbose=0)
+        if args.head_init == "zero":
+            zero_action_head(model)
         model.set_logger(configure(str(out), ["csv"]))
         every = max(1, args.steps // args.checkpoints)
         learn_start = time.perf_counter()
@@ -330,7 +348,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "scenarios": args.scenario_names, "mode": args.mode, "residual": args.residual,
         "resolution": list(args.resolution), "image": args.image, "envs": args.envs,
-        "seed": args.seed, "steps": int(model.num_timesteps), "train_s": round(learn_s, 2),
+        "seed": args.seed, "head_init": args.head_init, "steps": int(model.num_timesteps),
+        "train_s": round(learn_s, 2),
         "train_steps_per_s": round(model.num_timesteps / learn_s, 1),
         "learner_process_cpu_s": round(learner_cpu_s, 2),
         "setup_s": round(learn_start - started, 2),

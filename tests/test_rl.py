@@ -132,3 +132,38 @@ def test_ppo_example_trains_saves_and_the_model_loads(tmp_path):
     assert set(policy.model.observation_space.spaces) == {*env.observation_space.spaces, "servo"}
     assert (out / "learning_curve.png").stat().st_size > 0
     assert (out / "progress.csv").exists() and (out / "vecnormalize.pkl").exists()
+
+
+def test_a_zeroed_action_head_makes_the_untrained_residual_policy_the_servo():
+    import importlib.util
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from envs.controller import ServoResidual
+
+    spec = importlib.util.spec_from_file_location("train_ppo_example", EXAMPLE)
+    assert spec is not None and spec.loader is not None
+    train_ppo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(train_ppo)
+    config = replace(straight_car_config(), duration_s=1.0)
+
+    def corrections(zero: bool) -> np.ndarray:
+        venv = DummyVecEnv([lambda: ServoResidual(NightPursuitEnv(
+            config, resolution=SMALL, observation_source="model"), 0.5)])
+        try:
+            model = PPO("MultiInputPolicy", venv, n_steps=64, batch_size=64, seed=0,
+                        device="cpu")
+            if zero:
+                train_ppo.zero_action_head(model)
+            obs, actions = venv.reset(), []
+            for _ in range(5):
+                action, _ = model.predict(obs, deterministic=True)
+                actions.append(action)
+                obs, *_ = venv.step(action)
+            return np.array(actions)
+        finally:
+            venv.close()
+
+    assert not corrections(zero=True).any()  # servo + 0.5 * 0: the servo, every step
+    assert np.abs(corrections(zero=False)).max() > 1e-4  # SB3's own init corrects it
