@@ -16,7 +16,10 @@ controller the mean with its 95 % t-interval (:func:`scenarios.sweep_report.esti
 of the lock fraction, the episode reward and the first-loss time (over the episodes
 with a loss; their count beside it), and each controller minus ``ibvs`` paired over
 the episodes both ran (reward and lock-fraction differences with 95 % intervals,
-episodes better / worse; ``paired.json``).
+episodes better / worse; ``paired.json``). ``--compare OTHER`` (another run's ``--out``,
+e.g. the full loop against this privileged run) adds ``OUT/compare.md``: per scenario
+and controller the mean episode reward here and there over the seeds both ran, and
+their ratio (how well the error model stands in for the tracker).
 
 Controllers (``--controllers``): ``ppo`` (:class:`envs.controller.PolicyController`
 of ``--policy``), ``ibvs`` (the servo on the tracked box) and ``oracle`` (the same law
@@ -67,7 +70,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                         help="episode length of every scenario (default: each scenario's)")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--compare", type=Path, default=None, metavar="OTHER",
+                        help="another run's --out folder: write OUT/compare.md, the mean "
+                             "rewards of both on their common episodes")
     args = parser.parse_args(argv)
+    if args.compare is not None and not (args.compare / "episodes.jsonl").is_file():
+        parser.error(f"--compare: no {args.compare / 'episodes.jsonl'}")
     if "ppo" in args.controllers and args.policy is None:
         parser.error("the ppo controller needs --policy")
     if args.duration is not None and not args.duration > 0:
@@ -210,6 +218,31 @@ def markdown(rows: list[dict[str, Any]], pairs: Sequence[dict[str, Any]] = ()) -
     return "\n".join(lines) + "\n"
 
 
+def compare(records: list[dict[str, Any]], other: list[dict[str, Any]],
+            labels: tuple[str, str]) -> str:
+    """Mean episode reward of two runs per scenario and controller, on their common episodes.
+
+    A Markdown table: scenario, controller, episodes, the two means (columns named by
+    ``labels``) and their ratio (first over second), with an "all" row per controller.
+    """
+    mine = {(r["scenario"], r["controller"], r["seed"]): r["reward"] for r in records
+            if "error" not in r}
+    theirs = {(r["scenario"], r["controller"], r["seed"]): r["reward"] for r in other
+              if "error" not in r}
+    common = sorted(set(mine) & set(theirs))
+    lines = [f"| scenario | controller | episodes | {labels[0]} | {labels[1]} | ratio |",
+             "|---|---|---:|---:|---:|---:|"]
+    groups = sorted({(s, c) for s, c, _ in common}, key=lambda k: (k[0], CONTROLLERS.index(k[1])))
+    groups += [("all", c) for c in CONTROLLERS if any(k[1] == c for k in common)]
+    for scenario, controller in groups:
+        keys = [k for k in common if k[1] == controller and scenario in ("all", k[0])]
+        a, b = (float(np.mean([d[k] for k in keys])) for d in (mine, theirs))
+        ratio = f"{a / b:.2f}" if b > 0 else "-"
+        lines.append(f"| {scenario} | {controller} | {len(keys)} | {a:.1f} | {b:.1f} | "
+                     f"{ratio} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     args = parse_args(argv)
     limit_threads()
@@ -219,6 +252,12 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     (args.out / "paired.json").write_text(json.dumps(pairs, indent=2) + "\n")
     (args.out / "table.md").write_text(markdown(rows, pairs))
     print(markdown(rows, pairs))
+    if args.compare is not None:
+        other = [json.loads(line) for line in
+                 (args.compare / "episodes.jsonl").read_text().splitlines()]
+        text = compare(records, other, (str(args.out), str(args.compare)))
+        (args.out / "compare.md").write_text(text)
+        print(text)
     return rows
 
 

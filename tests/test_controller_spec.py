@@ -182,6 +182,15 @@ def test_evaluate_controllers_pairs_episodes_by_scenario_and_seed():
     assert row["lock_fraction_difference"]["mean"] == pytest.approx(0.1 / 3)
     assert "| ppo - ibvs | 3 |" in evaluate.markdown(evaluate.table(
         [r for r in records if "error" not in r]), [row])
+    # against another run: only the episodes both ran, means and their ratio
+    other = [record("a", "ibvs", 0, 40.0, 0.9), record("a", "ibvs", 1, 40.0, 0.9),
+             record("a", "ppo", 1, 38.0, 0.8), record("b", "ibvs", 0, 10.0, 0.5),
+             record("b", "ibvs", 1, 50.0, 0.5)]  # b ibvs 1 failed in the first run
+    text = evaluate.compare(records, other, ("fast", "full"))
+    assert "| a | ibvs | 2 | 15.0 | 40.0 | 0.38 |" in text
+    assert "| a | ppo | 1 | 19.0 | 38.0 | 0.50 |" in text
+    assert "| b | ibvs | 1 | 0.0 | 10.0 | 0.00 |" in text
+    assert "| all | ibvs | 3 | 10.0 | 30.0 | 0.33 |" in text
 
 
 def test_training_skips_an_episode_the_world_cannot_start():
