@@ -61,8 +61,8 @@ class PlusConfig:
     ``camera_motion`` (False): use the camera's rotation since the previous frame when the
     caller gives it (:meth:`adtrack.plus.ADTrackPlus.camera_motion`, the closed loop's IMU
     and gimbal): the search centre is the previous centre mapped by that homography plus
-    the target's own image velocity measured in the rotation-compensated frame; the
-    re-detection's remembered centres move with the image. Recorded sequences give no
+    the target's own image velocity measured in the rotation-compensated frame (while
+    tracking; a search after a loss is left as it is). Recorded sequences give no
     rotation, so this changes nothing there.
     """
 

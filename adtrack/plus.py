@@ -301,11 +301,15 @@ class ADTrackPlus(ADTrack):
 
         ``homography`` is the 3x3 image-to-image map of that rotation, previous frame ->
         the frame about to be tracked (pixels, 0-based, :mod:`adtrack.camera_motion`).
-        With ``PlusConfig.camera_motion`` the centre (and, with re-detection, its last
-        reliable centre and the centre tracked at a loss) is mapped by it; the next
-        search then starts at the mapped centre plus the motion prior's velocity, which
-        is thereby the target's own image motion in the rotation-compensated frame.
-        Without it, or before :meth:`init`, the matrix is checked and ignored.
+        With ``PlusConfig.camera_motion``, while tracking, the centre is mapped by it: the
+        next detection then starts at the mapped centre plus the motion prior's velocity,
+        which is thereby the target's own image motion in the rotation-compensated frame.
+        While searching after a declared loss nothing moves: the camera keeps turning to
+        follow where the target went (the servo's hold and search), so its image position
+        is a better guess than where a static point would be (``bridge_occlusion`` seed 0,
+        160x120: mapping the re-detection's centres too lost the re-acquisition, lock
+        0.70 -> 0.41, ``docs/adtrack_plus.md``). Without the field, or before
+        :meth:`init`, the matrix is checked and ignored.
 
         Raises
         ------
@@ -315,20 +319,10 @@ class ADTrackPlus(ADTrack):
         matrix = check_homography(homography)
         if not (self.plus.camera_motion and self._initialised):
             return
-        self._pos = self._moved(matrix, self._pos)
-        red = self._redetector
-        if red is not None:
-            red.reliable_pos = self._moved(matrix, red.reliable_pos)
-            if isinstance(red, HysteresisRedetector) and red.tracked_at_loss is not None:
-                red.tracked_at_loss = self._moved(matrix, red.tracked_at_loss)
-
-    def _moved(self, homography: np.ndarray, centre: np.ndarray) -> np.ndarray:
-        """``centre`` (row, col px) mapped by ``homography``, kept near the image (``_inside``).
-
-        A centre the rotation sends to infinity (behind the camera) stays where it was.
-        """
-        mapped = map_centre(homography, centre)
-        return self._inside(mapped) if np.all(np.isfinite(mapped)) else centre
+        if self._redetector is None or not self._redetector.searching:
+            mapped = map_centre(matrix, self._pos)
+            if np.all(np.isfinite(mapped)):  # not sent to infinity (behind the camera)
+                self._pos = self._inside(mapped)
 
     def _restart_confidence(self) -> None:
         """With ``PlusConfig.restart_confidence``: the APCE mean restarts (next confidence 1).
