@@ -21,9 +21,11 @@ The confidence goes through the real loss detector (:class:`envs.loss.LossDetect
 and the visual servo runs on the modelled track (``"ibvs"``) or on the projected
 ground-truth box (``"oracle"``), as in the full loop.
 
-Ground truth without a render (:class:`GeometrySession`): the projected 3-D box,
-centre, distance and in-frame fraction are computed exactly as in the full loop
-(:func:`sim.groundtruth.ground_truth`); the visible box is the projected box shrunk
+Ground truth without a render (:class:`GeometrySession`): the camera pose and every
+target's projected 3-D box, centre, distance and (for the target) in-frame fraction
+come from one compiled call per frame (:func:`sim.groundtruth.frame_truths`: the
+arithmetic of :func:`sim.groundtruth.ground_truth` without a render, equal to it to
+round-off, 1e-12 relative); the visible box is the projected box shrunk
 around its centre by the fitted
 :attr:`~envs.tracker_model.TrackerErrorModel.silhouette_fill` and clipped to the image
 (the median ratio of the segmentation box to the projected box in the full loop).
@@ -56,10 +58,9 @@ from envs.loop import (
 from envs.loss import TrackStatus
 from envs.servo import ServoInput, VisualServo
 from envs.tracker_model import ModelTracker, TrackerErrorModel, light_level_lux
-from sim.camera import CameraPose
 from sim.control import VelocitySetpoint
-from sim.groundtruth import NAN_BOX, GroundTruth, OrientedBox, ground_truth, projected_bounds
-from sim.quadrotor import QuadState, rotation_from_quaternion
+from sim.groundtruth import NAN_BOX, GroundTruth, camera_pose_of, frame_truths, geometry_truth
+from sim.quadrotor import QuadState
 from sim.session import CameraFrame, Session
 from sim.world import World
 
@@ -94,6 +95,20 @@ class GeometrySession(Session):
         self.integrator = DroneIntegrator(world.config.quadrotor, world.config.controller,
                                           world.dt)
         self._flying = False  # whether the integrator holds the drone's state
+        # frame_truths' inputs and output, filled in place every frame
+        targets = world.targets
+        intr = self.camera.intrinsics
+        self._intrinsics = np.array([intr.fx, intr.fy, intr.cx, intr.cy, intr.width,
+                                     intr.height], dtype=np.float64)
+        gimbal = self.camera.gimbal.config
+        self._mount = np.array(gimbal.mount_offset_m, dtype=np.float64)
+        self._stabilised = bool(gimbal.stabilised)
+        self._drone = np.zeros(7)  # position, quaternion
+        self._camera = (np.zeros((3, 3)), np.zeros(3))  # rotation, position
+        self._centres = np.zeros((len(targets), 3))
+        self._quaternions = np.zeros((len(targets), 4))
+        self._halves = np.array([t.half_extents for t in targets], dtype=np.float64)
+        self._truths = np.zeros((len(targets), 8))
 
     def reset(self, seed: int | None = None) -> CameraFrame:
         """Reset the world and the gimbal (not the sensor: nothing is exposed); frame 0."""
@@ -138,13 +153,11 @@ class GeometrySession(Session):
     def _capture(self, timing: dict[str, float]) -> CameraFrame:
         world = self.world
         t0 = time.thread_time()
-        pose = self.camera.pose_in(world)
+        truths = self._frame_truths()
         intr = self.camera.intrinsics
         target = world.targets[0]
-        box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
-                          target.half_extents)
-        truth = self._visible(ground_truth(None, box, pose, intr, None))
-        others = self._distractors(pose)
+        truth = self._visible(geometry_truth(truths[0], intr.width, intr.height))
+        others = tuple(self._distractor(row) for row in truths[1:].tolist())
         if self.index % LIGHT_PERIOD_FRAMES == 0:
             self._lux = light_level_lux(world, target.position, self._exposure_s)
         lux = self._lux
@@ -160,27 +173,39 @@ class GeometrySession(Session):
         """Light level at the target in the last frame, lux (:func:`light_level_lux`)."""
         return self._lux
 
-    def _distractors(self, pose: CameraPose) -> tuple[GroundTruth, ...]:
-        """The distractors' truths from their projected boxes only (no occlusion test)."""
-        targets = self.world.targets[1:]
-        if not targets:
-            return ()
-        lo, hi, distance = projected_bounds(
-            np.array([t.position for t in targets]),
-            np.array([rotation_from_quaternion(t.quaternion) for t in targets]),
-            np.array([t.half_extents for t in targets]), pose, self.camera.intrinsics)
-        return tuple(self._distractor(lo[i], hi[i], float(distance[i]))
-                     for i in range(len(targets)))
+    def _frame_truths(self) -> np.ndarray:
+        """Every target's :func:`sim.groundtruth.frame_truths` row in this frame, (N, 8).
 
-    def _distractor(self, lo: np.ndarray, hi: np.ndarray, distance: float) -> GroundTruth:
-        """A distractor's truth from its image bounds (pixels) and distance (m)."""
+        The camera pose is the gimbal's (:func:`sim.groundtruth.camera_pose_of`, the
+        compiled :meth:`sim.camera.Gimbal.pose_at`) at the drone's PyBullet pose; only
+        the first row (the target) gets its in-frame fraction.
+        """
+        position, quaternion = self.world.drone.pose()
+        drone = self._drone
+        drone[:3] = position
+        drone[3:] = quaternion
+        gimbal = self.camera.gimbal
+        rotation, centre = self._camera
+        camera_pose_of(drone[:3], drone[3:], gimbal.pitch_rad, gimbal.yaw_rad, self._mount,
+                       self._stabilised, rotation, centre)
+        centres, quaternions = self._centres, self._quaternions
+        for i, target in enumerate(self.world.targets):
+            centres[i] = target.position
+            quaternions[i] = target.quaternion
+        frame_truths(rotation, centre, self._intrinsics, centres, quaternions, self._halves, 1,
+                     self._truths)
+        return self._truths
+
+    def _distractor(self, row: list[float]) -> GroundTruth:
+        """A distractor's truth from its :func:`frame_truths` row (no occlusion test)."""
         intr = self.camera.intrinsics
-        if not np.isfinite(lo[0]):
+        u_min, v_min, u_max, v_max, distance = row[:5]
+        if not math.isfinite(u_min):
             return GroundTruth(NAN_BOX, NAN_BOX, 0.0, False, 0.0, 0, distance,
                                (math.nan, math.nan))
-        projected = (float(lo[0]), float(lo[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1]))
-        x0, y0 = max(lo[0], 0.0), max(lo[1], 0.0)
-        x1, y1 = min(hi[0], intr.width), min(hi[1], intr.height)
+        projected = (u_min, v_min, u_max - u_min, v_max - v_min)
+        x0, y0 = max(u_min, 0.0), max(v_min, 0.0)
+        x1, y1 = min(u_max, intr.width), min(v_max, intr.height)
         if x1 <= x0 or y1 <= y0:
             return GroundTruth(NAN_BOX, projected, 0.0, False, 0.0, 0, distance,
                                (math.nan, math.nan))

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from adtrack.errors import InvalidValue
@@ -163,45 +164,277 @@ def clipped_projection(box: OrientedBox, pose: CameraPose, intrinsics: Intrinsic
     return np.column_stack([u, v])
 
 
-def projected_bounds(centres: np.ndarray, rotations: np.ndarray, half_extents: np.ndarray,
-                     pose: CameraPose, intrinsics: Intrinsics,
-                     near_m: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Image bounds of many boxes at once: those of :func:`clipped_projection`'s points.
+#: Columns of a :func:`frame_truths` row.
+TRUTH_COLUMNS = ("u_min", "v_min", "u_max", "v_max", "distance_m", "centre_u", "centre_v",
+                 "in_frame_fraction")
+#: Corner index pairs of :data:`_EDGES` as an array (the compiled kernels' edge order).
+_EDGE_PAIRS = np.array(_EDGES, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def camera_pose_of(position: np.ndarray, quaternion: np.ndarray, pitch_rad: float,
+                   yaw_rad: float, mount_m: np.ndarray, stabilised: bool,
+                   rotation_out: np.ndarray, position_out: np.ndarray) -> None:
+    """The gimbal camera's pose, compiled: :meth:`sim.camera.Gimbal.pose_at`'s arithmetic.
 
     Parameters
     ----------
+    position : (3,) float
+        Drone centre of mass, world ENU, metres.
+    quaternion : (4,) float
+        Drone attitude, PyBullet ``(x, y, z, w)`` (body FLU to world).
+    pitch_rad, yaw_rad : float
+        Gimbal angles (:mod:`sim.camera`: elevation, pan right of the heading).
+    mount_m : (3,) float
+        Centre of projection in the body frame (``GimbalConfig.mount_offset_m``).
+    stabilised : bool
+        ``GimbalConfig.stabilised``.
+    rotation_out : (3, 3) float64
+        Receives the camera-to-world rotation (columns right, down, forward).
+    position_out : (3,) float64
+        Receives the centre of projection, metres.
+    """
+    qx, qy, qz, qw = quaternion[0], quaternion[1], quaternion[2], quaternion[3]
+    body = np.empty((3, 3))
+    body[0, 0], body[0, 1], body[0, 2] = (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw),
+                                          2 * (qx * qz + qy * qw))
+    body[1, 0], body[1, 1], body[1, 2] = (2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz),
+                                          2 * (qy * qz - qx * qw))
+    body[2, 0], body[2, 1], body[2, 2] = (2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw),
+                                          1 - 2 * (qx * qx + qy * qy))
+    for i in range(3):
+        position_out[i] = position[i] + (body[i, 0] * mount_m[0] + body[i, 1] * mount_m[1]
+                                         + body[i, 2] * mount_m[2])
+    if stabilised:
+        heading = math.atan2(body[1, 0], body[0, 0]) - yaw_rad
+        heading = (heading + math.pi) % (2.0 * math.pi) - math.pi
+    else:
+        heading = -yaw_rad
+    # sim.camera.look_rotation(heading, pitch)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    ch, sh = math.cos(heading), math.sin(heading)
+    fx, fy, fz = cp * ch, cp * sh, sp
+    rx, ry, rz = sh, -ch, 0.0
+    dx, dy, dz = fy * rz - fz * ry, fz * rx - fx * rz, fx * ry - fy * rx
+    look = np.empty((3, 3))
+    look[0, 0], look[0, 1], look[0, 2] = rx, dx, fx
+    look[1, 0], look[1, 1], look[1, 2] = ry, dy, fy
+    look[2, 0], look[2, 1], look[2, 2] = rz, dz, fz
+    if stabilised:
+        rotation_out[:, :] = look
+    else:
+        for i in range(3):
+            for j in range(3):
+                rotation_out[i, j] = (body[i, 0] * look[0, j] + body[i, 1] * look[1, j]
+                                      + body[i, 2] * look[2, j])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cross(ox: float, oy: float, ax: float, ay: float, bx: float, by: float) -> float:
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+@numba.njit(cache=True, nogil=True)
+def _area(poly: np.ndarray, m: int) -> float:
+    """:func:`_polygon_area` of the first ``m`` vertices of ``poly``."""
+    if m < 3:
+        return 0.0
+    a = 0.0
+    b = 0.0
+    for k in range(m - 1):
+        a += poly[k, 0] * poly[k + 1, 1]
+        b += poly[k, 1] * poly[k + 1, 0]
+    return 0.5 * abs(a - b + poly[m - 1, 0] * poly[0, 1] - poly[m - 1, 1] * poly[0, 0])
+
+
+@numba.njit(cache=True, nogil=True)
+def _in_frame_fraction(points: np.ndarray, count: int, width: float, height: float,
+                       inside: bool) -> float:
+    """Area of the hull of ``points[:count]`` inside the image over its whole area.
+
+    :func:`_hull`, :func:`_clip_to_rect` and :func:`_polygon_area`, compiled; 0 for a
+    hull without area, 1 for one ``inside`` the image (it clips to itself).
+    """
+    pts = points[:count].copy()
+    for i in range(1, count):  # insertion sort by (u, v), as sorted() orders tuples
+        u, v = pts[i, 0], pts[i, 1]
+        j = i - 1
+        while j >= 0 and (pts[j, 0] > u or (pts[j, 0] == u and pts[j, 1] > v)):
+            pts[j + 1, 0], pts[j + 1, 1] = pts[j, 0], pts[j, 1]
+            j -= 1
+        pts[j + 1, 0], pts[j + 1, 1] = u, v
+    hull = np.empty((2 * count + 2, 2))
+    if count <= 2:
+        return 0.0
+    m = 0
+    for i in range(count):  # lower chain
+        while m >= 2 and _cross(hull[m - 2, 0], hull[m - 2, 1], hull[m - 1, 0], hull[m - 1, 1],
+                                pts[i, 0], pts[i, 1]) <= 0:
+            m -= 1
+        hull[m, 0], hull[m, 1] = pts[i, 0], pts[i, 1]
+        m += 1
+    lower = m - 1
+    upper = np.empty((count, 2))
+    n = 0
+    for i in range(count - 1, -1, -1):  # upper chain
+        while n >= 2 and _cross(upper[n - 2, 0], upper[n - 2, 1], upper[n - 1, 0],
+                                upper[n - 1, 1], pts[i, 0], pts[i, 1]) <= 0:
+            n -= 1
+        upper[n, 0], upper[n, 1] = pts[i, 0], pts[i, 1]
+        n += 1
+    m = lower
+    for i in range(n - 1):
+        hull[m, 0], hull[m, 1] = upper[i, 0], upper[i, 1]
+        m += 1
+    area = _area(hull, m)
+    if area <= 0.0:
+        return 0.0
+    if inside:
+        return 1.0
+    # Sutherland-Hodgman against x >= 0, x <= width, y >= 0, y <= height
+    size = m + 5
+    src = np.empty((size, 2))
+    dst = np.empty((size, 2))
+    src[:m] = hull[:m]
+    for edge in range(4):
+        if m == 0:
+            break
+        axis = 0 if edge < 2 else 1
+        sign = 1.0 if edge % 2 == 0 else -1.0
+        limit = 0.0 if edge % 2 == 0 else (width if axis == 0 else height)
+        out = 0
+        for k in range(m):
+            p = k - 1 if k > 0 else m - 1
+            cur_in = sign * (src[k, axis] - limit) >= 0.0
+            prev_in = sign * (src[p, axis] - limit) >= 0.0
+            if cur_in != prev_in:
+                t = (limit - src[p, axis]) / (src[k, axis] - src[p, axis])
+                dst[out, 0] = src[p, 0] + t * (src[k, 0] - src[p, 0])
+                dst[out, 1] = src[p, 1] + t * (src[k, 1] - src[p, 1])
+                out += 1
+            if cur_in:
+                dst[out, 0], dst[out, 1] = src[k, 0], src[k, 1]
+                out += 1
+        src, dst = dst, src
+        m = out
+    return min(1.0, _area(src, m) / area)
+
+
+@numba.njit(cache=True, nogil=True)
+def frame_truths(rotation: np.ndarray, position: np.ndarray, intrinsics: np.ndarray,
+                 centres: np.ndarray, quaternions: np.ndarray, half_extents: np.ndarray,
+                 fraction_rows: int, out: np.ndarray, near_m: float = 0.05) -> None:
+    """Geometry-only ground truth of many boxes in one camera, compiled.
+
+    Per box the values :func:`ground_truth` computes without a render or a depth map
+    (from :func:`clipped_projection`'s points: corners in front of ``near_m`` and the
+    edges' crossings of that plane), in :data:`TRUTH_COLUMNS` order: the image bounds
+    ``u_min, v_min, u_max, v_max`` of the clipped silhouette (pixels; NaN when the box
+    is wholly behind ``near_m``), the camera-to-centre distance (metres), the projected
+    centre ``u, v`` (NaN behind the camera) and, for the first ``fraction_rows`` boxes,
+    the in-frame fraction of the silhouette (0 outside the image; NaN in later rows).
+
+    Parameters
+    ----------
+    rotation : (3, 3) float
+        Camera-to-world rotation (:class:`sim.camera.CameraPose`).
+    position : (3,) float
+        Centre of projection, world frame, metres.
+    intrinsics : (6,) float
+        ``fx, fy, cx, cy, width, height`` (:class:`sim.camera.Intrinsics`), pixels.
     centres : (N, 3) float
         Box centres, world frame, metres.
-    rotations : (N, 3, 3) float
-        Box-to-world rotations.
+    quaternions : (N, 4) float
+        Box-to-world rotations, PyBullet ``(x, y, z, w)``.
     half_extents : (N, 3) float
-        Half sizes, metres.
-    pose, intrinsics, near_m
-        As for :func:`clipped_projection`.
-
-    Returns
-    -------
-    lo, hi : (N, 2) float64
-        Smallest and largest image ``(u, v)`` of each box's clipped silhouette, pixels;
-        NaN for a box wholly behind ``near_m``.
-    distance : (N,) float64
-        Camera-to-centre distance, metres.
+        Half sizes along the box axes, metres.
+    fraction_rows : int
+        How many leading boxes get their in-frame fraction.
+    out : (N, 8) float64
+        Receives the rows.
+    near_m : float
+        Near plane of the silhouette clip, metres.
     """
-    corners = centres[:, None, :] + (_CORNERS[None] * half_extents[:, None, :]) \
-        @ rotations.transpose(0, 2, 1)
-    cam = (corners - pose.position) @ pose.rotation
-    z = cam[..., 2]
-    uv = np.stack([intrinsics.fx * cam[..., 0] / z + intrinsics.cx,
-                   intrinsics.fy * cam[..., 1] / z + intrinsics.cy], axis=-1)
-    lo, hi = uv.min(axis=1), uv.max(axis=1)
-    behind = z < near_m
-    lo[behind.all(axis=1)] = hi[behind.all(axis=1)] = math.nan  # no point, no crossing
-    for i in np.flatnonzero(behind.any(axis=1) & ~behind.all(axis=1)):  # crossing the plane
-        points = clipped_projection(OrientedBox(centres[i], rotations[i], half_extents[i]),
-                                    pose, intrinsics, near_m)
-        lo[i], hi[i] = points.min(axis=0), points.max(axis=0)
-    distance = np.linalg.norm(pose.world_to_camera(centres), axis=1)
-    return lo, hi, distance
+    fx, fy, cx, cy = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3]
+    width, height = intrinsics[4], intrinsics[5]
+    cam = np.empty((8, 3))
+    points = np.empty((20, 2))  # 8 corners and at most 12 crossings
+    for n in range(centres.shape[0]):
+        qx, qy, qz, qw = quaternions[n, 0], quaternions[n, 1], quaternions[n, 2], \
+            quaternions[n, 3]
+        r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), \
+            2 * (qx * qz + qy * qw)
+        r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), \
+            2 * (qy * qz - qx * qw)
+        r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), \
+            1 - 2 * (qx * qx + qy * qy)
+        c0, c1, c2 = centres[n, 0], centres[n, 1], centres[n, 2]
+        h0, h1, h2 = half_extents[n, 0], half_extents[n, 1], half_extents[n, 2]
+        for k in range(8):  # the order of _CORNERS: sx, sy, sz in (-1, 1), sz fastest
+            l0 = h0 if k & 4 else -h0
+            l1 = h1 if k & 2 else -h1
+            l2 = h2 if k & 1 else -h2
+            w0 = c0 + (l0 * r00 + l1 * r01 + l2 * r02) - position[0]
+            w1 = c1 + (l0 * r10 + l1 * r11 + l2 * r12) - position[1]
+            w2 = c2 + (l0 * r20 + l1 * r21 + l2 * r22) - position[2]
+            for j in range(3):
+                cam[k, j] = w0 * rotation[0, j] + w1 * rotation[1, j] + w2 * rotation[2, j]
+        e0, e1, e2 = c0 - position[0], c1 - position[1], c2 - position[2]
+        z0 = e0 * rotation[0, 0] + e1 * rotation[1, 0] + e2 * rotation[2, 0]
+        z1 = e0 * rotation[0, 1] + e1 * rotation[1, 1] + e2 * rotation[2, 1]
+        z2 = e0 * rotation[0, 2] + e1 * rotation[1, 2] + e2 * rotation[2, 2]
+        out[n, 4] = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+        if z2 > 0.0:
+            out[n, 5], out[n, 6] = fx * z0 / z2 + cx, fy * z1 / z2 + cy
+        else:
+            out[n, 5], out[n, 6] = math.nan, math.nan
+        count = 0
+        for k in range(8):
+            if cam[k, 2] >= near_m:
+                points[count, 0] = fx * cam[k, 0] / cam[k, 2] + cx
+                points[count, 1] = fy * cam[k, 1] / cam[k, 2] + cy
+                count += 1
+        for e in range(_EDGE_PAIRS.shape[0]):
+            i, j = _EDGE_PAIRS[e, 0], _EDGE_PAIRS[e, 1]
+            zi, zj = cam[i, 2], cam[j, 2]
+            if (zi - near_m) * (zj - near_m) < 0.0:
+                t = (near_m - zi) / (zj - zi)
+                x = cam[i, 0] + t * (cam[j, 0] - cam[i, 0])
+                y = cam[i, 1] + t * (cam[j, 1] - cam[i, 1])
+                z = cam[i, 2] + t * (cam[j, 2] - cam[i, 2])
+                points[count, 0], points[count, 1] = fx * x / z + cx, fy * y / z + cy
+                count += 1
+        if count == 0:
+            out[n, 0] = out[n, 1] = out[n, 2] = out[n, 3] = math.nan
+            out[n, 7] = 0.0 if n < fraction_rows else math.nan
+            continue
+        u_min, v_min, u_max, v_max = points[0, 0], points[0, 1], points[0, 0], points[0, 1]
+        for k in range(1, count):
+            u_min, u_max = min(u_min, points[k, 0]), max(u_max, points[k, 0])
+            v_min, v_max = min(v_min, points[k, 1]), max(v_max, points[k, 1])
+        out[n, 0], out[n, 1], out[n, 2], out[n, 3] = u_min, v_min, u_max, v_max
+        if n >= fraction_rows:
+            out[n, 7] = math.nan
+        elif not (u_max > 0.0 and u_min < width and v_max > 0.0 and v_min < height):
+            out[n, 7] = 0.0
+        else:
+            inside = u_min >= 0.0 and v_min >= 0.0 and u_max <= width and v_max <= height
+            out[n, 7] = _in_frame_fraction(points, count, width, height, inside)
+
+
+def geometry_truth(row: np.ndarray, width: int, height: int) -> GroundTruth:
+    """The :class:`GroundTruth` of a :func:`frame_truths` row with its in-frame fraction.
+
+    What :func:`ground_truth` returns without a render or a depth map (``width`` x
+    ``height`` pixels): no visible pixel (``visible_box`` NaN), the visibility equal to
+    the in-frame fraction.
+    """
+    u_min, v_min, u_max, v_max, distance, u, v, fraction = row.tolist()
+    if not math.isfinite(u_min):
+        return GroundTruth(NAN_BOX, NAN_BOX, 0.0, False, 0.0, 0, distance, (u, v))
+    in_frame = u_max > 0.0 and u_min < width and v_max > 0.0 and v_min < height
+    return GroundTruth(NAN_BOX, (u_min, v_min, u_max - u_min, v_max - v_min), fraction,
+                       in_frame, fraction, 0, distance, (u, v))
 
 
 def _hull(points: np.ndarray) -> np.ndarray:

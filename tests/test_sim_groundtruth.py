@@ -9,13 +9,15 @@ import pybullet as p
 import pytest
 
 from sim import glrender
-from sim.camera import CameraPose, Intrinsics, look_rotation, project
+from sim.camera import CameraPose, Gimbal, GimbalConfig, Intrinsics, look_rotation, project
 from sim.groundtruth import (
     OrientedBox,
+    camera_pose_of,
     clipped_projection,
+    frame_truths,
+    geometry_truth,
     ground_truth,
     mask_box,
-    projected_bounds,
     target_masks,
 )
 from sim.quadrotor import rotation_from_quaternion
@@ -236,24 +238,86 @@ def test_target_masks_select_each_group_of_bodies():
     assert not absent.any() and absent.shape == body_ids.shape
 
 
-def test_projected_bounds_are_the_clipped_projections_bounds():
-    # boxes ahead, off to the side, straddling the near plane and wholly behind the camera
-    pose = look_at((0.0, 0.0, 10.0), (0.0, 30.0, 0.0))
+def intrinsics_row(intr: Intrinsics) -> np.ndarray:
+    return np.array([intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height])
+
+
+def test_frame_truths_of_hand_computed_boxes():
+    # camera at the origin looking along +y (optical x = east, y = down, z = north)
+    pose = look_at((0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    intr = Intrinsics(160, 120, math.radians(70.0))
+    level = (0.0, 0.0, 0.0, 1.0)
+    # a 2 m cube 20 m ahead: its near face (19 m) spans fx * 1 / 19 px about the centre;
+    # a thin 2 m square standing on the image's right border, half inside; a cube behind
+    # the camera; a long box through the camera's near plane
+    edge_x = (intr.width - intr.cx) * 20.0 / intr.fx
+    centres = np.array([(0.0, 20.0, 0.0), (edge_x, 20.0, 0.0), (0.0, -10.0, 0.0),
+                        (0.0, 0.0, 0.0)])
+    halves = np.array([(1.0, 1.0, 1.0), (1.0, 1e-6, 1.0), (1.0, 1.0, 1.0), (0.5, 5.0, 0.5)])
+    out = np.empty((4, 8))
+    frame_truths(pose.rotation, pose.position, intrinsics_row(intr), centres,
+                 np.array([level] * 4), halves, 4, out)
+    reach = intr.fx * 1.0 / 19.0
+    np.testing.assert_allclose(out[0, :4], [intr.cx - reach, intr.cy - reach, intr.cx + reach,
+                                            intr.cy + reach], rtol=0.0, atol=1e-9)
+    np.testing.assert_allclose(out[0, 4:], [20.0, intr.cx, intr.cy, 1.0], rtol=0.0, atol=1e-9)
+    assert out[1, 7] == pytest.approx(0.5, abs=1e-6)
+    assert out[1, 5] == pytest.approx(intr.width, abs=1e-9)
+    assert np.isnan(out[2, :4]).all() and np.isnan(out[2, 5:7]).all() and out[2, 7] == 0.0
+    assert out[2, 4] == pytest.approx(10.0)
+    assert np.isfinite(out[3, :4]).all()  # clipped at the near plane: still bounded
+    # only the first fraction_rows rows get a fraction
+    frame_truths(pose.rotation, pose.position, intrinsics_row(intr), centres,
+                 np.array([level] * 4), halves, 1, out)
+    assert out[0, 7] == 1.0 and np.isnan(out[1:, 7]).all()
+
+
+def test_frame_truths_are_ground_truth_without_a_render():
+    # random poses and boxes: ahead, at the border, across the near plane, behind;
+    # every row against the plain functions (clipped_projection, the hull and its clip)
     intr = Intrinsics(160, 120, math.radians(70.0))
     rng = np.random.default_rng(3)
-    centres = np.vstack([rng.uniform((-20, 5, 0), (20, 60, 5), (12, 3)),
-                         [(0.0, 0.0, 10.0), (0.0, -20.0, 10.0)]])
-    rotations = np.array([rotation_from_quaternion((0.0, 0.0, math.sin(a), math.cos(a)))
-                          for a in rng.uniform(-math.pi, math.pi, len(centres))])
-    halves = rng.uniform(0.3, 2.5, (len(centres), 3))
-    lo, hi, distance = projected_bounds(centres, rotations, halves, pose, intr)
-    for i in range(len(centres)):
-        box = OrientedBox(centres[i], rotations[i], halves[i])
-        points = clipped_projection(box, pose, intr)
-        assert distance[i] == pytest.approx(np.linalg.norm(pose.world_to_camera(centres[i])))
-        if len(points) == 0:
-            assert np.all(np.isnan(lo[i])) and np.all(np.isnan(hi[i]))
-        else:
-            assert np.allclose(lo[i], points.min(axis=0), rtol=0.0, atol=1e-9)
-            assert np.allclose(hi[i], points.max(axis=0), rtol=0.0, atol=1e-9)
-    assert np.isnan(lo[-1, 0]) and np.isfinite(lo[-2, 0])  # behind; straddling the camera
+    kinds = set()
+    for _ in range(300):
+        eye = rng.uniform(-20.0, 20.0, 3)
+        pose = look_at(eye, eye + rng.standard_normal(3))
+        ahead = pose.rotation[:, 2]
+        centres = eye + ahead * rng.uniform(-5.0, 40.0, (4, 1)) + rng.uniform(-15, 15, (4, 3))
+        quaternions = rng.standard_normal((4, 4))
+        quaternions /= np.linalg.norm(quaternions, axis=1)[:, None]
+        halves = rng.uniform(0.1, 3.0, (4, 3))
+        out = np.empty((4, 8))
+        frame_truths(pose.rotation, pose.position, intrinsics_row(intr), centres, quaternions,
+                     halves, 4, out)
+        for i in range(4):
+            box = OrientedBox(centres[i], rotation_from_quaternion(quaternions[i]), halves[i])
+            expected = ground_truth(None, box, pose, intr, None)
+            truth = geometry_truth(out[i], intr.width, intr.height)
+            for name in ("projected_box", "centre_px"):
+                np.testing.assert_allclose(getattr(truth, name), getattr(expected, name),
+                                           rtol=1e-12, atol=1e-9)
+            for name in ("visibility", "in_frame_fraction", "distance_m"):
+                assert getattr(truth, name) == pytest.approx(getattr(expected, name),
+                                                             rel=1e-12, abs=1e-12)
+            assert truth.in_frame == expected.in_frame and truth.visible_pixels == 0
+            points = clipped_projection(box, pose, intr)
+            kinds.add("behind" if len(points) == 0 else "out" if not expected.in_frame else
+                      "inside" if expected.in_frame_fraction == 1.0 else "partly in")
+    assert kinds == {"behind", "out", "inside", "partly in"}
+
+
+@pytest.mark.parametrize("stabilised", [True, False])
+def test_compiled_camera_pose_is_the_gimbals(stabilised):
+    gimbal = Gimbal(GimbalConfig(stabilised=stabilised, mount_offset_m=(0.05, 0.02, -0.08)))
+    rng = np.random.default_rng(8)
+    rotation, position = np.empty((3, 3)), np.empty(3)
+    for _ in range(200):
+        quaternion = rng.standard_normal(4)
+        quaternion /= np.linalg.norm(quaternion)
+        drone = rng.uniform(-50.0, 50.0, 3)
+        pitch, yaw = rng.uniform(-1.6, 0.5), rng.uniform(-math.pi, math.pi)
+        expected = gimbal.pose_at(drone, quaternion, pitch, yaw)
+        camera_pose_of(drone, quaternion, pitch, yaw,
+                       np.asarray(gimbal.config.mount_offset_m), stabilised, rotation, position)
+        np.testing.assert_allclose(rotation, expected.rotation, rtol=0.0, atol=1e-15)
+        np.testing.assert_allclose(position, expected.position, rtol=0.0, atol=1e-12)
