@@ -45,7 +45,6 @@ import numpy as np
 import pybullet as p
 
 from adtrack.errors import InvalidType, InvalidValue
-from adtrack.eval.metrics import iou as box_iou
 from envs.drone_kernel import DroneIntegrator
 from envs.loop import (
     CONTROLLERS,
@@ -56,6 +55,7 @@ from envs.loop import (
     overlaps_image,
 )
 from envs.loss import TrackStatus
+from envs.records import pair_iou
 from envs.servo import ServoInput, VisualServo
 from envs.tracker_model import ModelTracker, TrackerErrorModel, light_level_lux
 from sim.control import VelocitySetpoint
@@ -234,8 +234,12 @@ class GeometrySession(Session):
 
 
 def _finite_box(box: tuple[float, ...]) -> np.ndarray | None:
-    arr = np.asarray(box, dtype=np.float64)
-    return arr if np.all(np.isfinite(arr)) and arr[2] > 0 and arr[3] > 0 else None
+    """``box`` (x, y, w, h) as a (4,) float64 array when finite with w, h > 0, else None."""
+    x, y, w, h = box
+    if w > 0.0 and h > 0.0 and math.isfinite(x) and math.isfinite(y) and math.isfinite(w) \
+            and math.isfinite(h):
+        return np.array(box, dtype=np.float64)
+    return None
 
 
 class PrivilegedLoop(LoopBase):
@@ -349,8 +353,7 @@ class PrivilegedLoop(LoopBase):
         drone = self.world.drone.state() if drone is None else drone
         gimbal = self.session.camera.gimbal
         truth = frame.truth
-        gt = _finite_box(truth.visible_box)
-        iou = math.nan if gt is None else float(box_iou(np.asarray(track.box)[None], gt[None])[0])
+        iou = pair_iou(track.box, truth.visible_box)
         crashed = self._crashed(drone)
         stage = {**{k: 0.0 for k in ("physics", "render", "night", "truth", "controller")},
                  **self.session.last_timing_ms, "tracker": tracker_ms}

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from adtrack.errors import InvalidValue
-from adtrack.eval.metrics import iou as box_iou
 from envs.loop import STAGES
 from envs.loss import TrackStatus
 
@@ -86,12 +85,26 @@ def _tuple(values: object, size: int) -> tuple[float, ...]:
 
 
 def pair_iou(track_box: Sequence[float], truth_box: Sequence[float]) -> float:
-    """IoU of two ``(x, y, w, h)`` boxes; NaN when the truth box is NaN, 0 for a NaN track."""
-    if not all(math.isfinite(v) for v in truth_box):
+    """IoU of two ``(x, y, w, h)`` boxes; NaN when the truth box is NaN, 0 for a NaN track.
+
+    :func:`adtrack.eval.metrics.iou` of one pair in scalar arithmetic (the same
+    operations in the same order, so the same value to the last bit, sign of zero
+    included): NaN unless the truth box is finite with ``w, h > 0``; 0 when the track
+    has a NaN; the track's negative sizes count as 0.
+    """
+    gx, gy, gw, gh = (float(v) for v in truth_box)
+    if not (gw > 0.0 and gh > 0.0 and math.isfinite(gx) and math.isfinite(gy)
+            and math.isfinite(gw) and math.isfinite(gh)):
         return math.nan
-    if not all(math.isfinite(v) for v in track_box):
+    px, py, pw, ph = (float(v) for v in track_box)
+    if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pw)
+            and math.isfinite(ph)):
         return 0.0
-    return float(box_iou(np.asarray([track_box], float), np.asarray([truth_box], float))[0])
+    left, top = max(px, gx), max(py, gy)
+    right, bottom = min(px + pw, gx + gw), min(py + ph, gy + gh)
+    inter = max(right - left, 0.0) * max(bottom - top, 0.0)
+    union = max(pw, 0.0) * max(ph, 0.0) + gw * gh - inter
+    return inter / union
 
 
 def record_of(step: Any) -> FrameRecord:
