@@ -305,20 +305,26 @@ def blend_spectra(
     """Model update ``(1 - rate) model + rate (sample phase)``: a new (C, rows, freqs) complex64.
 
     ``model`` and ``sample`` are (C, rows, freqs) complex64 spectra, ``phase`` the
-    (rows, freqs) complex64 shift moving the sample to the new position; numpy's
-    complex64 rounding (:func:`adtrack.rounding.cmul`).
+    (rows, freqs) complex64 shift moving the sample to the new position; numpy's complex64
+    rounding (:func:`adtrack.rounding.cmul`).  Each channel is one flat loop over its
+    interleaved real and imaginary parts (long loops the compiler vectorises).
     """
-    channels, rows, freqs = model.shape
+    model, sample = np.ascontiguousarray(model), np.ascontiguousarray(sample)
+    phase = np.ascontiguousarray(phase)
+    channels = model.shape[0]
+    n = phase.size
     w = np.float32(rate)
     keep = np.float32(1.0) - w
     out = np.empty_like(model)
+    old = model.reshape(channels, n).view(np.float32)
+    new = sample.reshape(channels, n).view(np.float32)
+    shift = phase.reshape(n).view(np.float32)
+    blended = out.reshape(channels, n).view(np.float32)
     for c in range(channels):
-        for r in range(rows):
-            for k in range(freqs):
-                p_re, p_im = cmul(sample[c, r, k].real, sample[c, r, k].imag,
-                                   phase[r, k].real, phase[r, k].imag)
-                out[c, r, k] = complex(
-                    np.float32(keep * model[c, r, k].real) + np.float32(w * p_re),
-                    np.float32(keep * model[c, r, k].imag) + np.float32(w * p_im),
-                )
+        m, s, b = old[c], new[c], blended[c]
+        for k in range(n):
+            re, im = 2 * k, 2 * k + 1
+            p_re, p_im = cmul(s[re], s[im], shift[re], shift[im])
+            b[re] = np.float32(keep * m[re]) + np.float32(w * p_re)
+            b[im] = np.float32(keep * m[im]) + np.float32(w * p_im)
     return out

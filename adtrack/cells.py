@@ -4,8 +4,8 @@ Cell means follow the official ``average_feature_region``: a single-precision in
 image ``cumsum(cumsum(I, 1), 2)`` (zero-padded on top and left) and 4-term box sums
 ``((S[i1, j1] - S[i1, j0]) - S[i0, j1]) + S[i0, j0]`` divided by ``cell_size**2``.
 :func:`cell_means` is the array entry point; :func:`pool_cells`, :func:`add_row` and
-:func:`emit_cell_row` are the compiled building blocks that :mod:`adtrack.features` also
-uses in its fused gray + Colour Names pass. Cell ``(i, j)`` covers pixel rows
+:func:`emit_cell_row` are its compiled building blocks, and :mod:`adtrack.features` uses
+:func:`emit_cell_row` in its fused gray + Colour Names pass. Cell ``(i, j)`` covers pixel rows
 ``i * cell_size .. (i + 1) * cell_size - 1`` (0-based) and likewise for columns.
 
 This module sits below both :mod:`adtrack.features` and :mod:`adtrack.colornames`, which

@@ -58,15 +58,25 @@ def fused_response_spectrum(
 
 @numba.njit(cache=True, nogil=True)
 def _correlate(g: np.ndarray, z: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """``sum_c conj(g_c) z_c``, ``(rows, freqs)`` complex64, of two (C, rows, freqs) complex64."""
+    """``sum_c conj(g_c) z_c``, ``(rows, freqs)`` complex64, of two (C, rows, freqs) complex64.
+
+    Each channel is one flat loop over interleaved real and imaginary parts, added to the
+    total in channel order.
+    """
+    g, z = np.ascontiguousarray(g), np.ascontiguousarray(z)
     channels, rows, freqs = g.shape
+    n = rows * freqs
+    filters = g.reshape(channels, n).view(np.float32)
+    samples = z.reshape(channels, n).view(np.float32)
     total = np.zeros((rows, freqs), np.complex64)
+    flat = total.reshape(n).view(np.float32)
     for c in range(channels):
-        for r in range(rows):
-            for k in range(freqs):
-                re, im = cmul(g[c, r, k].real, -g[c, r, k].imag, z[c, r, k].real,
-                               z[c, r, k].imag)
-                total[r, k] = complex(total[r, k].real + re, total[r, k].imag + im)
+        f, s = filters[c], samples[c]
+        for k in range(n):
+            re, im = 2 * k, 2 * k + 1
+            p_re, p_im = cmul(f[re], -f[im], s[re], s[im])
+            flat[re] += p_re
+            flat[im] += p_im
     return total
 
 

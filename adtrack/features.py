@@ -35,7 +35,7 @@ import os
 import numba
 import numpy as np
 
-from adtrack.cells import add_row, cell_means, check_cell_size, emit_cell_row, pool_cells
+from adtrack.cells import cell_means, check_cell_size, emit_cell_row, pool_cells
 from adtrack.colornames import N_BINS, N_CN_CHANNELS, resolve_cn_table
 from adtrack.errors import InvalidType, InvalidValue
 from adtrack.fhog import fhog, fhog_num_channels
@@ -56,9 +56,16 @@ _SCALE = np.float32(255)
 _HALF = np.float32(0.5)
 
 
+#: ``single(v) / 255`` of every uint8 value ``v`` times each luma weight, in float64:
+#: the terms of the official gray value, looked up instead of computed per pixel.
+_LUMA_TERMS = np.stack(
+    [(np.arange(256, dtype=np.float32) / _SCALE).astype(np.float64) * c for c in GRAY_COEFFICIENTS]
+)
+
+
 @numba.njit(cache=True, nogil=True)
 def _pool_colour(
-    image: np.ndarray, pixel_table: np.ndarray, with_gray: bool, cell: int
+    image: np.ndarray, pixel_table: np.ndarray, with_gray: bool, cell: int, luma: np.ndarray
 ) -> np.ndarray:  # pragma: no cover - compiled
     """:func:`pool_cells` of the per-pixel gray and colour-names planes of an RGB patch.
 
@@ -66,15 +73,14 @@ def _pool_colour(
     ``pixel_table[cn_index(pixel), d]`` (``pixel_table`` ``(32768, D)`` float32), except
     plane 0 which, ``with_gray``, is the :func:`_gray_pixels` value (luma of
     ``single(I) / 255`` summed in float64, rounded to float32, minus 0.5 in float32), as
-    the official code computes them.  The planes are formed one pixel row at a time.
-    Returns ``(H // cell, W // cell, D)`` float32.
+    the official code computes them; ``luma`` is :data:`_LUMA_TERMS`, the ``(3, 256)``
+    terms of that sum.  Each pixel row's planes are added straight into the running
+    column sums.  Returns ``(H // cell, W // cell, D)`` float32.
     """
     depth = pixel_table.shape[1]
     rows, cols = image.shape[0] // cell, image.shape[1] // cell
     width = cols * cell
-    c0, c1, c2 = GRAY_COEFFICIENTS
     first = 1 if with_gray else 0
-    line = np.empty(width * depth, np.float32)
     down = np.zeros(width * depth, np.float32)
     corners = np.zeros((2, cols + 1, depth), np.float32)
     out = np.empty((rows, cols, depth), np.float32)
@@ -83,14 +89,12 @@ def _pool_colour(
             for x in range(width):
                 red, green, blue = image[r, x, 0], image[r, x, 1], image[r, x, 2]
                 row = pixel_table[(red >> 3) + ((green >> 3) << 5) + ((blue >> 3) << 10)]
+                at = x * depth
                 for d in range(first, depth):
-                    line[x * depth + d] = row[d]
+                    down[at + d] += row[d]
                 if with_gray:
-                    luma = np.float64(np.float32(red) / _SCALE) * c0
-                    luma += np.float64(np.float32(green) / _SCALE) * c1
-                    luma += np.float64(np.float32(blue) / _SCALE) * c2
-                    line[x * depth] = np.float32(luma) - _HALF
-            add_row(down, line)
+                    gray = (luma[0, red] + luma[1, green]) + luma[2, blue]
+                    down[at] += np.float32(gray) - _HALF
         emit_cell_row(down, cell, corners, i, out)
     return out
 
@@ -264,7 +268,7 @@ class FeatureExtractor:
         out = np.empty((rows, cols, self.n_channels(colour)), np.float32)
         if with_cn or self.use_gray:
             if self._pixel_table is not None and with_cn:  # with_cn implies a table
-                pooled = _pool_colour(image, self._pixel_table, self.use_gray, cell)
+                pooled = _pool_colour(image, self._pixel_table, self.use_gray, cell, _LUMA_TERMS)
             else:
                 pooled = pool_cells(_gray_pixels(image)[:, :, np.newaxis], cell)
             if self.use_gray:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adtrack.detection import newton_peak
+from adtrack.admm import blend_spectra
+from adtrack.detection import fused_response_spectrum, newton_peak
 from adtrack.enhancer import log_average_luminance
 from adtrack.frames import crop
 from adtrack.geometry import fft_frequencies
@@ -90,3 +91,38 @@ def test_newton_peak_finds_the_peak_of_a_fourier_series():
     assert peak.row == pytest.approx(true_row, abs=1e-5)
     assert peak.col == pytest.approx(true_col, abs=1e-5)
     assert peak.value == pytest.approx(2.0, abs=1e-6)
+
+
+def _complex64(rng: np.random.Generator, *shape: int) -> np.ndarray:
+    return (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)).astype(np.complex64)
+
+
+def test_blend_spectra_is_the_formula():
+    # By hand: 0.5 (1 + 2i) + 0.5 (3 + 4i) i = 0.5 + 1i + 0.5 (-4 + 3i) = -1.5 + 2.5i.
+    one = np.ones((1, 1, 1), np.complex64)
+    got = blend_spectra(one * (1 + 2j), one * (3 + 4j), np.full((1, 1), 1j, np.complex64), 0.5)
+    assert got.dtype == np.complex64 and got[0, 0, 0] == -1.5 + 2.5j
+    rng = np.random.default_rng(7)
+    model, sample, phase = _complex64(rng, 5, 6, 4), _complex64(rng, 5, 6, 4), _complex64(rng, 6, 4)
+    rate = np.float32(0.024)
+    expected = (np.float32(1) - rate) * model + rate * (sample * phase)
+    np.testing.assert_allclose(blend_spectra(model, sample, phase, 0.024), expected, rtol=2e-6)
+    # Views that are not contiguous give what their copies give.
+    wide = _complex64(rng, 5, 6, 8)
+    np.testing.assert_array_equal(
+        blend_spectra(wide[:, :, ::2], sample, phase, 0.024),
+        blend_spectra(np.ascontiguousarray(wide[:, :, ::2]), sample, phase, 0.024),
+    )
+
+
+def test_fused_response_spectrum_is_the_formula():
+    # By hand, one channel: conj(1 + 1i) (2 + 0i) + 0.5 conj(0 + 1i) (0 + 1i) = 2 - 2i + 0.5.
+    g, z = np.full((1, 1, 1), 1 + 1j, np.complex64), np.full((1, 1, 1), 2, np.complex64)
+    g_m = z_m = np.full((1, 1, 1), 1j, np.complex64)
+    assert fused_response_spectrum(g, z, g_m, z_m, 0.5)[0, 0] == 2.5 - 2j
+    rng = np.random.default_rng(8)
+    g, z, g_m, z_m = (_complex64(rng, 7, 5, 3) for _ in range(4))
+    expected = (np.conj(g) * z).sum(axis=0) + np.float32(0.02) * (np.conj(g_m) * z_m).sum(axis=0)
+    got = fused_response_spectrum(g, z, g_m, z_m, 0.02)
+    assert got.shape == (5, 3) and got.dtype == np.complex64
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
