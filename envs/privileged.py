@@ -10,8 +10,8 @@ Physics (:meth:`GeometrySession.step`): in velocity mode the drone is flown over
 whole frame by one compiled call (:class:`envs.drone_kernel.DroneIntegrator`: the same
 controller, motors, drag, wind draws and Bullet's integration, so PyBullet's
 trajectory to round-off), the targets step at the physics rate as in the world
-(:meth:`sim.targets.Target.step_many`: compiled for path following, bit for bit; their
-PyBullet bodies are placed once, at the frame's end), and then one PyBullet contact
+(:meth:`sim.targets.Target.step_many`: compiled for path following and evasive flight,
+bit for bit; their PyBullet bodies are placed once, at the frame's end), and then one PyBullet contact
 query gives the crash flag. There is no contact response: a drone that touches
 something in the middle of a frame and leaves it before the frame's end is not
 reported (the full loop reads its contacts after the frame's last step too, but

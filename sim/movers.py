@@ -327,10 +327,10 @@ class WaypointMover:
     compiled = True
 
     def advance_steps(self, start: FollowState, dt: float, blend: float, steps: int,
-                      chaser: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
+                      chasers: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
         """``steps`` calls of :meth:`advance` and the target's filter, compiled (:func:`_follow`).
 
-        The chaser is ignored. Returns the target's time (s), kinematics and filtered
+        The chasers are ignored. Returns the target's time (s), kinematics and filtered
         acceleration.
         """
         path, state = self._path, start.pack()
@@ -458,11 +458,12 @@ class RoadDriver:
         return self.spec.evade_radius_m == 0.0
 
     def advance_steps(self, start: FollowState, dt: float, blend: float, steps: int,
-                      chaser: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
+                      chasers: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
         """``steps`` calls of :meth:`advance` and the target's filter, compiled (:func:`_follow`).
 
-        Only without evasion (:attr:`compiled`); ``chaser`` is the last step's chaser
-        position (m). Returns the target's time (s), kinematics and filtered acceleration.
+        Only without evasion (:attr:`compiled`); ``chasers`` (steps, 3) are the chaser's
+        positions at each step (m: only the last is kept). Returns the target's time (s),
+        kinematics and filtered acceleration.
         """
         rate = self.spec.accel_mps2 / self.spec.cruise_speed_mps * dt
         path, done, state = self._path, 0, start.pack()
@@ -480,8 +481,97 @@ class RoadDriver:
             self._plan_ahead()
             state[_SEGMENT] = path._segment
         self._scale = float(state[_SCALE])
-        self._chaser = np.asarray(chaser, dtype=float)
+        self._chaser = np.asarray(chasers[-1], dtype=float)
         return _unpack(state)
+
+
+# Packed EvasiveFlight values of :func:`_evade`, and the flyer's own state there.
+_EVADE_RADIUS, _JINK_ANGLE, _EVADE_SPEED, _WANDER, _CRUISE, _AREA_LIMIT = 0, 1, 2, 3, 4, 5
+_ALT_LOW, _ALT_HIGH, _MAX_ACCEL, _JINK_INTERVAL, _REACH = 6, 7, 8, 9, 10
+_HEADING, _JINK_SIGN, _NEXT_JINK, _CLIMB = 0, 1, 2, 3
+
+
+@numba.njit(cache=True, nogil=True)
+def _path_blocked(x: float, y: float, z: float, heading: float, reach: float,
+                  fractions: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """:meth:`EvasiveFlyer._path_blocked` from ``(x, y, z)`` (m), compiled."""
+    sx, sy, sz = math.cos(heading) * reach, math.sin(heading) * reach, 0.0 * reach
+    for f in fractions:
+        qx, qy, qz = x + f * sx, y + f * sy, z + f * sz
+        for o in range(lower.shape[0]):
+            if (lower[o, 0] < qx < upper[o, 0] and lower[o, 1] < qy < upper[o, 1]
+                    and lower[o, 2] < qz < upper[o, 2]):
+                return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _evade(dt: float, blend: float, chasers: np.ndarray, params: np.ndarray,
+           turns: np.ndarray, fractions: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+           rng: np.random.Generator, flyer: np.ndarray, state: np.ndarray) -> None:
+    """``len(chasers)`` steps of :meth:`EvasiveFlyer.advance` and the target's filter, in place.
+
+    The same arithmetic and the same draws from ``rng`` in the same order (numba's
+    Generator methods are NumPy's); the two norms are ``sqrt`` of ``np.dot``, as
+    :func:`numpy.linalg.norm` computes them, so the steps are the Python steps bit for
+    bit where the dot products agree (the same BLAS). A compiled copy: a change to
+    :meth:`EvasiveFlyer.advance` must be made here too (``tests/test_drone_kernel.py``
+    compares them). ``params``: the packed spec (``_EVADE_RADIUS`` ...); ``turns``: 0
+    then :attr:`EvasiveFlyer.TURNS`; ``flyer``: heading, jink sign, time to the next
+    jink, climb; ``state``: the layout of :func:`_follow` (time, yaw, position,
+    velocity, raw and filtered acceleration).
+    """
+    away = np.empty(2)
+    step = np.empty(3)
+    max_dv = params[_MAX_ACCEL] * dt
+    for k in range(chasers.shape[0]):
+        px, py, pz = state[_POSITION], state[_POSITION + 1], state[_POSITION + 2]
+        away[0], away[1] = px - chasers[k, 0], py - chasers[k, 1]
+        dist = math.sqrt(np.dot(away, away))
+        flyer[_NEXT_JINK] -= dt
+        if flyer[_NEXT_JINK] <= 0.0:
+            flyer[_JINK_SIGN] = -flyer[_JINK_SIGN]
+            flyer[_NEXT_JINK] = rng.exponential(params[_JINK_INTERVAL])
+            flyer[_CLIMB] = rng.uniform(-1.0, 1.0)
+        if params[_EVADE_RADIUS] > 0.0 and dist < params[_EVADE_RADIUS]:
+            heading = math.atan2(away[1], away[0]) + flyer[_JINK_SIGN] * params[_JINK_ANGLE]
+            speed = params[_EVADE_SPEED]
+        else:
+            heading = flyer[_HEADING] + params[_WANDER] * math.sqrt(dt) * rng.standard_normal()
+            speed = params[_CRUISE]
+        if abs(px) > params[_AREA_LIMIT] or abs(py) > params[_AREA_LIMIT]:
+            heading = math.atan2(-py, -px)
+        for turn in turns:
+            if not _path_blocked(px, py, pz, heading + turn, params[_REACH], fractions, lower,
+                                 upper):
+                heading += turn
+                break
+        flyer[_HEADING] = heading
+        vz = 0.3 * speed * flyer[_CLIMB]
+        if pz < params[_ALT_LOW] + 1.0:
+            vz = abs(vz) + 0.5
+        elif pz > params[_ALT_HIGH] - 1.0:
+            vz = -abs(vz) - 0.5
+        step[0] = speed * math.cos(heading) - state[_VELOCITY]
+        step[1] = speed * math.sin(heading) - state[_VELOCITY + 1]
+        step[2] = vz - state[_VELOCITY + 2]
+        norm = math.sqrt(np.dot(step, step))
+        if norm > max_dv:
+            scale = max_dv / norm
+            for i in range(3):
+                step[i] *= scale
+        for i in range(3):
+            state[_VELOCITY + i] += step[i]
+            state[_POSITION + i] += state[_VELOCITY + i] * dt
+            state[_RAW_ACCEL + i] = step[i] / dt
+        vx, vy = state[_VELOCITY], state[_VELOCITY + 1]
+        if math.hypot(vx, vy) > 0.3:
+            state[_YAW] = math.atan2(vy, vx)
+        # sim.targets.Target.step: time and the acceleration filter
+        state[_TIME] += dt
+        for i in range(3):
+            old = state[_ACCEL + i]
+            state[_ACCEL + i] = old + blend * (state[_RAW_ACCEL + i] - old)
 
 
 class EvasiveFlyer:
@@ -507,6 +597,12 @@ class EvasiveFlyer:
         fast = max(spec.cruise_speed_mps, spec.evade_speed_mps)
         self._reach_m = max(self.LOOKAHEAD_S * fast,
                             fast**2 / (2 * spec.max_accel_mps2) + 2 * self.CLEARANCE_M)
+        self._params = np.array([
+            spec.evade_radius_m, spec.jink_angle_rad, spec.evade_speed_mps, spec.wander_rate,
+            spec.cruise_speed_mps, spec.area_half_m - 10.0, spec.altitude_m[0],
+            spec.altitude_m[1], spec.max_accel_mps2, spec.jink_interval_s, self._reach_m])
+        self._turns = np.array((0.0, *self.TURNS))
+        self._fractions = np.ascontiguousarray(self._PATH_FRACTIONS[:, 0])
 
     def _blocked(self, point: np.ndarray) -> bool:
         return self.obstacles.overlapping(point, point, margin=self.CLEARANCE_M).size > 0
@@ -578,6 +674,25 @@ class EvasiveFlyer:
         new_pos = pos + vel * dt
         yaw = math.atan2(vel[1], vel[0]) if math.hypot(vel[0], vel[1]) > 0.3 else state.yaw
         return Kinematics(new_pos, vel, yaw, step / dt)
+
+    #: :meth:`advance_steps` can always run (:func:`_evade`).
+    compiled = True
+
+    def advance_steps(self, start: FollowState, dt: float, blend: float, steps: int,
+                      chasers: np.ndarray) -> tuple[float, Kinematics, np.ndarray]:
+        """``steps`` calls of :meth:`advance` and the target's filter, compiled (:func:`_evade`).
+
+        ``chasers`` (steps, 3): the chaser's position at each step, metres. Returns the
+        target's time (s), kinematics and filtered acceleration.
+        """
+        state = start.pack()
+        state[_POSITION:_POSITION + 3] = start.kinematics.position
+        flyer = np.array([self._heading, self._jink_sign, self._next_jink, self._climb])
+        _evade(dt, blend, np.ascontiguousarray(chasers[:steps], dtype=np.float64),
+               self._params, self._turns, self._fractions, self._grown_lower,
+               self._grown_upper, self._rng, flyer, state)
+        self._heading, self._jink_sign, self._next_jink, self._climb = flyer.tolist()
+        return _unpack(state)
 
 
 Mover = WaypointMover | RoadDriver | EvasiveFlyer

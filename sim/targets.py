@@ -256,9 +256,9 @@ class Target:
     def step_many(self, dt: float, chasers: np.ndarray) -> None:
         """``len(chasers)`` calls of :meth:`step` (``place=False``), step ``k`` with ``chasers[k]``.
 
-        Path-following motions that ignore the chaser (waypoints, road driving without
-        evasion) run compiled (:func:`sim.movers._follow`), bit for bit the same; the
-        others step in Python.
+        Path following that ignores the chaser (waypoints, road driving without evasion)
+        and evasive flight run compiled (:func:`sim.movers._follow`,
+        :func:`sim.movers._evade`), the same steps; evasive road driving steps in Python.
         """
         mover = self.mover
         steps = len(chasers)
@@ -267,10 +267,10 @@ class Target:
                 self.step(dt, chaser, place=False)
             return
         blend = 1.0 - math.exp(-dt / ACCEL_FILTER_S)
-        assert isinstance(mover, (WaypointMover, RoadDriver))
+        assert isinstance(mover, (WaypointMover, RoadDriver, EvasiveFlyer))
         self.time_s, self.state, self.acceleration = mover.advance_steps(
             FollowState(self.time_s, self.state, self.acceleration), dt, blend, steps,
-            chasers[-1])
+            chasers)
 
     def place(self) -> None:
         """Move the PyBullet body to the motion's current pose."""

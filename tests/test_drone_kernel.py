@@ -16,6 +16,7 @@ from envs.tracker_model import light_level_lux
 from scenarios.runner import RunOptions, configured_scenario
 from sim.control import VelocitySetpoint
 from sim.lights import SpotLight
+from sim.movers import EvasiveFlyer
 from sim.target_specs import RoadMotion, TargetSpec, WaypointMotion
 from sim.wind import WindConfig
 from sim.world import World
@@ -123,6 +124,38 @@ def test_compiled_target_steps_are_the_python_steps_bit_for_bit():
             assert a.state.yaw == b.state.yaw
             assert np.array_equal(a.acceleration, b.acceleration)
         assert len(one.targets[0].mover.route) > 5  # it planned new roads on the way
+    finally:
+        one.close()
+        many.close()
+
+
+def test_compiled_evasive_flight_is_the_python_steps_bit_for_bit():
+    # the evasive drone among the dusk scenario's buildings, chased from within 30 m (its
+    # evade radius is 20 m: it flees with jinks and wanders in turn), 1,000 frames of 9 and
+    # 10 steps: the same draws from its generator, the same states
+    config = configured_scenario(RunOptions(scenario="evasive_drone_dusk")).loop_config().world
+    one, many = World(config, seed=7), World(config, seed=7)
+    try:
+        a, b = one.targets[0], many.targets[0]
+        assert isinstance(a.mover, EvasiveFlyer) and len(a.mover.obstacles.obstacles) > 0
+        rng = np.random.default_rng(0)
+        fled = wandered = 0
+        for frame in range(1000):
+            chasers = a.state.position + rng.uniform(-30.0, 30.0, (9 + frame % 2, 3))
+            for chaser in chasers:
+                a.step(one.dt, chaser, place=False)
+                near = np.linalg.norm(chaser[:2] - a.state.position[:2]) < 20.0
+                fled, wandered = fled + near, wandered + (not near)
+            b.step_many(many.dt, chasers)
+            assert b.time_s == a.time_s and b.state.yaw == a.state.yaw
+            for name in ("position", "velocity", "acceleration"):
+                assert np.array_equal(getattr(a.state, name), getattr(b.state, name)), name
+            assert np.array_equal(a.acceleration, b.acceleration)
+        for chaser in a.state.position + rng.uniform(-30.0, 30.0, (50, 3)):  # then in Python:
+            a.step(one.dt, chaser, place=False)  # the flyers' own state (heading, jinks,
+            b.step(many.dt, chaser, place=False)  # generator) was carried over alike
+            assert np.array_equal(a.state.position, b.state.position)
+        assert fled > 1000 and wandered > 1000
     finally:
         one.close()
         many.close()
