@@ -31,7 +31,7 @@ from adtrack.camera_motion import check_homography, map_centre
 from adtrack.config import PlusConfig, TrackerConfig
 from adtrack.enhancer import log_average_luminance
 from adtrack.errors import InvalidValue
-from adtrack.frames import validate_box, validate_frame
+from adtrack.frames import matlab_round, validate_box, validate_frame
 from adtrack.redetect import Redetector, Verdict
 from adtrack.tracker import ADTrack, TrackResult, limit_box
 
@@ -301,9 +301,13 @@ class ADTrackPlus(ADTrack):
 
         ``homography`` is the 3x3 image-to-image map of that rotation, previous frame ->
         the frame about to be tracked (pixels, 0-based, :mod:`adtrack.camera_motion`).
-        With ``PlusConfig.camera_motion``, while tracking, the centre is mapped by it: the
-        next detection then starts at the mapped centre plus the motion prior's velocity,
-        which is thereby the target's own image motion in the rotation-compensated frame.
+        With ``PlusConfig.camera_motion``, while tracking, the centre is mapped by it and
+        rounded to whole pixels: the next detection then starts at the mapped centre plus
+        the motion prior's velocity, which is thereby the target's own image motion in the
+        rotation-compensated frame. The rounding keeps the centre on the whole pixels the
+        detection measures from (it samples at the floor of the centre and adds a whole
+        translation; a fractional centre would offset the box by its fraction: in
+        ``far_low_res``, a 2-3 px car, that cost 0.07 of lock fraction over seeds 0-9).
         While searching after a declared loss nothing moves: the camera keeps turning to
         follow where the target went (the servo's hold and search), so its image position
         is a better guess than where a static point would be (``bridge_occlusion`` seed 0,
@@ -320,7 +324,7 @@ class ADTrackPlus(ADTrack):
         if not (self.plus.camera_motion and self._initialised):
             return
         if self._redetector is None or not self._redetector.searching:
-            mapped = map_centre(matrix, self._pos)
+            mapped = matlab_round(map_centre(matrix, self._pos))
             if np.all(np.isfinite(mapped)):  # not sent to infinity (behind the camera)
                 self._pos = self._inside(mapped)
 
