@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.fft
 
 from adtrack.config import TrackerConfig
 from adtrack.rounding import cmul
@@ -92,6 +91,7 @@ class DualFilterTrainer:
         phase = 2j * np.pi * np.outer(support_rows, np.arange(grid_hw[0])) / grid_hw[0]
         self._inverse_rows = (np.exp(phase) / grid_hw[0]).astype(np.complex64)
         self._forward_rows = np.exp(-phase.T).astype(np.complex64)
+        self._inverse_cols, self._forward_cols = _column_transforms(grid_hw[1], self.support_cols)
         self.label_f = label_f.astype(np.complex64)
         self.config = config
         self.coupling = config.coupling if config.target_filter else 0.0
@@ -182,20 +182,40 @@ class DualFilterTrainer:
         """``out = rfft2(P(factor * irfft2(spectrum)))``: keep the centred support, zero elsewhere.
 
         ``spectrum`` and ``out`` are ``(rows, C, cols//2+1)`` complex64 (grid row
-        first).  Only the support rows are transformed back and forth along the
-        columns; the row transforms are single products with small DFT matrices
-        over all channels, ``(support x rows) @ (rows x C*freqs)`` and back.
+        first).  Only the support is transformed back and forth, with small DFT matrices
+        in single precision: the row transforms are single complex products over all
+        channels, ``(support x rows) @ (rows x C*freqs)`` and back, the column transforms
+        real products on the interleaved real and imaginary parts
+        (:func:`_column_transforms`).  Equal to the FFT route up to float32 round-off.
         """
         n_rows, channels, freqs = spectrum.shape
-        stacked = spectrum.reshape(n_rows, channels * freqs)
-        rows = (self._inverse_rows @ stacked).reshape(-1, channels, freqs)
-        spatial = scipy.fft.irfft(rows, n=self.grid_hw[1], axis=2, workers=1)
-        cols = self.support_cols
-        cropped = np.zeros_like(spatial)
-        np.multiply(spatial[:, :, cols], np.float32(factor), out=cropped[:, :, cols])
-        half = scipy.fft.rfft(cropped, axis=2, workers=1)
+        rows = self._inverse_rows @ spectrum.reshape(n_rows, channels * freqs)
+        spatial = rows.view(np.float32).reshape(-1, 2 * freqs) @ self._inverse_cols
+        spatial *= np.float32(factor)
+        half = (spatial @ self._forward_cols).view(np.complex64)
         np.matmul(self._forward_rows, half.reshape(-1, channels * freqs),
                   out=out.reshape(n_rows, channels * freqs))
+
+
+def _column_transforms(n: int, support: slice) -> tuple[np.ndarray, np.ndarray]:
+    """Real DFT matrices between a half spectrum of length ``n // 2 + 1`` and ``support``.
+
+    A half spectrum is read as its interleaved ``(re_0, im_0, re_1, ...)`` float32
+    values.  Returns ``(inverse, forward)``, float32 ``(2 F, S)`` and ``(S, 2 F)`` with
+    ``F = n // 2 + 1`` and ``S`` the support's length: ``half @ inverse`` is
+    ``irfft(half, n)`` at the support's samples (the zero and, for even ``n``, Nyquist
+    terms once, their imaginary parts ignored, the others twice), and ``samples @
+    forward`` is ``rfft`` of the length-``n`` signal holding ``samples`` on the support
+    and zeros elsewhere, interleaved.
+    """
+    k = np.arange(n // 2 + 1)
+    angle = 2 * np.pi * np.outer(k, np.arange(support.start, support.stop)) / n
+    weight = np.where((k == 0) | (2 * k == n), 1.0, 2.0)[:, None] / n
+    inverse = np.empty((2 * k.size, angle.shape[1]))
+    inverse[0::2], inverse[1::2] = weight * np.cos(angle), -weight * np.sin(angle)
+    forward = np.empty((angle.shape[1], 2 * k.size))
+    forward[:, 0::2], forward[:, 1::2] = np.cos(angle).T, -np.sin(angle).T
+    return inverse.astype(np.float32), forward.astype(np.float32)
 
 
 # ------------------------------------------------------------------- compiled steps

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.fft
 
-from adtrack.admm import blend_spectra
+from adtrack.admm import DualFilterTrainer, _column_transforms, blend_spectra
+from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak
 from adtrack.enhancer import log_average_luminance
 from adtrack.frames import crop
@@ -126,3 +128,35 @@ def test_fused_response_spectrum_is_the_formula():
     got = fused_response_spectrum(g, z, g_m, z_m, 0.02)
     assert got.shape == (5, 3) and got.dtype == np.complex64
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("n", [40, 41, 7])
+def test_column_transforms_are_irfft_and_rfft_on_the_support(n):
+    rng = np.random.default_rng(9)
+    support = slice(n // 2 - 2, n // 2 + 2)
+    inverse, forward = _column_transforms(n, support)
+    half = _complex64(rng, 6, n // 2 + 1)
+    got = half.view(np.float32) @ inverse
+    np.testing.assert_allclose(got, scipy.fft.irfft(half, n)[:, support], atol=1e-6)
+    samples = rng.standard_normal((6, 4)).astype(np.float32)
+    signal = np.zeros((6, n), np.float32)
+    signal[:, support] = samples
+    spectrum = (samples @ forward).view(np.complex64)
+    np.testing.assert_allclose(spectrum, scipy.fft.rfft(signal), atol=1e-5)
+
+
+def test_support_projection_is_the_fft_formula():
+    # rfft2(P(factor * irfft2(S))) by FFTs in float64, P keeping the centred 5 x 3 support.
+    grid, support = (12, 10), (5, 3)
+    trainer = DualFilterTrainer(grid, support, np.zeros((12, 6), np.complex64), TrackerConfig())
+    rng = np.random.default_rng(10)
+    real = rng.standard_normal((4, *grid))
+    spectrum = np.ascontiguousarray(scipy.fft.rfft2(real).transpose(1, 0, 2)).astype(np.complex64)
+    out = np.empty_like(spectrum)
+    trainer._project(spectrum, 0.5, out)
+    kept = np.zeros_like(real)
+    rows, cols = slice(6 - 2, 6 - 2 + 5), slice(5 - 1, 5 - 1 + 3)
+    kept[:, rows, cols] = 0.5 * scipy.fft.irfft2(spectrum.transpose(1, 0, 2), s=grid)[:, rows, cols]
+    expected = scipy.fft.rfft2(kept).transpose(1, 0, 2)
+    np.testing.assert_allclose(out, expected, atol=2e-5 * np.abs(expected).max())
+
