@@ -173,7 +173,14 @@ def shift_scale_sample(
 
 
 class ScaleFilter:
-    """The DSST filter: numerator ``(D, S)`` complex64 and denominator ``(S,)`` float32.
+    """The DSST filter on the half spectrum over scales (the samples are real).
+
+    :attr:`num` is ``(D, S//2+1)`` complex64 and :attr:`den` ``(S//2+1,)`` float32: the
+    non-negative frequencies of the full spectra ``(D, S)`` / ``(S,)`` of the reference,
+    whose other half is their conjugate mirror (every quantity is the transform of a real
+    signal), so the response ``irfft`` of the half equals the real part of the full
+    ``ifft``.  A full spectrum given as :attr:`num` / :attr:`den` is read through its
+    first ``S//2+1`` columns.
 
     The transform of the sample last given to :meth:`best_scale` is kept, and
     :meth:`update` reuses it when handed that same array object (the shifted
@@ -187,34 +194,39 @@ class ScaleFilter:
         self.learning_rate = config.scale_learning_rate
         self.num: np.ndarray | None = None
         self.den: np.ndarray | None = None
+        self._scales = len(space.factors)
+        self._label_f = space.label_f[: self._scales // 2 + 1]
         self._detected: tuple[np.ndarray, np.ndarray] | None = None
 
     def _transform(self, sample: np.ndarray) -> np.ndarray:
-        """FFT of ``sample`` (D, S) along the scales, reused for the last detection sample."""
+        """``rfft`` of ``sample`` (D, S) along the scales, reused for the last detection sample."""
         if self._detected is not None and self._detected[0] is sample:
             return self._detected[1]
-        return scipy.fft.fft(sample, axis=1, workers=1)
+        return scipy.fft.rfft(sample, axis=1, workers=1)
 
     def update(self, sample: np.ndarray) -> None:
         """Blend the filter learnt from ``sample`` (D, S) into the model (first call: replace)."""
         sample_f = self._transform(sample)
         self._detected = None
-        num = self.space.label_f[None, :] * sample_f.conj()
+        num = self._label_f[None, :] * sample_f.conj()
         den = (sample_f.real**2 + sample_f.imag**2).sum(axis=0)
-        if self.num is None:
+        if self.num is None or self.den is None:
             self.num, self.den = num, den
         else:
             rate = np.float32(self.learning_rate)
-            self.num = (1 - rate) * self.num + rate * num
-            self.den = (1 - rate) * self.den + rate * den
+            half = num.shape[1]
+            self.num = (1 - rate) * self.num[:, :half] + rate * num
+            self.den = (1 - rate) * self.den[:half] + rate * den
 
     def best_scale(self, sample: np.ndarray) -> int:
         """Index of the scale with the largest filter response to ``sample`` (first maximum)."""
         if self.num is None or self.den is None:
             raise RuntimeError("ScaleFilter.best_scale() before the first update()")
-        sample_f = scipy.fft.fft(sample, axis=1, workers=1)
+        sample_f = scipy.fft.rfft(sample, axis=1, workers=1)
         self._detected = (sample, sample_f)
-        response = np.real(
-            scipy.fft.ifft((self.num * sample_f).sum(axis=0) / (self.den + self.regulariser))
+        half = sample_f.shape[1]
+        response = scipy.fft.irfft(
+            (self.num[:, :half] * sample_f).sum(axis=0) / (self.den[:half] + self.regulariser),
+            n=self._scales,
         )
         return int(np.argmax(response))

@@ -18,6 +18,7 @@ from adtrack.detection import fused_response_spectrum, newton_peak
 from adtrack.enhancer import log_average_luminance
 from adtrack.frames import crop
 from adtrack.geometry import fft_frequencies
+from adtrack.scale import ScaleFilter, make_scale_space
 from adtrack.tracker import search_contrast
 
 
@@ -160,3 +161,30 @@ def test_support_projection_is_the_fft_formula():
     expected = scipy.fft.rfft2(kept).transpose(1, 0, 2)
     np.testing.assert_allclose(out, expected, atol=2e-5 * np.abs(expected).max())
 
+
+def test_scale_filter_on_the_half_spectrum_is_the_full_spectrum_formula():
+    # The reference DSST filter on full spectra: num = conj(fft(x)) fft(label), den = sum |.|^2,
+    # blended at the learning rate; response = real(ifft(sum(num fft(z)) / (den + lambda))).
+    config = TrackerConfig()
+    space = make_scale_space(np.array([30.0, 20.0]), np.array([30.0, 20.0]), (160, 160),
+                             (480, 640), config)
+    rng = np.random.default_rng(11)
+    samples = [rng.standard_normal((24, 33)).astype(np.float32) for _ in range(4)]
+    scale_filter = ScaleFilter(space, config)
+    num = den = None
+    rate = config.scale_learning_rate
+    for sample in samples[:3]:
+        scale_filter.update(sample)
+        sample_f = np.fft.fft(sample.astype(np.float64), axis=1)
+        new_num = space.label_f[None, :] * np.conj(sample_f)
+        new_den = (np.abs(sample_f) ** 2).sum(axis=0)
+        num = new_num if num is None else (1 - rate) * num + rate * new_num
+        den = new_den if den is None else (1 - rate) * den + rate * new_den
+    np.testing.assert_allclose(scale_filter.num, num[:, :17], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(scale_filter.den, den[:17], rtol=1e-5)
+    z_f = np.fft.fft(samples[3].astype(np.float64), axis=1)
+    response = np.real(np.fft.ifft((num * z_f).sum(axis=0) / (den + config.scale_lambda)))
+    assert scale_filter.best_scale(samples[3]) == int(np.argmax(response))
+    # A full spectrum set from outside is read through its non-negative frequencies.
+    scale_filter.num, scale_filter.den = num.astype(np.complex64), den.astype(np.float32)
+    assert scale_filter.best_scale(samples[3]) == int(np.argmax(response))
