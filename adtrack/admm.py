@@ -28,11 +28,12 @@ from adtrack.rounding import cmul
 class _Admm:
     """State of one filter's ADMM: spectra ``g``, ``h``, multiplier ``l``, penalty, buffers.
 
-    All are complex64 spectra stored grid row first, ``(rows, C, cols//2+1)`` (the
-    transpose of the tracker's ``(C, rows, cols//2+1)``), so that the row transforms
-    of the h-step are single matrix products and the element-wise steps run over
-    contiguous memory; ``sxx`` is ``(rows, cols//2+1)`` float32.  All are allocated
-    once per training and updated in place.
+    ``x``, ``g``, ``h`` and ``l`` are complex64 spectra in the tracker's layout,
+    ``(C, rows, cols//2+1)``, so that the element-wise steps run over each channel's
+    contiguous spectrum in one loop; ``work`` holds the h-step's right-hand side grid
+    row first, ``(rows, C, cols//2+1)``, so that its row transforms are single matrix
+    products; ``sxx`` is ``(rows, cols//2+1)`` float32.  All are allocated once per
+    training and updated in place.
     """
 
     x: np.ndarray
@@ -47,15 +48,14 @@ class _Admm:
     @classmethod
     def start(cls, x: np.ndarray, penalty: float, regulariser: float) -> _Admm:
         """Zero state for the ``(C, rows, cols//2+1)`` complex64 sample spectrum ``x``."""
-        rows_first = np.ascontiguousarray(x.transpose(1, 0, 2))
-        sxx = _energy(rows_first)
-        g, work = np.empty_like(rows_first), np.empty_like(rows_first)
-        h, l = np.zeros_like(rows_first), np.zeros_like(rows_first)
-        return cls(rows_first, sxx, g, h, l, work, penalty, regulariser)
+        x = np.ascontiguousarray(x)
+        g, h, l = np.empty_like(x), np.zeros_like(x), np.zeros_like(x)
+        work = np.empty((x.shape[1], x.shape[0], x.shape[2]), x.dtype)
+        return cls(x, _energy(x), g, h, l, work, penalty, regulariser)
 
     def filter(self) -> np.ndarray:
-        """The filter ``g`` in the tracker's layout, ``(C, rows, cols//2+1)`` complex64."""
-        return np.ascontiguousarray(self.g.transpose(1, 0, 2))
+        """The filter ``g``, ``(C, rows, cols//2+1)`` complex64 (the state's own array)."""
+        return self.g
 
 
 class DualFilterTrainer:
@@ -181,20 +181,20 @@ class DualFilterTrainer:
     def _project(self, spectrum: np.ndarray, factor: float, out: np.ndarray) -> None:
         """``out = rfft2(P(factor * irfft2(spectrum)))``: keep the centred support, zero elsewhere.
 
-        ``spectrum`` and ``out`` are ``(rows, C, cols//2+1)`` complex64 (grid row
-        first).  Only the support is transformed back and forth, with small DFT matrices
-        in single precision: the row transforms are single complex products over all
-        channels, ``(support x rows) @ (rows x C*freqs)`` and back, the column transforms
-        real products on the interleaved real and imaginary parts
-        (:func:`_column_transforms`).  Equal to the FFT route up to float32 round-off.
+        ``spectrum`` is ``(rows, C, cols//2+1)`` complex64 (grid row first), ``out``
+        ``(C, rows, cols//2+1)`` complex64.  Only the support is transformed back and
+        forth, with small DFT matrices in single precision: the row transforms are single
+        complex products over all channels, ``(support x rows) @ (rows x C*freqs)`` and
+        back, the column transforms real products on the interleaved real and imaginary
+        parts (:func:`_column_transforms`).  Equal to the FFT route up to float32 round-off.
         """
         n_rows, channels, freqs = spectrum.shape
         rows = self._inverse_rows @ spectrum.reshape(n_rows, channels * freqs)
         spatial = rows.view(np.float32).reshape(-1, 2 * freqs) @ self._inverse_cols
         spatial *= np.float32(factor)
         half = (spatial @ self._forward_cols).view(np.complex64)
-        np.matmul(self._forward_rows, half.reshape(-1, channels * freqs),
-                  out=out.reshape(n_rows, channels * freqs))
+        full = self._forward_rows @ half.reshape(-1, channels * freqs)
+        np.copyto(out, full.reshape(n_rows, channels, freqs).transpose(1, 0, 2))
 
 
 def _column_transforms(n: int, support: slice) -> tuple[np.ndarray, np.ndarray]:
@@ -228,14 +228,17 @@ def _column_transforms(n: int, support: slice) -> tuple[np.ndarray, np.ndarray]:
 
 @numba.njit(cache=True, nogil=True)
 def _energy(x: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """``S_xx = sum_c |x_c|^2``, ``(rows, freqs)`` float32, of ``x`` (rows, C, freqs)."""
-    rows, channels, freqs = x.shape
+    """``S_xx = sum_c |x_c|^2``, ``(rows, freqs)`` float32, of a C-contiguous (C, rows, freqs) x."""
+    channels, rows, freqs = x.shape
+    n = rows * freqs
+    planes = x.reshape(channels, n).view(np.float32)
     sxx = np.zeros((rows, freqs), np.float32)
-    for r in range(rows):
-        for c in range(channels):
-            for k in range(freqs):
-                re, im = x[r, c, k].real, x[r, c, k].imag
-                sxx[r, k] += re * re + im * im
+    flat = sxx.reshape(n)
+    for c in range(channels):
+        plane = planes[c]
+        for k in range(n):
+            re, im = plane[2 * k], plane[2 * k + 1]
+            flat[k] += re * re + im * im
     return sxx
 
 
@@ -244,40 +247,47 @@ def _g_step(
     x: np.ndarray, sxx: np.ndarray, h: np.ndarray, l: np.ndarray, label: np.ndarray,
     neg_inv_mu: float, label_scale: float, t_mu: float, g: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """g-step of one filter, written into ``g``; spectra are (rows, C, freqs) complex64.
+    """g-step of one filter, written into ``g``; C-contiguous (C, rows, freqs) complex64 spectra.
 
     ``a = h + l * (-1/mu)``; ``s = sum_c conj(x) a``; ``y = label / (T mu)``;
     ``coef = y - (S_xx y + s) / (S_xx + T mu)``; ``g = a + x coef``.  ``sxx`` and
-    ``label`` are (rows, freqs) float32 / complex64; ``t_mu = T mu``.
+    ``label`` are C-contiguous (rows, freqs) float32 / complex64; ``t_mu = T mu``.  Each
+    pass runs over a channel's whole spectrum, its interleaved float32 parts, in one loop.
     """
-    rows, channels, freqs = x.shape
+    channels, rows, freqs = x.shape
+    n = rows * freqs
+    xs, hs = x.reshape(channels, n).view(np.float32), h.reshape(channels, n).view(np.float32)
+    ls, gs = l.reshape(channels, n).view(np.float32), g.reshape(channels, n).view(np.float32)
+    energy, y = sxx.reshape(n), label.reshape(n).view(np.float32)
     m = np.float32(neg_inv_mu)
     ys = np.float32(label_scale)
     tm = np.float32(t_mu)
-    s_re = np.empty(freqs, np.float32)
-    s_im = np.empty(freqs, np.float32)
-    for r in range(rows):
-        s_re[:] = 0.0
-        s_im[:] = 0.0
-        for c in range(channels):
-            for k in range(freqs):
-                a_re = np.float32(l[r, c, k].real * m) + h[r, c, k].real
-                a_im = np.float32(l[r, c, k].imag * m) + h[r, c, k].imag
-                g[r, c, k] = complex(a_re, a_im)
-                p_re, p_im = cmul(x[r, c, k].real, -x[r, c, k].imag, a_re, a_im)
-                s_re[k] += p_re
-                s_im[k] += p_im
-        for k in range(freqs):  # s becomes coef
-            d = sxx[r, k]
-            y_re = np.float32(label[r, k].real * ys)
-            y_im = np.float32(label[r, k].imag * ys)
-            scl = np.float32(1.0) / np.float32(d + tm)
-            s_re[k] = y_re - np.float32((np.float32(d * y_re) + s_re[k]) * scl)
-            s_im[k] = y_im - np.float32((np.float32(d * y_im) + s_im[k]) * scl)
-        for c in range(channels):
-            for k in range(freqs):
-                p_re, p_im = cmul(x[r, c, k].real, x[r, c, k].imag, s_re[k], s_im[k])
-                g[r, c, k] = complex(g[r, c, k].real + p_re, g[r, c, k].imag + p_im)
+    s = np.zeros(2 * n, np.float32)
+    for c in range(channels):
+        xc, hc, lc, gc = xs[c], hs[c], ls[c], gs[c]
+        for k in range(n):
+            re, im = 2 * k, 2 * k + 1
+            a_re = np.float32(lc[re] * m) + hc[re]
+            a_im = np.float32(lc[im] * m) + hc[im]
+            gc[re], gc[im] = a_re, a_im
+            p_re, p_im = cmul(xc[re], -xc[im], a_re, a_im)
+            s[re] += p_re
+            s[im] += p_im
+    for k in range(n):  # s becomes coef
+        re, im = 2 * k, 2 * k + 1
+        d = energy[k]
+        y_re = np.float32(y[re] * ys)
+        y_im = np.float32(y[im] * ys)
+        scl = np.float32(1.0) / np.float32(d + tm)
+        s[re] = y_re - np.float32((np.float32(d * y_re) + s[re]) * scl)
+        s[im] = y_im - np.float32((np.float32(d * y_im) + s[im]) * scl)
+    for c in range(channels):
+        xc, gc = xs[c], gs[c]
+        for k in range(n):
+            re, im = 2 * k, 2 * k + 1
+            p_re, p_im = cmul(xc[re], xc[im], s[re], s[im])
+            gc[re] += p_re
+            gc[im] += p_im
 
 
 @numba.njit(cache=True, nogil=True)
@@ -287,21 +297,24 @@ def _h_rhs(
 ) -> np.ndarray:  # pragma: no cover - compiled
     """Right-hand side of the h-step, ``g mu + l + (coupling / T) h_other``, into ``out``.
 
-    All (rows, C, freqs) complex64; the last term is skipped when
-    ``coupling_per_cell == 0``.  Returns ``out``.
+    ``g``, ``l``, ``other_h`` are C-contiguous (C, rows, freqs) complex64; ``out`` is
+    (rows, C, freqs), grid row first, for the row transforms of the projection.  The
+    last term is skipped when ``coupling_per_cell == 0``.  Returns ``out``.
     """
+    channels, rows, freqs = g.shape
     m = np.float32(mu)
     w = np.float32(coupling_per_cell)
-    flat_g, flat_l, flat_o, flat = g.ravel(), l.ravel(), other_h.ravel(), out.ravel()
-    if coupling_per_cell == 0.0:
-        for i in range(flat.size):
-            flat[i] = complex(np.float32(flat_g[i].real * m) + flat_l[i].real,
-                              np.float32(flat_g[i].imag * m) + flat_l[i].imag)
-        return out
-    for i in range(flat.size):
-        re = np.float32(flat_g[i].real * m) + flat_l[i].real
-        im = np.float32(flat_g[i].imag * m) + flat_l[i].imag
-        flat[i] = complex(re + np.float32(flat_o[i].real * w), im + np.float32(flat_o[i].imag * w))
+    gs, ls = g.view(np.float32), l.view(np.float32)
+    os_, rhs = other_h.view(np.float32), out.view(np.float32)
+    for c in range(channels):
+        for r in range(rows):
+            gr, lr, orow, dest = gs[c, r], ls[c, r], os_[c, r], rhs[r, c]
+            if coupling_per_cell == 0.0:
+                for i in range(2 * freqs):
+                    dest[i] = np.float32(gr[i] * m) + lr[i]
+            else:
+                for i in range(2 * freqs):
+                    dest[i] = (np.float32(gr[i] * m) + lr[i]) + np.float32(orow[i] * w)
     return out
 
 

@@ -153,12 +153,12 @@ def test_support_projection_is_the_fft_formula():
     rng = np.random.default_rng(10)
     real = rng.standard_normal((4, *grid))
     spectrum = np.ascontiguousarray(scipy.fft.rfft2(real).transpose(1, 0, 2)).astype(np.complex64)
-    out = np.empty_like(spectrum)
+    out = np.empty((4, 12, 6), np.complex64)  # channels first, from a grid-row-first input
     trainer._project(spectrum, 0.5, out)
     kept = np.zeros_like(real)
     rows, cols = slice(6 - 2, 6 - 2 + 5), slice(5 - 1, 5 - 1 + 3)
     kept[:, rows, cols] = 0.5 * scipy.fft.irfft2(spectrum.transpose(1, 0, 2), s=grid)[:, rows, cols]
-    expected = scipy.fft.rfft2(kept).transpose(1, 0, 2)
+    expected = scipy.fft.rfft2(kept)
     np.testing.assert_allclose(out, expected, atol=2e-5 * np.abs(expected).max())
 
 
