@@ -336,7 +336,7 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
                 f"at step {self._episode_steps}): call reset() first")
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
                     -1.0, 1.0)
-        setpoint, gimbal = self.command_of(a)
+        setpoint, gimbal = self._scaled_command(a)
         step = self.loop.step(setpoint, gimbal)
         self.last_step = step
         self._episode_steps += 1
@@ -384,9 +384,14 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
         """
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_space.shape),
                     -1.0, 1.0)
-        command = a * self._scale
-        setpoint = VelocitySetpoint(*(float(v) for v in command[:4]))
-        gimbal = (float(command[4]), float(command[5])) if self.agent_gimbal else None
+        return self._scaled_command(a)
+
+    def _scaled_command(self, action: np.ndarray) -> tuple[VelocitySetpoint,
+                                                           tuple[float, float] | None]:
+        """:meth:`command_of` of an action already clipped to [-1, 1] (float64)."""
+        command = (action * self._scale).tolist()
+        setpoint = VelocitySetpoint(command[0], command[1], command[2], command[3])
+        gimbal = (command[4], command[5]) if self.agent_gimbal else None
         return setpoint, gimbal
 
     def render(self) -> np.ndarray | None:
@@ -428,7 +433,7 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
             e_r = math.log(step.truth.distance_m / self._desired_range)
             reward = cfg.centre_weight * math.exp(-0.5 * (e_c / cfg.centre_sigma) ** 2) + \
                 cfg.range_weight * math.exp(-0.5 * (e_r / cfg.range_sigma) ** 2)
-        reward -= cfg.smooth_weight * float(np.mean((action - self._last_action) ** 2))
+        reward -= cfg.smooth_weight * _mean_square_change(action, self._last_action)
         if step.crashed:
             reward -= cfg.crash_penalty
         return float(reward)
@@ -442,7 +447,7 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
             obs["confidence"] = np.zeros(1, np.float32)
             obs["status"] = np.int64(step.status)
         elif step.track is not None:
-            x, y, bw, bh = step.track.box
+            x, y, bw, bh = np.asarray(step.track.box, dtype=np.float64).tolist()
             x0, y0 = min(max(x, 0.0), w), min(max(y, 0.0), h)
             x1, y1 = min(max(x + bw, 0.0), w), min(max(y + bh, 0.0), h)
             obs["box"] = np.array([x0 / w, y0 / h, (x1 - x0) / w, (y1 - y0) / h], np.float32)
@@ -451,10 +456,13 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
             obs["status"] = np.int64(step.status)
         drone = step.drone
         rot = drone.rotation
-        body = VelocitySetpoint.from_world(drone.velocity, math.atan2(rot[1, 0], rot[0, 0]))
-        velocity = np.array([body.vx_forward, body.vy_right, body.vz_down])
-        obs["velocity"] = np.clip(velocity, -MAX_OBS_SPEED_MPS, MAX_OBS_SPEED_MPS).astype(
-            np.float32)
+        # the body-yaw frame velocity (VelocitySetpoint.from_world's arithmetic), clipped
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        ve, vn, vu = drone.velocity.tolist()
+        obs["velocity"] = np.array([min(max(v, -MAX_OBS_SPEED_MPS), MAX_OBS_SPEED_MPS)
+                                    for v in (ve * c + vn * s, ve * s - vn * c, -vu)],
+                                   np.float32)
         obs["attitude"] = np.clip(drone.euler, -math.pi, math.pi).astype(np.float32)
         space = cast(spaces.Box, self.observation_space["gimbal"])
         obs["gimbal"] = np.clip(np.array([step.gimbal_pitch_rad, step.gimbal_yaw_rad],
@@ -467,8 +475,8 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
         truth = step.truth
 
         def box(values: tuple[float, ...]) -> np.ndarray:
-            arr = np.asarray(values, dtype=np.float64)
-            return arr if np.all(np.isfinite(arr)) else np.zeros(4)
+            return np.array(values, dtype=np.float64) if all(map(math.isfinite, values)) \
+                else np.zeros(4)
 
         return {
             "time_s": float(step.time_s),
@@ -482,6 +490,18 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
             "lost_s": float(self._lost_s),
             "crashed": bool(step.crashed),
         }
+
+
+def _mean_square_change(action: np.ndarray, previous: np.ndarray) -> float:
+    """``mean((action - previous)^2)`` of two (n,) float64 arrays, in scalar arithmetic.
+
+    NumPy's mean of fewer than 8 values: the squares summed in order from 0, over ``n``
+    (the same value to the last bit).
+    """
+    total = 0.0
+    for a, b in zip(action.tolist(), previous.tolist(), strict=True):
+        total += (a - b) * (a - b)
+    return total / len(action)
 
 
 #: Where the observation's track comes from (``observation_source``).

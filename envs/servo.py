@@ -260,13 +260,15 @@ class ServoInput:
                                  f"a missing box must come with status 'lost'")
         else:
             box = np.asarray(self.box, dtype=np.float64)
-            if box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] <= 0 or box[3] <= 0:
+            if box.shape != (4,) or not all(map(math.isfinite, box.tolist())) or box[2] <= 0 \
+                    or box[3] <= 0:
                 raise InvalidValue(f"ServoInput.box must be a finite (x, y, w, h) with w, h > 0, "
                                  f"got {self.box!r}")
             object.__setattr__(self, "box", box)
         for name in ("gimbal_pitch_rad", "gimbal_yaw_rad", "height_m", "heading_rad"):
-            value = check_argument(getattr(self, name), f"ServoInput.{name}")
-            object.__setattr__(self, name, value)
+            value = getattr(self, name)
+            if type(value) is not float or not math.isfinite(value):  # floats pass as they are
+                object.__setattr__(self, name, check_argument(value, f"ServoInput.{name}"))
 
 
 @dataclass(frozen=True)
