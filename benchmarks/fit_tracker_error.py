@@ -231,8 +231,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"fitted on {len(sample.iou)} frames -> {args.json}")
     print(model.to_json())
     for name, labels in (("centre_log_sigma", ("c0", "c1 ln s", "c2 ln(L+L0)", "c3 m")),
-                         ("loss_logit", ("h0", "h1 ln s", "h2 ln(L+L0)", "h3 (1-V)", "h4 m",
-                                         "h5 r"))):
+                         ("loss_logit", ("h0", "h1 ln s", "h2 ln(L+L0)", "h3 (1-V)",
+                                         "h4 ln(m+M0)", "h5 ln(r+R0)"))):
         print(f"{name} (coefficient +- standard error):")
         for label, value, se in zip(labels, getattr(model, name), errors[name], strict=True):
             print(f"  {label:12s} {value:+.3f} +- {se:.3f}")

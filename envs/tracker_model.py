@@ -17,8 +17,9 @@ half-diagonal, in [0, 1] (:func:`centre_offset`)):
 * two states, *held* and *lost* (the project's loss rule: lost is a run of IoU < 0.1
   lasting at least 0.5 s; the fit counts shorter dips as held frames);
 * held -> lost with probability
-  ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V) + h4 m + h5 r)`` per frame
-  (``L0`` = :data:`LUX_FLOOR`; the covariates of the frame being tracked); the target
+  ``sigmoid(h0 + h1 ln s + h2 ln(L + L0) + h3 (1 - V) + h4 ln(m + M0) + h5 ln(r + R0))``
+  per frame (``L0`` = :data:`LUX_FLOOR`, ``M0`` = :data:`MOTION_FLOOR`, ``R0`` =
+  :data:`OFFSET_FLOOR`; the covariates of the frame being tracked); the target
   leaving the image or becoming invisible is a loss too; lost -> held with probability
   ``recover_prob`` per frame while the target is visible;
 * held: the box centre is the visible box's centre plus ``s * e``, ``e`` a 2-D AR(1)
@@ -56,6 +57,7 @@ from adtrack.errors import InvalidType, InvalidValue
 from adtrack.fields import check_fields, invalid, spec
 from adtrack.tracker import TrackResult
 from envs.loss import ground_truth_lost
+from sim.groundtruth import unshadowed_illuminance
 from sim.lights import PointLight, SpotLight
 
 #: Lux added before taking logarithms of the light level (a moonless sky is ~0.002 lux).
@@ -76,10 +78,18 @@ LOSS_MIN_S = 0.5
 #: Frame period the fit assumes by default, seconds: the 25 Hz camera of every shipped
 #: scenario (a scenario file's ``camera.fps`` default; the collected rows carry no times).
 FRAME_PERIOD_S = 1.0 / 25.0
+#: Added to the image motion before its logarithm in the hazard, target sides per frame
+#: (the segmentation box of a 160x120 frame moves in half-pixel steps: a 10 px target
+#: at rest shows 0 or 0.05).
+MOTION_FLOOR = 0.02
+#: Added to the offset from the image centre before its logarithm, half-diagonals
+#: (about a pixel at 160x120).
+OFFSET_FLOOR = 0.01
 #: Largest image motion the model sees, target sides per frame (:func:`image_motion`):
-#: beyond it a correlation filter's search window has long lost the target, and a
-#: jump of the truth's box (a silhouette split by an occluder) stays bounded.
-MOTION_CAP = 4.0
+#: a correlation filter searches about a side or two around its last position, and a
+#: jump of the truth's box (a silhouette split by an occluder) stays bounded (in the
+#: fit's frames 1 % of the motions exceed 0.63, 0.1 % exceed 1.6).
+MOTION_CAP = 1.0
 
 
 def image_motion(previous_box: np.ndarray | None, box: np.ndarray | None) -> float:
@@ -124,24 +134,16 @@ def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> f
             raise InvalidType(f"unknown light {light!r}")
     if not lights:
         return total
-    # All lights at once; batched matmul gives each 3-vector dot bit for bit as ``a @ b``
-    # (einsum and sums do not), and the terms are added in order as one at a time.
-    offsets = point - np.array([light.position for light in lights], dtype=np.float64)
-    d2 = np.matmul(offsets[:, None, :], offsets[:, :, None])[:, 0, 0].tolist()
-    spots = [i for i, light in enumerate(lights) if isinstance(light, SpotLight)]
-    along = np.matmul(offsets[spots, None, :], np.array(
-        [lights[i].direction for i in spots], dtype=np.float64).reshape(-1, 3, 1))[:, 0, 0]
-    cosines = dict(zip(spots, along.tolist(), strict=True))
-    for i, light in enumerate(lights):
-        dist2 = max(d2[i], 1e-4)
-        factor = 1.0
+    # the terms in order, each dot product a @ b (sim.groundtruth.unshadowed_illuminance)
+    rows: list[float] = []
+    for light in lights:
+        rows.extend(light.position)
         if isinstance(light, SpotLight):
-            cos = cosines[i] / math.sqrt(dist2)
-            lo, hi = math.cos(light.outer_angle_rad), math.cos(light.inner_angle_rad)
-            t = 1.0 if hi <= lo else min(max((cos - lo) / (hi - lo), 0.0), 1.0)
-            factor = t * t * (3.0 - 2.0 * t)
-        total += light.intensity_cd * factor / dist2
-    return total
+            rows.extend((light.intensity_cd, *light.direction, math.cos(light.outer_angle_rad),
+                         math.cos(light.inner_angle_rad)))
+        else:
+            rows.extend((light.intensity_cd, 0.0, 0.0, 0.0, math.nan, math.nan))
+    return unshadowed_illuminance(point, np.array(rows).reshape(-1, 9), total)
 
 
 @dataclass(frozen=True)
@@ -167,7 +169,7 @@ class TrackerErrorModel:
     loss_logit: tuple[float, float, float, float, float, float] = spec(
         (-6.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         "(h0, ..., h5) of the held -> lost hazard per frame, sigmoid(h0 + h1 ln s + "
-        "h2 ln(L + L0) + h3 (1 - V) + h4 m + h5 r).")
+        "h2 ln(L + L0) + h3 (1 - V) + h4 ln(m + M0) + h5 ln(r + R0)).")
     recover_prob: float = spec(0.05, "Lost -> held probability per frame while the target "
                                      "is visible.", low=0.0, high=1.0)
     drift_px: float = spec(1.0, "Random walk of a lost box per frame and axis.", unit="px",
@@ -255,12 +257,12 @@ def _centre_features(side_px: Any, lux: Any, motion: Any) -> np.ndarray:
 
 def _hazard_features(side_px: Any, lux: Any, visibility: Any, motion: Any,
                      offset: Any) -> np.ndarray:
-    """``[1, ln s, ln(L + L0), 1 - V, m, r]`` (last axis) of the hazard's logit."""
+    """``[1, ln s, ln(L + L0), 1 - V, ln(m + M0), ln(r + R0)]`` (last axis): the logit's."""
     side, light, vis, move, off = np.broadcast_arrays(
         np.asarray(side_px, float), np.asarray(lux, float), np.asarray(visibility, float),
         np.asarray(motion, float), np.asarray(offset, float))
     return np.stack([np.ones_like(side), np.log(side), np.log(light + LUX_FLOOR), 1.0 - vis,
-                     move, off], axis=-1)
+                     np.log(move + MOTION_FLOOR), np.log(off + OFFSET_FLOOR)], axis=-1)
 
 
 def _centre(box: np.ndarray) -> np.ndarray:
@@ -476,14 +478,22 @@ def _logistic_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1.0,
     beta[0] = math.log(rate / (1 - rate))
     penalty = ridge * np.eye(x.shape[1])
     penalty[0, 0] = 0.0
+
+    def loss(b: np.ndarray) -> float:  # the negative penalised log-likelihood (convex)
+        u = z @ b
+        return float(np.sum(np.logaddexp(0.0, u) - y * u) + 0.5 * b @ penalty @ b)
+
     for _ in range(iterations):
         p = _sigmoid(z @ beta)
         grad = z.T @ (y - p) - penalty @ beta
         hess = (z * (p * (1 - p))[:, None]).T @ z + penalty + 1e-9 * np.eye(x.shape[1])
         step = np.linalg.solve(hess, grad)
-        step *= min(1.0, 1.0 / max(float(np.max(np.abs(step))), 1e-12))  # at most 1 per step
-        beta += step
-        if np.max(np.abs(step)) < 1e-8:
+        # backtracking: a full Newton step can overshoot and cycle between two points
+        current, length = loss(beta), 1.0
+        while loss(beta + length * step) > current and length > 1e-6:
+            length *= 0.5
+        beta += length * step
+        if np.max(np.abs(length * step)) < 1e-8:
             break
     # raw = T beta: raw_j = beta_j / scale_j, raw_0 = beta_0 - sum_j beta_j mean_j / scale_j
     transform = np.diag(np.concatenate([[1.0], 1.0 / scale]))
@@ -583,7 +593,8 @@ def fit_with_errors(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     update = good & (conf > 0)
     err = (_centre(track) - _centre(np.nan_to_num(vis))) / side[:, None]
     r2 = np.sum(err ** 2, axis=1)
-    x = _centre_features(side[update], lux[update], sample.motion[update])
+    motion = np.minimum(sample.motion, MOTION_CAP)  # as the model sees it (any cap collected)
+    x = _centre_features(side[update], lux[update], motion[update])
     y = np.log(r2[update] + 1e-12)
     beta, *_ = np.linalg.lstsq(x, y, rcond=None)
     c = 0.5 * beta
@@ -599,8 +610,8 @@ def fit_with_errors(sample: ErrorSample, frame_period_s: float = FRAME_PERIOD_S,
     size_sigma = float(np.std(log_size[update]))
     rho_s = _ar1(log_size, sample.episode, update)
     idx = _hazard_frames(held, same, visible)
-    features = _hazard_features(side[idx], lux[idx], sample.visibility[idx],
-                                sample.motion[idx], sample.offset[idx])
+    features = _hazard_features(side[idx], lux[idx], sample.visibility[idx], motion[idx],
+                                sample.offset[idx])
     onset = (~held[idx]).astype(float)
     logit, logit_se = _logistic_fit(features, onset)
     # recovery while lost and visible
@@ -658,7 +669,8 @@ def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6
     side = _side(vis)
     lux = np.asarray(sample.lux, float)
     err = (_centre(track) - _centre(vis)) / side[:, None]
-    sigma = model.centre_sigma(side, lux, sample.motion)
+    motion = np.minimum(sample.motion, MOTION_CAP)
+    sigma = model.centre_sigma(side, lux, motion)
     z = (err / sigma[:, None])[good].ravel()
 
     def quantile_bins(values: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
@@ -675,7 +687,7 @@ def error_residuals(model: TrackerErrorModel, sample: ErrorSample, bins: int = 6
         size_bins["measured_sigma"].append(float(np.sqrt(np.mean(err[mask] ** 2))))
         size_bins["model_sigma"].append(float(np.sqrt(np.mean(sigma[mask] ** 2))))
     idx = _hazard_frames(held, same, visible)
-    covariates = {"side_px": side[idx], "lux": lux[idx], "motion": sample.motion[idx],
+    covariates = {"side_px": side[idx], "lux": lux[idx], "motion": motion[idx],
                   "offset": sample.offset[idx]}
     hazard = model.loss_hazard(covariates["side_px"], covariates["lux"],
                                sample.visibility[idx], covariates["motion"],
