@@ -34,6 +34,7 @@ import os
 
 import numba
 import numpy as np
+import scipy.fft
 
 from adtrack.cells import cell_means, check_cell_size, emit_cell_row, pool_cells
 from adtrack.colornames import N_BINS, N_CN_CHANNELS, resolve_cn_table
@@ -47,6 +48,7 @@ __all__ = [
     "cell_means",
     "gray_feature",
     "is_colour_frame",
+    "windowed_spectra",
 ]
 
 GRAY_COEFFICIENTS = (0.298936021293775, 0.587043074451121, 0.114020904255103)
@@ -289,3 +291,52 @@ def _check_image(image: np.ndarray, min_cells: int, cell_size: int) -> None:
             f"image of shape {image.shape} is smaller than {min_cells} x {min_cells} cells"
             f" of {cell_size} px"
         )
+
+
+def windowed_spectra(
+    features: np.ndarray, window: np.ndarray, mask: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Half spectra of a feature map times the cosine window, and times window and mask.
+
+    Parameters
+    ----------
+    features : (rows, cols, C) float32
+        A feature map (:class:`FeatureExtractor`).
+    window : (rows, cols) float32
+        The cosine window (:attr:`adtrack.geometry.Geometry.cos_window`).
+    mask : (rows, cols) float32, optional
+        The target-aware mask on the cell grid (:func:`adtrack.mask.mask_to_cells`).
+
+    Returns
+    -------
+    xf, xf_m : (C, rows, cols//2+1) complex64
+        ``rfft2`` over the grid of ``features * window`` and of ``(features * window) *
+        mask`` (None without a mask), channels first, products in float32.  Both planes
+        are formed in one compiled pass and transformed by one call.
+    """
+    planes = _window_planes(np.ascontiguousarray(features), window, mask)
+    spectra = scipy.fft.rfft2(planes, workers=1)
+    return spectra[0], (spectra[1] if mask is not None else None)
+
+
+@numba.njit(cache=True, nogil=True)
+def _window_planes(
+    features: np.ndarray, window: np.ndarray, mask: np.ndarray | None
+) -> np.ndarray:  # pragma: no cover - compiled
+    """``(k, C, rows, cols)`` float32: ``features * window`` channels first, then ``* mask``.
+
+    ``k`` is 2 with a mask, else 1; the masked plane is the windowed value times the mask
+    value, both products rounded to float32 as numpy's.
+    """
+    rows, cols, channels = features.shape
+    out = np.empty((1 if mask is None else 2, channels, rows, cols), np.float32)
+    for i in range(rows):
+        for j in range(cols):
+            weight = window[i, j]
+            for c in range(channels):
+                out[0, c, i, j] = features[i, j, c] * weight
+            if mask is not None:
+                m = mask[i, j]
+                for c in range(channels):
+                    out[1, c, i, j] = out[0, c, i, j] * m
+    return out

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.fft
 
 from adtrack.admm import DualFilterTrainer, blend_spectra
 from adtrack.config import TrackerConfig
@@ -39,7 +38,7 @@ from adtrack.detection import (
 )
 from adtrack.enhancer import enhance, log_average_luminance
 from adtrack.errors import InvalidValue
-from adtrack.features import FeatureExtractor, is_colour_frame
+from adtrack.features import FeatureExtractor, is_colour_frame, windowed_spectra
 from adtrack.frames import (
     centred_indices,
     matlab_round,
@@ -482,10 +481,7 @@ class ADTrack:
         self._tick("pretreatment", start)
 
         start = time.perf_counter()
-        x = np.moveaxis(self._features(features_from), 2, 0)
-        windowed = x * geo.cos_window
-        xf = scipy.fft.rfft2(windowed, workers=1)
-        xf_m = scipy.fft.rfft2(windowed * mask, workers=1) if mask is not None else None
+        xf, xf_m = windowed_spectra(self._features(features_from), geo.cos_window, mask)
         self._tick("features", start)
         return xf, xf_m
 

@@ -16,6 +16,7 @@ from adtrack.admm import DualFilterTrainer, _column_transforms, blend_spectra
 from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak
 from adtrack.enhancer import log_average_luminance
+from adtrack.features import windowed_spectra
 from adtrack.frames import crop
 from adtrack.geometry import fft_frequencies
 from adtrack.scale import ScaleFilter, make_scale_space
@@ -188,3 +189,20 @@ def test_scale_filter_on_the_half_spectrum_is_the_full_spectrum_formula():
     # A full spectrum set from outside is read through its non-negative frequencies.
     scale_filter.num, scale_filter.den = num.astype(np.complex64), den.astype(np.float32)
     assert scale_filter.best_scale(samples[3]) == int(np.argmax(response))
+
+
+def test_windowed_spectra_are_the_formula():
+    # By hand: a 2 x 2 grid of ones has the spectrum [[4, 0], [0, 0]]; half of it masked, 2.
+    ones = np.ones((2, 2), np.float32)
+    mask = np.array([[1, 0], [1, 0]], np.float32)
+    xf, xf_m = windowed_spectra(np.ones((2, 2, 3), np.float32), ones, mask)
+    np.testing.assert_array_equal(xf, np.tile([[4, 0], [0, 0]], (3, 1, 1)))
+    np.testing.assert_array_equal(xf_m, np.tile([[2, 2], [0, 0]], (3, 1, 1)))
+    rng = np.random.default_rng(12)
+    features = rng.standard_normal((10, 8, 5)).astype(np.float32)
+    window, mask = (rng.random((10, 8)).astype(np.float32) for _ in range(2))
+    windowed = np.moveaxis(features, 2, 0) * window
+    xf, xf_m = windowed_spectra(features, window, mask)
+    np.testing.assert_allclose(xf, scipy.fft.rfft2(windowed), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(xf_m, scipy.fft.rfft2(windowed * mask), rtol=1e-6, atol=1e-6)
+    assert xf.shape == (5, 10, 5) and windowed_spectra(features, window)[1] is None
