@@ -422,6 +422,51 @@ def frame_truths(rotation: np.ndarray, position: np.ndarray, intrinsics: np.ndar
             out[n, 7] = _in_frame_fraction(points, count, width, height, inside)
 
 
+#: Columns of a light row of :func:`unshadowed_illuminance`.
+LIGHT_COLUMNS = ("x", "y", "z", "intensity_cd", "axis_x", "axis_y", "axis_z", "cos_outer",
+                 "cos_inner")
+
+
+@numba.njit(cache=True, nogil=True)
+def unshadowed_illuminance(point: np.ndarray, lights: np.ndarray, base_lux: float) -> float:
+    """Illuminance at ``point`` from point lights and spotlights, no shadows, lux, compiled.
+
+    ``base_lux`` plus, light by light in order, ``I f / max(d^2, 1e-4)``: ``d`` the
+    distance (m), ``f`` 1 for a point light and for a spotlight the smoothstep
+    ``t^2 (3 - 2 t)`` of ``t = (cos a - cos outer) / (cos inner - cos outer)`` clipped
+    to [0, 1] (``a`` the angle off its axis; ``t = 1`` when ``cos inner <= cos outer``).
+    The dot products are ``np.dot`` of the 3-vectors (``a @ b``).
+
+    Parameters
+    ----------
+    point : (3,) float
+        Where, world frame, metres.
+    lights : (k, 9) float
+        One row per light, :data:`LIGHT_COLUMNS`: position (m), (on-axis) intensity (cd),
+        the unit beam axis and ``cos(outer_angle), cos(inner_angle)`` of a spotlight;
+        NaN cosines (and any axis) for a point light.
+    base_lux : float
+        Light from elsewhere (ambient sky, sun), lux.
+    """
+    total = base_lux
+    offset = np.empty(3)
+    axis = np.empty(3)
+    for i in range(lights.shape[0]):
+        for j in range(3):
+            offset[j] = point[j] - lights[i, j]
+        dist2 = max(np.dot(offset, offset), 1e-4)
+        factor = 1.0
+        lo, hi = lights[i, 7], lights[i, 8]
+        if not math.isnan(lo):
+            for j in range(3):
+                axis[j] = lights[i, 4 + j]
+            cos = np.dot(offset, axis) / math.sqrt(dist2)
+            t = 1.0 if hi <= lo else min(max((cos - lo) / (hi - lo), 0.0), 1.0)
+            factor = t * t * (3.0 - 2.0 * t)
+        total += lights[i, 3] * factor / dist2
+    return total
+
+
 def geometry_truth(row: np.ndarray, width: int, height: int) -> GroundTruth:
     """The :class:`GroundTruth` of a :func:`frame_truths` row with its in-frame fraction.
 

@@ -10,6 +10,7 @@ import pytest
 from envs.loss import TrackStatus
 from envs.night_pursuit import _mean_square_change
 from envs.servo import ServoInput
+from sim.groundtruth import unshadowed_illuminance
 
 
 @pytest.mark.parametrize("size", [4, 6])
@@ -38,3 +39,26 @@ def test_servo_input_keeps_floats_and_checks_the_rest():
             ServoInput(np.array([10.0, bad, 5.0, 4.0]), TrackStatus.TRACKING, -0.5, 0.0, 1.0)
     with pytest.raises(TypeError, match=r"ServoInput\.heading_rad"):
         ServoInput(box, TrackStatus.TRACKING, -0.5, 0.0, 1.0, "north")
+
+
+def test_unshadowed_illuminance_of_hand_computed_lights():
+    # a 100 cd point light 10 m away gives 1 lux; a spotlight aimed at the point gives
+    # I / d^2, one aimed 90 degrees away none, one at the middle of its cone's edge
+    # (cos a halfway between cos outer and cos inner) half of it: smoothstep(1/2) = 1/2
+    point = np.zeros(3)
+    inner, outer = math.radians(10.0), math.radians(30.0)
+    half = math.acos(0.5 * (math.cos(inner) + math.cos(outer)))
+    rows = np.array([
+        (10.0, 0.0, 0.0, 100.0, 0.0, 0.0, 0.0, math.nan, math.nan),
+        (0.0, 0.0, 5.0, 400.0, 0.0, 0.0, -1.0, math.cos(outer), math.cos(inner)),
+        (0.0, 5.0, 0.0, 400.0, 1.0, 0.0, 0.0, math.cos(outer), math.cos(inner)),
+        (0.0, -4.0, 0.0, 160.0, math.sin(half), 1.0 * math.cos(half), 0.0, math.cos(outer),
+         math.cos(inner)),
+    ])
+    assert unshadowed_illuminance(point, rows[:1], 0.5) == pytest.approx(1.5, rel=1e-15)
+    assert unshadowed_illuminance(point, rows[1:2], 0.0) == pytest.approx(16.0, rel=1e-15)
+    assert unshadowed_illuminance(point, rows[2:3], 0.0) == 0.0
+    assert unshadowed_illuminance(point, rows[3:4], 0.0) == pytest.approx(5.0, rel=1e-12)
+    # a light at the point itself: d^2 floored at 1e-4 m^2
+    on_top = np.array([(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, math.nan, math.nan)])
+    assert unshadowed_illuminance(point, on_top, 0.0) == pytest.approx(1e4)
