@@ -99,17 +99,25 @@ def centred_indices(centre: float, size: int, limit: int) -> np.ndarray:
     return np.clip(idx, 0, limit - 1)
 
 
-def resize_auto(patch: np.ndarray, out_hw: tuple[int, int]) -> np.ndarray:
+def resize_auto(
+    patch: np.ndarray, out_hw: tuple[int, int], out: np.ndarray | None = None
+) -> np.ndarray:
     """Resize with the reference ``mexResize(..., 'auto')`` rule.
 
     Bilinear when the new width exceeds the old height, area averaging
-    otherwise (the rule read from the shipped binary, not its comment).
+    otherwise (the rule read from the shipped binary, not its comment).  With
+    ``out`` (a C-contiguous array of the result's shape and dtype) the result is
+    written there and ``out`` is returned; otherwise a patch of the size asked
+    for is returned as it is.
     """
     out_h, out_w = int(out_hw[0]), int(out_hw[1])
     if patch.shape[0] == out_h and patch.shape[1] == out_w:
-        return patch
+        if out is None:
+            return patch
+        np.copyto(out, patch)
+        return out
     interp = cv2.INTER_LINEAR if out_w > patch.shape[0] else cv2.INTER_AREA
-    return cv2.resize(patch, (out_w, out_h), interpolation=interp)
+    return cv2.resize(patch, (out_w, out_h), dst=out, interpolation=interp)
 
 
 def crop(

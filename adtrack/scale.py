@@ -92,8 +92,14 @@ def make_scale_space(
 
 
 def _features(patches: list[np.ndarray], space: ScaleSpace, cell_size: int) -> np.ndarray:
-    """fHOG of resampled patches, one flattened column per patch: ``(D, len(patches))`` float32."""
-    resized = np.stack([resize_auto(p, space.model_hw) for p in patches])
+    """fHOG of resampled patches, one flattened column per patch: ``(D, len(patches))`` float32.
+
+    The patches are resampled straight into one preallocated batch.
+    """
+    first = patches[0]
+    resized = np.empty((len(patches), *space.model_hw, *first.shape[2:]), first.dtype)
+    for patch, slot in zip(patches, resized, strict=True):
+        resize_auto(patch, space.model_hw, out=slot)
     hog = fhog_batch(resized, cell_size)
     return hog.reshape(len(patches), -1).T
 

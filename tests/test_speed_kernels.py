@@ -17,7 +17,7 @@ from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak
 from adtrack.enhancer import log_average_luminance
 from adtrack.features import windowed_spectra
-from adtrack.frames import crop
+from adtrack.frames import crop, resize_auto
 from adtrack.geometry import fft_frequencies
 from adtrack.scale import ScaleFilter, make_scale_space
 from adtrack.tracker import search_contrast
@@ -206,3 +206,14 @@ def test_windowed_spectra_are_the_formula():
     np.testing.assert_allclose(xf, scipy.fft.rfft2(windowed), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(xf_m, scipy.fft.rfft2(windowed * mask), rtol=1e-6, atol=1e-6)
     assert xf.shape == (5, 10, 5) and windowed_spectra(features, window)[1] is None
+
+
+@pytest.mark.parametrize("channels", [(), (3,)])
+def test_resize_into_a_batch_is_the_plain_resize(channels):
+    rng = np.random.default_rng(13)
+    batch = np.empty((4, 9, 11, *channels), np.uint8)
+    # Upsampled (bilinear), downsampled (area), and already of the size asked for.
+    for size, slot in zip([(5, 6), (30, 40), (9, 11), (12, 8)], batch, strict=True):
+        patch = rng.integers(0, 256, (*size, *channels), dtype=np.uint8)
+        assert resize_auto(patch, (9, 11), out=slot) is slot
+        np.testing.assert_array_equal(slot, resize_auto(patch, (9, 11)))
