@@ -10,12 +10,12 @@ Physics (:meth:`GeometrySession.step`): in velocity mode the drone is flown over
 whole frame by one compiled call (:class:`envs.drone_kernel.DroneIntegrator`: the same
 controller, motors, drag, wind draws and Bullet's integration, so PyBullet's
 trajectory to round-off), the targets step at the physics rate as in the world
-(:meth:`sim.targets.Target.step_many`: compiled for path following and evasive flight,
-bit for bit; their PyBullet bodies are placed once, at the frame's end), and then one PyBullet contact
-query gives the crash flag. There is no contact response: a drone that touches
-something in the middle of a frame and leaves it before the frame's end is not
-reported (the full loop reads its contacts after the frame's last step too, but
-bounces). With open-loop motor commands or the thrust cut, PyBullet steps the world.
+(:meth:`sim.targets.Target.step_many`: compiled for path following and evasive
+flight, bit for bit; their PyBullet bodies are placed once, at the frame's end), and
+then one PyBullet contact query gives the crash flag. There is no contact response:
+a drone that touches something in the middle of a frame and leaves it before the
+frame's end is not reported (the full loop reads its contacts after the frame's last
+step too, but bounces). With open-loop motor commands or the thrust cut, PyBullet steps the world.
 
 The confidence goes through the real loss detector (:class:`envs.loss.LossDetector`)
 and the visual servo runs on the modelled track (``"ibvs"``) or on the projected
@@ -109,6 +109,9 @@ class GeometrySession(Session):
         self._quaternions = np.zeros((len(targets), 4))
         self._halves = np.array([t.half_extents for t in targets], dtype=np.float64)
         self._truths = np.zeros((len(targets), 8))
+        #: The distractors' visible boxes in the last frame, (4,) float64 pixels each, None
+        #: when not in the image, in ``world.targets[1:]`` order (what the error model takes).
+        self.distractor_boxes: list[np.ndarray | None] = []
 
     def reset(self, seed: int | None = None) -> CameraFrame:
         """Reset the world and the gimbal (not the sensor: nothing is exposed); frame 0."""
@@ -157,7 +160,10 @@ class GeometrySession(Session):
         intr = self.camera.intrinsics
         target = world.targets[0]
         truth = self._visible(geometry_truth(truths[0], intr.width, intr.height))
-        others = tuple(self._distractor(row) for row in truths[1:].tolist())
+        distractors = [self._distractor(row, intr.width, intr.height)
+                       for row in truths[1:].tolist()]
+        others = tuple(truth for truth, _ in distractors)
+        self.distractor_boxes = [box for _, box in distractors]
         if self.index % LIGHT_PERIOD_FRAMES == 0:
             self._lux = light_level_lux(world, target.position, self._exposure_s)
         lux = self._lux
@@ -196,22 +202,27 @@ class GeometrySession(Session):
                      self._truths)
         return self._truths
 
-    def _distractor(self, row: list[float]) -> GroundTruth:
-        """A distractor's truth from its :func:`frame_truths` row (no occlusion test)."""
-        intr = self.camera.intrinsics
+    @staticmethod
+    def _distractor(row: list[float], width: int,
+                    height: int) -> tuple[GroundTruth, np.ndarray | None]:
+        """A distractor's truth from its :func:`frame_truths` row (no occlusion test).
+
+        With its visible box as a (4,) float64 array (None when none is in the image).
+        """
         u_min, v_min, u_max, v_max, distance = row[:5]
         if not math.isfinite(u_min):
             return GroundTruth(NAN_BOX, NAN_BOX, 0.0, False, 0.0, 0, distance,
-                               (math.nan, math.nan))
+                               (math.nan, math.nan)), None
         projected = (u_min, v_min, u_max - u_min, v_max - v_min)
         x0, y0 = max(u_min, 0.0), max(v_min, 0.0)
-        x1, y1 = min(u_max, intr.width), min(v_max, intr.height)
+        x1, y1 = min(u_max, width), min(v_max, height)
         if x1 <= x0 or y1 <= y0:
             return GroundTruth(NAN_BOX, projected, 0.0, False, 0.0, 0, distance,
-                               (math.nan, math.nan))
+                               (math.nan, math.nan)), None
         pixels = round((x1 - x0) * (y1 - y0))
-        return GroundTruth((x0, y0, x1 - x0, y1 - y0), projected, 1.0, True, 1.0, pixels,
-                           distance, (0.5 * (x0 + x1), 0.5 * (y0 + y1)))
+        visible = (x0, y0, x1 - x0, y1 - y0)
+        return GroundTruth(visible, projected, 1.0, True, 1.0, pixels, distance,
+                           (0.5 * (x0 + x1), 0.5 * (y0 + y1))), np.array(visible)
 
     def _visible(self, truth: GroundTruth) -> GroundTruth:
         """``truth`` with the visible box from the fill ratio (visibility: in-frame fraction)."""
@@ -323,7 +334,7 @@ class PrivilegedLoop(LoopBase):
         frame = self.session.step()
         truth = frame.truth
         start = time.thread_time()
-        others = [_finite_box(o.visible_box) for o in frame.others]
+        others = self.session.distractor_boxes
         track = self.tracker.update(_finite_box(truth.visible_box), truth.visibility,
                                     self.session.light_lux, others)
         tracker_ms = 1e3 * (time.thread_time() - start)
