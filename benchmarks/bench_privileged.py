@@ -9,15 +9,29 @@ per CPU second and the mean per-stage milliseconds of :attr:`envs.loop.LoopStep.
 ``--profile N`` also prints the N costliest functions of the privileged run (cProfile on
 CPU time, by own time). ``--scenarios all`` runs every shipped scenario.
 
-Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_privileged.py --full``
+``--baseline CHECKOUT`` times another checkout (a worktree of an older commit) against
+this one: ``--rounds`` rounds, each running this script's privileged timing once with
+the checkout's packages and once with these, one child process after the other (on a
+shared machine the load changes from minute to minute: alternating keeps both versions
+under the same load), then per scenario the median steps per CPU second of each and
+their ratio (new over baseline).
+
+Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_privileged.py --full``, or
+``... --scenarios urban_night_car --baseline /tmp/old --rounds 3``
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
+import re
+import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -67,6 +81,37 @@ def bench(scenario: str, source: str, steps: int, resolution: tuple[int, int],
         pstats.Stats(profiler).sort_stats("tottime").print_stats(profile)
 
 
+#: This checkout (the packages a child process of ``--baseline`` imports for "new").
+ROOT = Path(__file__).resolve().parents[1]
+#: A timing line of :func:`bench`: scenario, source, steps per CPU second.
+RESULT = re.compile(r"^\s*(\S+)\s+model:\s+([0-9.]+) steps per CPU s")
+
+
+def compare(baseline: Path, scenarios: list[str], steps: int, resolution: tuple[int, int],
+            rounds: int) -> None:
+    """Alternate child processes on ``baseline``'s packages and this checkout's (docstring)."""
+    if not (baseline / "envs" / "privileged.py").is_file():
+        raise SystemExit(f"--baseline {baseline}: no envs/privileged.py there")
+    command = [sys.executable, __file__, "--scenarios", *scenarios, "--steps", str(steps),
+               "--resolution", f"{resolution[0]}x{resolution[1]}"]
+    rates: dict[tuple[str, str], list[float]] = {}
+    for round_ in range(1, rounds + 1):
+        for label, tree in (("baseline", baseline), ("new", ROOT)):
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            run = subprocess.run(command, env=env, cwd=tree, capture_output=True, text=True,
+                                 check=True)
+            for line in run.stdout.splitlines():
+                match = RESULT.match(line)
+                if match:
+                    print(f"round {round_} {label:>8}: {line.strip()}", flush=True)
+                    rates.setdefault((match[1], label), []).append(float(match[2]))
+    print(f"{'scenario':>24} {'baseline':>9} {'new':>9} {'ratio':>6}  (median steps per CPU s)")
+    for scenario in scenarios:
+        old = statistics.median(rates[(scenario, "baseline")])
+        new = statistics.median(rates[(scenario, "new")])
+        print(f"{scenario:>24} {old:9.1f} {new:9.1f} {new / old:6.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", nargs="+", default=["urban_night_car"],
@@ -76,8 +121,16 @@ def main() -> None:
     parser.add_argument("--full", action="store_true", help="also time the full loop")
     parser.add_argument("--profile", type=int, default=0, metavar="N",
                         help="print the N costliest functions of the privileged run")
+    parser.add_argument("--baseline", type=Path, default=None, metavar="CHECKOUT",
+                        help="time this other checkout's privileged mode against this one, "
+                             "alternating child processes")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="rounds of --baseline (each version once per round)")
     args = parser.parse_args()
     names = scenario_names() if args.scenarios == ["all"] else args.scenarios
+    if args.baseline is not None:
+        compare(args.baseline.resolve(), names, args.steps, args.resolution, args.rounds)
+        return
     for scenario in names:
         bench(scenario, "model", args.steps, args.resolution, args.profile)
         if args.full:
