@@ -298,8 +298,8 @@ class Gimbal:
             )
         cfg = self.config
         self._rates = (
-            float(np.clip(pitch_rate_rad_s, -cfg.max_pitch_rate_rad_s, cfg.max_pitch_rate_rad_s)),
-            float(np.clip(yaw_rate_rad_s, -cfg.max_yaw_rate_rad_s, cfg.max_yaw_rate_rad_s)),
+            _clamp(pitch_rate_rad_s, -cfg.max_pitch_rate_rad_s, cfg.max_pitch_rate_rad_s),
+            _clamp(yaw_rate_rad_s, -cfg.max_yaw_rate_rad_s, cfg.max_yaw_rate_rad_s),
         )
 
     def step(self, dt_s: float) -> None:

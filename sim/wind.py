@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from adtrack.fields import check_argument, check_fields, spec
@@ -90,12 +91,23 @@ class WindModel:
         ``(count, 3)`` normals is the stream of ``count`` draws of 3; the recursion is
         the same float arithmetic), at a fraction of the cost.
         """
-        noise = self._rng.standard_normal((count, 3)).tolist()
-        a, drive, mean = self._a, self._drive.tolist(), self._mean.tolist()
-        gust = self._gust.tolist()
-        out = []
-        for row in noise:
-            gust = [a * gust[i] + drive[i] * row[i] for i in range(3)]
-            out.append([mean[i] + gust[i] for i in range(3)])
-        self._gust = np.array(gust)
-        return np.array(out).reshape(count, 3)
+        out = np.empty((count, 3))
+        gust = self._gust.copy()
+        _gusts(self._rng, count, self._a, self._drive, self._mean, gust, out)
+        self._gust = gust
+        return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _gusts(rng: np.random.Generator, count: int, a: float, drive: np.ndarray,
+           mean: np.ndarray, gust: np.ndarray, out: np.ndarray) -> None:
+    """:meth:`WindModel.steps`, compiled: ``gust`` advanced in place, the winds into ``out``.
+
+    One draw of ``(count, 3)`` normals (numba's Generator is NumPy's: the same stream),
+    then per step and axis ``g = a g + drive n`` and ``wind = mean + g``.
+    """
+    noise = rng.standard_normal((count, 3))
+    for k in range(count):
+        for i in range(3):
+            gust[i] = a * gust[i] + drive[i] * noise[k, i]
+            out[k, i] = mean[i] + gust[i]
