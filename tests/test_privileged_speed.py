@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from envs.loss import TrackStatus
-from envs.night_pursuit import _mean_square_change
+from envs.night_pursuit import NightPursuitEnv, _mean_square_change
 from envs.servo import ServoInput
-from sim.groundtruth import unshadowed_illuminance
+from sim.groundtruth import OrientedBox, ground_truth, unshadowed_illuminance
+from sim.quadrotor import rotation_from_quaternion
 
 
 @pytest.mark.parametrize("size", [4, 6])
@@ -62,3 +63,48 @@ def test_unshadowed_illuminance_of_hand_computed_lights():
     # a light at the point itself: d^2 floored at 1e-4 m^2
     on_top = np.array([(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, math.nan, math.nan)])
     assert unshadowed_illuminance(point, on_top, 0.0) == pytest.approx(1e4)
+
+
+def test_the_privileged_frames_truth_is_the_plain_functions_in_a_live_episode():
+    # aerial traffic: 13 targets, distractors in and out of view; every frame's compiled
+    # truth against ground_truth at the gimbal camera's pose (Gimbal.pose_in) and the
+    # distractors' visible boxes against the projected box clipped to the image
+    env = NightPursuitEnv("aerial_traffic_50m", resolution=(160, 120),
+                          observation_source="model")
+    try:
+        env.reset(seed=4)
+        session, world = env.loop.session, env.loop.world
+        intr = session.camera.intrinsics
+        seen = 0
+        for _ in range(60):
+            env.step(env.servo_action())
+            frame = env.loop.last
+            pose = session.camera.pose_in(world)
+            for i, target in enumerate(world.targets):
+                box = OrientedBox(target.position, rotation_from_quaternion(target.quaternion),
+                                  target.half_extents)
+                expected = ground_truth(None, box, pose, intr, None)
+                if i == 0:
+                    truth = frame.truth
+                    np.testing.assert_allclose(truth.projected_box, expected.projected_box,
+                                               rtol=1e-12, atol=1e-9)
+                    assert truth.distance_m == pytest.approx(expected.distance_m, rel=1e-12)
+                    assert truth.in_frame_fraction == pytest.approx(
+                        expected.in_frame_fraction, rel=1e-12, abs=1e-12)
+                    continue
+                if math.isnan(expected.projected_box[0]):  # wholly behind the camera
+                    assert session.distractor_boxes[i - 1] is None
+                    continue
+                x, y, w, h = expected.projected_box
+                x0, y0 = max(x, 0.0), max(y, 0.0)
+                x1, y1 = min(x + w, intr.width), min(y + h, intr.height)
+                visible = session.distractor_boxes[i - 1]
+                if not (x1 > x0 and y1 > y0):
+                    assert visible is None
+                else:
+                    seen += 1
+                    np.testing.assert_allclose(visible, (x0, y0, x1 - x0, y1 - y0),
+                                               rtol=1e-12, atol=1e-9)
+        assert seen > 60  # distractors were in view
+    finally:
+        env.close()
