@@ -319,6 +319,9 @@ class ModelTracker:
                distractors: list[np.ndarray | None]) -> TrackResult:
         """Next track result.
 
+        The image motion ``m`` is this frame's ``visible_box`` against the previous
+        frame's (kept here), the offset ``r`` from the image centre of ``image_size``.
+
         Parameters
         ----------
         visible_box : (4,) float or None
