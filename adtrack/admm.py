@@ -32,8 +32,9 @@ class _Admm:
     ``(C, rows, cols//2+1)``, so that the element-wise steps run over each channel's
     contiguous spectrum in one loop; ``work`` holds the h-step's right-hand side grid
     row first, ``(rows, C, cols//2+1)``, so that its row transforms are single matrix
-    products; ``sxx`` is ``(rows, cols//2+1)`` float32.  All are allocated once per
-    training and updated in place.
+    products; ``sxx`` is
+    ``(rows, cols//2+1)`` float32.  All are allocated once per training and updated in
+    place.
     """
 
     x: np.ndarray
@@ -89,8 +90,9 @@ class DualFilterTrainer:
         # inverse (support rows x all frequencies) and forward (all frequencies x support rows).
         support_rows = np.arange(r0, r0 + support_hw[0])
         phase = 2j * np.pi * np.outer(support_rows, np.arange(grid_hw[0])) / grid_hw[0]
-        self._inverse_rows = (np.exp(phase) / grid_hw[0]).astype(np.complex64)
-        self._forward_rows = np.exp(-phase.T).astype(np.complex64)
+        inverse_rows = np.exp(phase) / grid_hw[0]
+        self._inverse_rows = np.vstack([inverse_rows.real, inverse_rows.imag]).astype(np.float32)
+        self._forward_rows = _planar(np.exp(-phase.T))
         self._inverse_cols, self._forward_cols = _column_transforms(grid_hw[1], self.support_cols)
         self.label_f = label_f.astype(np.complex64)
         self.config = config
@@ -181,40 +183,55 @@ class DualFilterTrainer:
     def _project(self, spectrum: np.ndarray, factor: float, out: np.ndarray) -> None:
         """``out = rfft2(P(factor * irfft2(spectrum)))``: keep the centred support, zero elsewhere.
 
-        ``spectrum`` is ``(rows, C, cols//2+1)`` complex64 (grid row first), ``out``
+        ``spectrum`` is ``(rows, C, cols//2+1)`` complex64, grid row first; ``out`` is
         ``(C, rows, cols//2+1)`` complex64.  Only the support is transformed back and
-        forth, with small DFT matrices in single precision: the row transforms are single
-        complex products over all channels, ``(support x rows) @ (rows x C*freqs)`` and
-        back, the column transforms real products on the interleaved real and imaginary
-        parts (:func:`_column_transforms`).  Equal to the FFT route up to float32 round-off.
+        forth, with small DFT matrices in single precision and real products (faster
+        than complex ones here): the inverse row transform multiplies the interleaved
+        spectrum by the stacked real and imaginary parts of its matrix,
+        ``(2 support x rows) @ (rows x 2 C*freqs)``, whose four partial products make
+        the real and imaginary planes (:func:`_combine_parts`); the column transforms
+        multiply each plane (:func:`_column_transforms`); the forward row transform is
+        ``(2 rows x 2 support) @ (2 support x C*freqs)`` on the planes (:func:`_planar`).
+        Equal to the FFT route up to float32 round-off.
         """
         n_rows, channels, freqs = spectrum.shape
-        rows = self._inverse_rows @ spectrum.reshape(n_rows, channels * freqs)
-        spatial = rows.view(np.float32).reshape(-1, 2 * freqs) @ self._inverse_cols
+        parts = self._inverse_rows @ spectrum.reshape(n_rows, -1).view(np.float32)
+        rows = _combine_parts(parts)
+        planes = np.matmul(rows.reshape(2, -1, freqs), self._inverse_cols)
+        spatial = planes[0]
+        spatial += planes[1]
         spatial *= np.float32(factor)
-        half = (spatial @ self._forward_cols).view(np.complex64)
+        half = np.matmul(spatial, self._forward_cols)
         full = self._forward_rows @ half.reshape(-1, channels * freqs)
-        np.copyto(out, full.reshape(n_rows, channels, freqs).transpose(1, 0, 2))
+        _interleave(full.reshape(2, n_rows, channels, freqs), out)
+
+
+def _planar(matrix: np.ndarray) -> np.ndarray:
+    """The real ``(2m, 2n)`` float32 form ``[[re, -im], [im, re]]`` of a complex ``(m, n)`` matrix.
+
+    It multiplies a complex matrix stored as its real plane stacked on its imaginary
+    plane, ``(2n, k)``, into the product's planes, ``(2m, k)``.
+    """
+    re, im = matrix.real, matrix.imag
+    return np.block([[re, -im], [im, re]]).astype(np.float32)
 
 
 def _column_transforms(n: int, support: slice) -> tuple[np.ndarray, np.ndarray]:
     """Real DFT matrices between a half spectrum of length ``n // 2 + 1`` and ``support``.
 
-    A half spectrum is read as its interleaved ``(re_0, im_0, re_1, ...)`` float32
-    values.  Returns ``(inverse, forward)``, float32 ``(2 F, S)`` and ``(S, 2 F)`` with
-    ``F = n // 2 + 1`` and ``S`` the support's length: ``half @ inverse`` is
-    ``irfft(half, n)`` at the support's samples (the zero and, for even ``n``, Nyquist
-    terms once, their imaginary parts ignored, the others twice), and ``samples @
-    forward`` is ``rfft`` of the length-``n`` signal holding ``samples`` on the support
-    and zeros elsewhere, interleaved.
+    A half spectrum is held as its real and imaginary planes.  Returns ``(inverse,
+    forward)``, float32 ``(2, F, S)`` and ``(2, S, F)`` with ``F = n // 2 + 1`` and ``S``
+    the support's length: ``re @ inverse[0] + im @ inverse[1]`` is ``irfft(re + i im, n)``
+    at the support's samples (the zero and, for even ``n``, Nyquist terms once, their
+    imaginary parts ignored, the others twice), and ``samples @ forward[0]``,
+    ``samples @ forward[1]`` are the real and imaginary parts of ``rfft`` of the
+    length-``n`` signal holding ``samples`` on the support and zeros elsewhere.
     """
     k = np.arange(n // 2 + 1)
     angle = 2 * np.pi * np.outer(k, np.arange(support.start, support.stop)) / n
     weight = np.where((k == 0) | (2 * k == n), 1.0, 2.0)[:, None] / n
-    inverse = np.empty((2 * k.size, angle.shape[1]))
-    inverse[0::2], inverse[1::2] = weight * np.cos(angle), -weight * np.sin(angle)
-    forward = np.empty((angle.shape[1], 2 * k.size))
-    forward[:, 0::2], forward[:, 1::2] = np.cos(angle).T, -np.sin(angle).T
+    inverse = np.stack([weight * np.cos(angle), -weight * np.sin(angle)])
+    forward = np.stack([np.cos(angle).T, -np.sin(angle).T])
     return inverse.astype(np.float32), forward.astype(np.float32)
 
 
@@ -316,6 +333,37 @@ def _h_rhs(
                 for i in range(2 * freqs):
                     dest[i] = (np.float32(gr[i] * m) + lr[i]) + np.float32(orow[i] * w)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _combine_parts(parts: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Real and imaginary planes ``(2, m, n)`` float32 of a product ``A X`` from its parts.
+
+    ``parts`` is ``(2m, 2n)`` float32: ``[re(A); im(A)] @ X`` with ``X`` interleaved
+    ``(re, im)`` along its ``n`` complex columns, so ``re(AX) = re(A) re(X) - im(A) im(X)``
+    and ``im(AX) = re(A) im(X) + im(A) re(X)`` are differences and sums of its entries.
+    """
+    m, n = parts.shape[0] // 2, parts.shape[1] // 2
+    planes = np.empty((2, m, n), np.float32)
+    for s in range(m):
+        real, imag = parts[s], parts[m + s]
+        for k in range(n):
+            planes[0, s, k] = real[2 * k] - imag[2 * k + 1]
+            planes[1, s, k] = real[2 * k + 1] + imag[2 * k]
+    return planes
+
+
+@numba.njit(cache=True, nogil=True)
+def _interleave(planes: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out[c, r, k] = planes[0, r, c, k] + i planes[1, r, c, k]``: (C, rows, freqs) complex64."""
+    channels, rows, freqs = out.shape
+    values = out.view(np.float32)
+    for c in range(channels):
+        for r in range(rows):
+            real, imag, dest = planes[0, r, c], planes[1, r, c], values[c, r]
+            for k in range(freqs):
+                dest[2 * k] = real[k]
+                dest[2 * k + 1] = imag[k]
 
 
 @numba.njit(cache=True, nogil=True)

@@ -12,7 +12,13 @@ import numpy as np
 import pytest
 import scipy.fft
 
-from adtrack.admm import DualFilterTrainer, _column_transforms, blend_spectra
+from adtrack.admm import (
+    DualFilterTrainer,
+    _column_transforms,
+    _combine_parts,
+    _planar,
+    blend_spectra,
+)
 from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak
 from adtrack.enhancer import log_average_luminance
@@ -138,13 +144,27 @@ def test_column_transforms_are_irfft_and_rfft_on_the_support(n):
     support = slice(n // 2 - 2, n // 2 + 2)
     inverse, forward = _column_transforms(n, support)
     half = _complex64(rng, 6, n // 2 + 1)
-    got = half.view(np.float32) @ inverse
+    got = half.real @ inverse[0] + half.imag @ inverse[1]
     np.testing.assert_allclose(got, scipy.fft.irfft(half, n)[:, support], atol=1e-6)
     samples = rng.standard_normal((6, 4)).astype(np.float32)
     signal = np.zeros((6, n), np.float32)
     signal[:, support] = samples
-    spectrum = (samples @ forward).view(np.complex64)
+    spectrum = samples @ forward[0] + 1j * (samples @ forward[1])
     np.testing.assert_allclose(spectrum, scipy.fft.rfft(signal), atol=1e-5)
+
+
+def test_complex_products_from_real_parts():
+    # By hand: (1 + 2i)(3 + 4i) = -5 + 10i; the planar form multiplies stacked planes.
+    a, x = np.array([[1 + 2j]]), np.array([[3 + 4j]], np.complex64)
+    parts = np.vstack([a.real, a.imag]).astype(np.float32) @ x.view(np.float32)
+    np.testing.assert_array_equal(_combine_parts(parts), [[[-5]], [[10]]])
+    rng = np.random.default_rng(14)
+    a, x = _complex64(rng, 3, 5), _complex64(rng, 5, 7)
+    parts = np.vstack([a.real, a.imag]) @ x.view(np.float32)
+    planes = _combine_parts(parts)
+    np.testing.assert_allclose(planes[0] + 1j * planes[1], a @ x, rtol=1e-5, atol=1e-5)
+    stacked = _planar(a) @ np.vstack([x.real, x.imag])
+    np.testing.assert_allclose(stacked[:3] + 1j * stacked[3:], a @ x, rtol=1e-5, atol=1e-5)
 
 
 def test_support_projection_is_the_fft_formula():
