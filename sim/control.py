@@ -98,8 +98,10 @@ class VelocitySetpoint:
         # A per-frame value, not a config: its fields carry no spec (check_fields).
         for name, unit in (("vx_forward", "m/s"), ("vy_right", "m/s"), ("vz_down", "m/s"),
                            ("yaw_rate", "rad/s")):
-            object.__setattr__(self, name, check_argument(getattr(self, name),
-                                                          f"VelocitySetpoint.{name}", unit=unit))
+            value = getattr(self, name)
+            if type(value) is not float or not math.isfinite(value):  # floats pass as they are
+                object.__setattr__(self, name, check_argument(value, f"VelocitySetpoint.{name}",
+                                                              unit=unit))
 
     @classmethod
     def from_world(cls, velocity_enu: object, yaw_enu: float, yaw_rate: float = 0.0

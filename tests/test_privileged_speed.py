@@ -10,6 +10,7 @@ import pytest
 from envs.loss import TrackStatus
 from envs.night_pursuit import NightPursuitEnv, _mean_square_change
 from envs.servo import ServoInput
+from sim.control import VelocitySetpoint
 from sim.groundtruth import OrientedBox, ground_truth, unshadowed_illuminance
 from sim.quadrotor import rotation_from_quaternion
 
@@ -108,3 +109,18 @@ def test_the_privileged_frames_truth_is_the_plain_functions_in_a_live_episode():
         assert seen > 60  # distractors were in view
     finally:
         env.close()
+
+
+def test_velocity_setpoint_keeps_floats_and_checks_the_rest():
+    setpoint = VelocitySetpoint(1.5, -0.5, 0.25, 0.1)
+    assert (setpoint.vx_forward, setpoint.vy_right, setpoint.vz_down, setpoint.yaw_rate) == \
+        (1.5, -0.5, 0.25, 0.1)
+    setpoint = VelocitySetpoint(np.float32(1.5), 2, np.float64(0.25))
+    assert all(type(v) is float for v in (setpoint.vx_forward, setpoint.vy_right,
+                                          setpoint.vz_down, setpoint.yaw_rate))
+    assert (setpoint.vx_forward, setpoint.vy_right) == (1.5, 2.0)
+    for bad in (math.nan, -math.inf):
+        with pytest.raises(ValueError, match=r"VelocitySetpoint\.yaw_rate"):
+            VelocitySetpoint(0.0, 0.0, 0.0, bad)
+    with pytest.raises(TypeError, match=r"VelocitySetpoint\.vz_down"):
+        VelocitySetpoint(0.0, 0.0, "down")
