@@ -330,13 +330,13 @@ def _window_planes(
     """
     rows, cols, channels = features.shape
     out = np.empty((1 if mask is None else 2, channels, rows, cols), np.float32)
-    for i in range(rows):
-        for j in range(cols):
-            weight = window[i, j]
-            for c in range(channels):
-                out[0, c, i, j] = features[i, j, c] * weight
-            if mask is not None:
-                m = mask[i, j]
-                for c in range(channels):
-                    out[1, c, i, j] = out[0, c, i, j] * m
+    for c in range(channels):  # one plane at a time: contiguous writes
+        for i in range(rows):
+            for j in range(cols):
+                out[0, c, i, j] = features[i, j, c] * window[i, j]
+    if mask is not None:
+        for c in range(channels):
+            for i in range(rows):
+                for j in range(cols):
+                    out[1, c, i, j] = out[0, c, i, j] * mask[i, j]
     return out
