@@ -10,12 +10,13 @@ Physics (:meth:`GeometrySession.step`): in velocity mode the drone is flown over
 whole frame by one compiled call (:class:`envs.drone_kernel.DroneIntegrator`: the same
 controller, motors, drag, wind draws and Bullet's integration, so PyBullet's
 trajectory to round-off), the targets step at the physics rate as in the world
-(:meth:`sim.targets.Target.step_many`: compiled for path following and evasive
-flight, bit for bit; their PyBullet bodies are placed once, at the frame's end), and
-then one PyBullet contact query gives the crash flag. There is no contact response:
-a drone that touches something in the middle of a frame and leaves it before the
-frame's end is not reported (the full loop reads its contacts after the frame's last
-step too, but bounces). With open-loop motor commands or the thrust cut, PyBullet steps the world.
+(:class:`sim.targets.FrameSteps`: the path followers in one compiled call, evasive
+flight compiled per target, bit for bit; their PyBullet bodies are placed once, at the
+frame's end), and then one PyBullet contact query gives the crash flag. There is no
+contact response: a drone that touches something in the middle of a frame and leaves
+it before the frame's end is not reported (the full loop reads its contacts after the
+frame's last step too, but bounces). With open-loop motor commands or the thrust cut,
+PyBullet steps the world.
 
 The confidence goes through the real loss detector (:class:`envs.loss.LossDetector`)
 and the visual servo runs on the modelled track (``"ibvs"``) or on the projected
@@ -62,6 +63,7 @@ from sim.control import VelocitySetpoint
 from sim.groundtruth import NAN_BOX, GroundTruth, camera_pose_of, frame_truths, geometry_truth
 from sim.quadrotor import QuadState
 from sim.session import CameraFrame, Session
+from sim.targets import FrameSteps
 from sim.world import World
 
 #: The image of a privileged frame (no camera frame is made).
@@ -95,6 +97,7 @@ class GeometrySession(Session):
         self.integrator = DroneIntegrator(world.config.quadrotor, world.config.controller,
                                           world.dt)
         self._flying = False  # whether the integrator holds the drone's state
+        self._target_steps = FrameSteps(world.targets)
         # frame_truths' inputs and output, filled in place every frame
         targets = world.targets
         intr = self.camera.intrinsics
@@ -143,8 +146,8 @@ class GeometrySession(Session):
             self.integrator.load(drone)
             self._flying = True
         chasers = self.integrator.fly(drone.setpoint, world.wind.steps(steps))
+        self._target_steps.step(dt, chasers[:-1])
         for target in world.targets:
-            target.step_many(dt, chasers[:-1])
             target.place()
         self.camera.gimbal.steps(dt, steps)
         for _ in range(steps):  # the clock as World.step advances it

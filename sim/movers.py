@@ -299,6 +299,103 @@ def _follow(start: int, steps: int, dt: float, blend: float, rate: float, lookah
     return steps
 
 
+def _load_path(path: PathFollower, state: np.ndarray, scale: float) -> None:
+    """Put ``path``'s place (distance, segment, finished) and the speed ``scale`` in ``state``."""
+    state[_DISTANCE], state[_SEGMENT], state[_SCALE] = path.distance, path._segment, scale
+    state[_FINISHED] = path.finished
+
+
+def _store_path(path: PathFollower, state: np.ndarray) -> None:
+    """Take ``path``'s place back from a :func:`_follow` state vector."""
+    path.distance, path._segment = float(state[_DISTANCE]), int(state[_SEGMENT])
+    path.finished = bool(state[_FINISHED])
+
+
+@numba.njit(cache=True, nogil=True)
+def _follow_all(steps: int, dt: float, blend: float, rates: np.ndarray,
+                lookaheads: np.ndarray, waypoint: np.ndarray, loop: np.ndarray,
+                arcs: np.ndarray, speeds: np.ndarray, points: np.ndarray, first: np.ndarray,
+                states: np.ndarray, done: np.ndarray) -> None:
+    """:func:`_follow` from step 0 for every row of ``states``, in place.
+
+    Mover ``t`` has the knots ``first[t]:first[t + 1]`` of the concatenated ``arcs``,
+    ``speeds`` and ``points``, and its own ``rates``, ``lookaheads``, ``waypoint`` and
+    ``loop``; ``done[t]`` receives the first step it did not take.
+    """
+    for t in range(states.shape[0]):
+        a, b = first[t], first[t + 1]
+        done[t] = _follow(0, steps, dt, blend, rates[t], lookaheads[t], waypoint[t], loop[t],
+                          arcs[a:b], speeds[a:b], points[a:b], states[t])
+
+
+class PathSteps:
+    """Path movers (waypoints, road driving without evasion) stepped over a frame together.
+
+    :meth:`advance` is each mover's ``advance_steps`` with one compiled call for all of
+    them (:func:`_follow_all`; a road driver that runs out of planned road then plans
+    and finishes its steps alone, as in :meth:`RoadDriver.advance_steps`): the same
+    steps, bit for bit, without a call and a state vector per mover. The kinematics
+    returned for a frame are views of one array made for that frame.
+
+    Parameters
+    ----------
+    movers : list of WaypointMover or RoadDriver
+        Compiled movers (:attr:`RoadDriver.compiled`).
+    """
+
+    def __init__(self, movers: list[WaypointMover | RoadDriver]) -> None:
+        if not all(isinstance(m, (WaypointMover, RoadDriver)) and m.compiled for m in movers):
+            raise InvalidValue("PathSteps takes waypoint movers and road drivers without "
+                               "evasion only")
+        self.movers = list(movers)
+        count = len(self.movers)
+        self._states = np.zeros((count, 18))
+        self._done = np.zeros(count, dtype=np.int64)
+        self._waypoint = np.array([isinstance(m, WaypointMover) for m in self.movers])
+        self._lookaheads = np.array([-math.inf if isinstance(m, WaypointMover) else
+                                     m.LOOKAHEAD_M for m in self.movers])
+        self._knots: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._joined: tuple[np.ndarray, ...] = ()
+
+    def _joined_knots(self) -> tuple[np.ndarray, ...]:
+        """The movers' knots concatenated, remade when one of them replanned or was reset."""
+        knots = [m._path.knot_arrays() for m in self.movers]
+        if len(knots) != len(self._knots) or any(
+                a is not b for a, b in zip(knots, self._knots, strict=True)):
+            self._knots = knots
+            first = np.cumsum([0] + [len(arc) for arc, _, _ in knots])
+            self._joined = (np.concatenate([k[0] for k in knots]),
+                            np.concatenate([k[1] for k in knots]),
+                            np.concatenate([k[2] for k in knots]), first.astype(np.int64),
+                            np.array([m._path.loop for m in self.movers]))
+        return self._joined
+
+    def advance(self, starts: list[FollowState], dt: float, blend: float, steps: int,
+                chasers: np.ndarray) -> list[tuple[float, Kinematics, np.ndarray]]:
+        """Each mover's ``advance_steps(starts[i], dt, blend, steps, chasers)``, together.
+
+        Returns the targets' times (s), kinematics and filtered accelerations, in order.
+        """
+        if not self.movers:
+            return []
+        states = self._states
+        rates = np.empty(len(self.movers))
+        for i, (mover, start) in enumerate(zip(self.movers, starts, strict=True)):
+            states[i] = start.pack()
+            scale, rates[i] = mover.follow_scale_rate(dt)
+            _load_path(mover._path, states[i], scale)
+        arcs, speeds, points, first, loop = self._joined_knots()
+        _follow_all(steps, dt, blend, rates, self._lookaheads, self._waypoint, loop, arcs,
+                    speeds, points, first, states, self._done)
+        for i, mover in enumerate(self.movers):
+            mover.finish_steps(states[i], int(self._done[i]), dt, blend, steps, chasers)
+        out = states.copy()
+        return [(float(row[_TIME]), Kinematics(row[_POSITION:_POSITION + 3],
+                                               row[_VELOCITY:_VELOCITY + 3], float(row[_YAW]),
+                                               row[_RAW_ACCEL:_RAW_ACCEL + 3]),
+                 row[_ACCEL:_ACCEL + 3]) for row in out]
+
+
 class WaypointMover:
     """Runtime of :class:`WaypointMotion`."""
 
@@ -334,13 +431,21 @@ class WaypointMover:
         acceleration.
         """
         path, state = self._path, start.pack()
-        state[_DISTANCE], state[_SEGMENT], state[_SCALE] = path.distance, path._segment, 1.0
-        state[_FINISHED] = path.finished
+        _load_path(path, state, 1.0)
         arc, speeds, points = path.knot_arrays()
-        _follow(0, steps, dt, blend, 0.0, -math.inf, True, path.loop, arc, speeds, points, state)
-        path.distance, path._segment = float(state[_DISTANCE]), int(state[_SEGMENT])
-        path.finished = bool(state[_FINISHED])
+        done = _follow(0, steps, dt, blend, 0.0, -math.inf, True, path.loop, arc, speeds,
+                       points, state)
+        self.finish_steps(state, done, dt, blend, steps, chasers)
         return _unpack(state)
+
+    def follow_scale_rate(self, dt: float) -> tuple[float, float]:
+        """The speed scale and its rate per step of :func:`_follow`: 1 and 0 (fixed speeds)."""
+        return 1.0, 0.0
+
+    def finish_steps(self, state: np.ndarray, done: int, dt: float, blend: float, steps: int,
+                     chasers: np.ndarray) -> None:
+        """Take the path's place back after :func:`_follow` (a waypoint path takes every step)."""
+        _store_path(self._path, state)
 
 
 class RoadDriver:
@@ -465,24 +570,38 @@ class RoadDriver:
         positions at each step (m: only the last is kept). Returns the target's time (s),
         kinematics and filtered acceleration.
         """
+        scale, rate = self.follow_scale_rate(dt)
+        path, state = self._path, start.pack()
+        _load_path(path, state, scale)
+        arc, speeds, points = path.knot_arrays()
+        done = _follow(0, steps, dt, blend, rate, self.LOOKAHEAD_M, False, path.loop, arc,
+                       speeds, points, state)
+        self.finish_steps(state, done, dt, blend, steps, chasers)
+        return _unpack(state)
+
+    def follow_scale_rate(self, dt: float) -> tuple[float, float]:
+        """The speed scale now and its approach to 1 per step of ``dt`` s (:func:`_follow`)."""
+        return self._scale, self.spec.accel_mps2 / self.spec.cruise_speed_mps * dt
+
+    def finish_steps(self, state: np.ndarray, done: int, dt: float, blend: float, steps: int,
+                     chasers: np.ndarray) -> None:
+        """After :func:`_follow` stopped at step ``done``: plan roads and run the rest, in place.
+
+        Takes the path's place and the speed scale back from ``state`` and keeps the last
+        chaser position.
+        """
+        path = self._path
+        _store_path(path, state)
         rate = self.spec.accel_mps2 / self.spec.cruise_speed_mps * dt
-        path, done, state = self._path, 0, start.pack()
-        state[_DISTANCE], state[_SEGMENT], state[_SCALE] = path.distance, path._segment, \
-            self._scale
-        state[_FINISHED] = path.finished
-        while True:
+        while done < steps:
+            self._plan_ahead()
+            state[_SEGMENT] = path._segment
             arc, speeds, points = path.knot_arrays()
             done = _follow(done, steps, dt, blend, rate, self.LOOKAHEAD_M, False, path.loop,
                            arc, speeds, points, state)
-            path.distance, path._segment = float(state[_DISTANCE]), int(state[_SEGMENT])
-            path.finished = bool(state[_FINISHED])
-            if done == steps:
-                break
-            self._plan_ahead()
-            state[_SEGMENT] = path._segment
+            _store_path(path, state)
         self._scale = float(state[_SCALE])
         self._chaser = np.asarray(chasers[-1], dtype=float)
-        return _unpack(state)
 
 
 # Packed EvasiveFlight values of :func:`_evade`, and the flyer's own state there.

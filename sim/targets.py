@@ -53,6 +53,7 @@ from sim.movers import (
     Kinematics,
     Mover,
     PathFollower,
+    PathSteps,
     RoadDriver,
     WaypointMover,
     build_mover,
@@ -75,8 +76,8 @@ __all__ = [
     "ACCEL_FILTER_S", "BRAKE_CD", "BRAKE_DECEL_MPS2", "GREEN_LIGHT", "GROUND_KINDS",
     "HALF_EXTENTS", "HEADLIGHT_CD", "HEADLIGHT_COLOUR", "NAV_CD", "RED_LIGHT", "STROBE_CD",
     "STROBE_ON_S", "STROBE_PERIOD_S", "TAIL_CD", "TARGET_KINDS", "EvasiveFlight", "EvasiveFlyer",
-    "Kinematics", "MotionSpec", "Mover", "PathFollower", "RoadDriver", "RoadMotion", "Target",
-    "TargetSpec", "Vec3", "WaypointMotion", "WaypointMover", "build_mover",
+    "FrameSteps", "Kinematics", "MotionSpec", "Mover", "PathFollower", "RoadDriver", "RoadMotion",
+    "Target", "TargetSpec", "Vec3", "WaypointMotion", "WaypointMover", "build_mover",
 ]
 
 # ----------------------------------------------------------------------------- bodies and lights
@@ -333,3 +334,37 @@ class Target:
             elif strobe:
                 out.append(PointLight(pos, STROBE_CD, (1.0, 1.0, 1.0), name))
         return out
+
+
+class FrameSteps:
+    """Every target stepped over a frame, as :meth:`Target.step_many` steps each.
+
+    The path followers (waypoints, road driving without evasion) go through one
+    :class:`sim.movers.PathSteps` call, the others through their own
+    :meth:`Target.step_many`; the same states, bit for bit. Bodies are not placed.
+
+    Parameters
+    ----------
+    targets : list of Target
+    """
+
+    def __init__(self, targets: list[Target]) -> None:
+        self.targets = list(targets)
+        self._paths = [t for t in self.targets
+                       if isinstance(t.mover, (WaypointMover, RoadDriver)) and t.mover.compiled]
+        self._others = [t for t in self.targets if t not in self._paths]
+        self._batch = PathSteps([t.mover for t in self._paths
+                                 if isinstance(t.mover, (WaypointMover, RoadDriver))])
+
+    def step(self, dt: float, chasers: np.ndarray) -> None:
+        """``len(chasers)`` physics steps of ``dt`` s, step ``k`` chased from ``chasers[k]`` (m)."""
+        if len(chasers) == 0:
+            return
+        blend = 1.0 - math.exp(-dt / ACCEL_FILTER_S)
+        starts = [FollowState(t.time_s, t.state, t.acceleration) for t in self._paths]
+        for target, result in zip(self._paths, self._batch.advance(starts, dt, blend,
+                                                                  len(chasers), chasers),
+                                  strict=True):
+            target.time_s, target.state, target.acceleration = result
+        for target in self._others:
+            target.step_many(dt, chasers)

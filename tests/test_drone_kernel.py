@@ -17,7 +17,8 @@ from scenarios.runner import RunOptions, configured_scenario
 from sim.control import VelocitySetpoint
 from sim.lights import SpotLight
 from sim.movers import EvasiveFlyer
-from sim.target_specs import RoadMotion, TargetSpec, WaypointMotion
+from sim.target_specs import EvasiveFlight, RoadMotion, TargetSpec, WaypointMotion
+from sim.targets import FrameSteps
 from sim.wind import WindConfig
 from sim.world import World
 
@@ -98,17 +99,22 @@ def test_privileged_mode_crashes_into_the_ground_when_the_full_loop_does():
 
 
 def test_compiled_target_steps_are_the_python_steps_bit_for_bit():
-    # road drivers (routes planned on the way: the compiled steps stop for planning) and a
-    # looping waypoint path with unequal speeds, 40 s in frames of 9 and 10 steps
+    # road drivers (routes planned on the way: the compiled steps stop for planning), a
+    # looping waypoint path with unequal speeds and an evasive drone, 40 s in frames of 9
+    # and 10 steps: Python steps, each target's step_many, and FrameSteps (the path
+    # followers in one call) give the same states, every frame
     base = straight_car_config().world
     loop = WaypointMotion(((30.0, -20.0, 0.0), (30.0, 20.0, 0.0), (44.0, 20.0, 0.0)),
                           (6.0, 11.0, 3.0), loop=True)
     config = replace(base, target=TargetSpec("car", RoadMotion(), name="driver"),
                      distractors=(TargetSpec("car", RoadMotion(cruise_speed_mps=14.0),
                                              name="fast"),
-                                  TargetSpec("pedestrian", loop, name="walker")))
-    one, many = World(config, seed=7), World(config, seed=7)
+                                  TargetSpec("pedestrian", loop, name="walker"),
+                                  TargetSpec("drone", EvasiveFlight(start=(0.0, 40.0, 12.0)),
+                                             name="flyer")))
+    one, many, batch = (World(config, seed=7) for _ in range(3))
     try:
+        frame_steps = FrameSteps(batch.targets)
         rng = np.random.default_rng(0)
         for frame in range(1000):
             steps = 9 + frame % 2
@@ -117,16 +123,21 @@ def test_compiled_target_steps_are_the_python_steps_bit_for_bit():
                 for chaser in chasers:
                     a.step(one.dt, chaser, place=False)
                 b.step_many(many.dt, chasers)
-        for a, b in zip(one.targets, many.targets, strict=True):
-            assert a.mover.compiled and b.time_s == a.time_s
-            for name in ("position", "velocity", "acceleration"):
-                assert np.array_equal(getattr(a.state, name), getattr(b.state, name)), name
-            assert a.state.yaw == b.state.yaw
-            assert np.array_equal(a.acceleration, b.acceleration)
+            frame_steps.step(batch.dt, chasers)
+            for a, b, c in zip(one.targets, many.targets, batch.targets, strict=True):
+                assert a.mover.compiled and b.time_s == a.time_s == c.time_s
+                for name in ("position", "velocity", "acceleration"):
+                    expected = getattr(a.state, name)
+                    assert np.array_equal(getattr(b.state, name), expected), name
+                    assert np.array_equal(getattr(c.state, name), expected), name
+                assert a.state.yaw == b.state.yaw == c.state.yaw
+                assert np.array_equal(a.acceleration, b.acceleration)
+                assert np.array_equal(a.acceleration, c.acceleration)
         assert len(one.targets[0].mover.route) > 5  # it planned new roads on the way
     finally:
         one.close()
         many.close()
+        batch.close()
 
 
 def test_compiled_evasive_flight_is_the_python_steps_bit_for_bit():
