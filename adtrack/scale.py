@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.fft
 
@@ -18,6 +19,7 @@ from adtrack.enhancer import enhance
 from adtrack.fhog import fhog_batch, fhog_num_channels
 from adtrack.frames import centred_indices, crop, resize_auto
 from adtrack.geometry import symmetric_hann
+from adtrack.rounding import cmul
 
 #: Added to the window before dividing by it when samples are shifted (reference value).
 _WINDOW_EPS = np.float32(1e-5)
@@ -202,37 +204,94 @@ class ScaleFilter:
         self.den: np.ndarray | None = None
         self._scales = len(space.factors)
         self._label_f = space.label_f[: self._scales // 2 + 1]
+        # rfft along the scales as one real product: (D, S) @ (S, 2F), interleaved parts.
+        angle = 2 * np.pi * np.outer(np.arange(self._scales), np.arange(self._label_f.size))
+        angle /= self._scales
+        dft = np.empty((self._scales, 2 * self._label_f.size))
+        dft[:, 0::2], dft[:, 1::2] = np.cos(angle), -np.sin(angle)
+        self._dft = dft.astype(np.float32)
         self._detected: tuple[np.ndarray, np.ndarray] | None = None
 
     def _transform(self, sample: np.ndarray) -> np.ndarray:
-        """``rfft`` of ``sample`` (D, S) along the scales, reused for the last detection sample."""
+        """``rfft`` of ``sample`` (D, S) along the scales, reused for the last detection sample.
+
+        Computed as a float32 product with the DFT matrix (S is small: faster than the
+        FFT of each row; equal to it up to float32 round-off).
+        """
         if self._detected is not None and self._detected[0] is sample:
             return self._detected[1]
-        return scipy.fft.rfft(sample, axis=1, workers=1)
+        product = np.ascontiguousarray(sample, dtype=np.float32) @ self._dft
+        return product.view(np.complex64)
 
     def update(self, sample: np.ndarray) -> None:
         """Blend the filter learnt from ``sample`` (D, S) into the model (first call: replace)."""
         sample_f = self._transform(sample)
         self._detected = None
-        num = self._label_f[None, :] * sample_f.conj()
-        den = (sample_f.real**2 + sample_f.imag**2).sum(axis=0)
-        if self.num is None or self.den is None:
-            self.num, self.den = num, den
+        half = sample_f.shape[1]
+        if self.num is None or self.den is None:  # rate 1: the new filter exactly
+            self.num, self.den = _learn(
+                np.zeros_like(sample_f), np.zeros(half, np.float32), sample_f, self._label_f, 1.0
+            )
         else:
-            rate = np.float32(self.learning_rate)
-            half = num.shape[1]
-            self.num = (1 - rate) * self.num[:, :half] + rate * num
-            self.den = (1 - rate) * self.den[:half] + rate * den
+            self.num, self.den = _learn(
+                self.num[:, :half], self.den[:half], sample_f, self._label_f, self.learning_rate
+            )
 
     def best_scale(self, sample: np.ndarray) -> int:
         """Index of the scale with the largest filter response to ``sample`` (first maximum)."""
         if self.num is None or self.den is None:
             raise RuntimeError("ScaleFilter.best_scale() before the first update()")
-        sample_f = scipy.fft.rfft(sample, axis=1, workers=1)
+        self._detected = None
+        sample_f = self._transform(sample)
         self._detected = (sample, sample_f)
         half = sample_f.shape[1]
-        response = scipy.fft.irfft(
-            (self.num[:, :half] * sample_f).sum(axis=0) / (self.den[:half] + self.regulariser),
-            n=self._scales,
-        )
+        total = _correlate_scales(self.num[:, :half], sample_f)
+        response = scipy.fft.irfft(total / (self.den[:half] + self.regulariser), n=self._scales)
         return int(np.argmax(response))
+
+
+@numba.njit(cache=True, nogil=True)
+def _learn(
+    num: np.ndarray, den: np.ndarray, sample_f: np.ndarray, label: np.ndarray, rate: float
+) -> tuple:  # pragma: no cover - compiled
+    """New ``((1 - rate) num + rate label conj(x), (1 - rate) den + rate sum_d |x_d|^2)``.
+
+    ``num``, ``sample_f`` (``x``) are (D, F) complex64, ``den`` and ``label`` (F,) float32
+    and complex64; float32 arithmetic; new arrays (the model's old ones are kept by
+    references elsewhere, :mod:`adtrack.plus`).
+    """
+    depth, freqs = sample_f.shape
+    w = np.float32(rate)
+    keep = np.float32(1.0) - w
+    new_num = np.empty((depth, freqs), np.complex64)
+    energy = np.zeros(freqs, np.float32)
+    for d in range(depth):
+        for k in range(freqs):
+            x = sample_f[d, k]
+            re, im = cmul(label[k].real, label[k].imag, x.real, -x.imag)
+            old = num[d, k]
+            new_num[d, k] = complex(np.float32(keep * old.real) + np.float32(w * re),
+                                    np.float32(keep * old.imag) + np.float32(w * im))
+            energy[k] += x.real * x.real + x.imag * x.imag
+    new_den = np.empty(freqs, np.float32)
+    for k in range(freqs):
+        new_den[k] = np.float32(keep * den[k]) + np.float32(w * energy[k])
+    return new_num, new_den
+
+
+@numba.njit(cache=True, nogil=True)
+def _correlate_scales(num: np.ndarray, sample_f: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """``sum_d num_d x_d``, (F,) complex64, of two (D, F) complex64 spectra (float32 sums)."""
+    depth, freqs = sample_f.shape
+    total_re = np.zeros(freqs, np.float32)
+    total_im = np.zeros(freqs, np.float32)
+    for d in range(depth):
+        for k in range(freqs):
+            re, im = cmul(num[d, k].real, num[d, k].imag, sample_f[d, k].real,
+                          sample_f[d, k].imag)
+            total_re[k] += re
+            total_im[k] += im
+    total = np.empty(freqs, np.complex64)
+    for k in range(freqs):
+        total[k] = complex(total_re[k], total_im[k])
+    return total
