@@ -13,8 +13,8 @@ CPU time, by own time). ``--scenarios all`` runs every shipped scenario.
 this one: ``--rounds`` rounds, each running this script's privileged timing once with
 the checkout's packages and once with these, one child process after the other (on a
 shared machine the load changes from minute to minute: alternating keeps both versions
-under the same load), then per scenario the median steps per CPU second of each and
-their ratio (new over baseline).
+under the same load), then per scenario the median and the best (the least disturbed)
+steps per CPU second of each and their ratios (new over baseline).
 
 Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_privileged.py --full``, or
 ``... --scenarios urban_night_car --baseline /tmp/old --rounds 3``
@@ -105,11 +105,13 @@ def compare(baseline: Path, scenarios: list[str], steps: int, resolution: tuple[
                 if match:
                     print(f"round {round_} {label:>8}: {line.strip()}", flush=True)
                     rates.setdefault((match[1], label), []).append(float(match[2]))
-    print(f"{'scenario':>24} {'baseline':>9} {'new':>9} {'ratio':>6}  (median steps per CPU s)")
+    print(f"{'steps per CPU s':>24} {'median: baseline':>16} {'new':>7} {'ratio':>6}"
+          f" {'best: baseline':>15} {'new':>7} {'ratio':>6}")
     for scenario in scenarios:
-        old = statistics.median(rates[(scenario, "baseline")])
-        new = statistics.median(rates[(scenario, "new")])
-        print(f"{scenario:>24} {old:9.1f} {new:9.1f} {new / old:6.2f}")
+        old, new = rates[(scenario, "baseline")], rates[(scenario, "new")]
+        mid_old, mid_new = statistics.median(old), statistics.median(new)
+        print(f"{scenario:>24} {mid_old:16.1f} {mid_new:7.1f} {mid_new / mid_old:6.2f}"
+              f" {max(old):15.1f} {max(new):7.1f} {max(new) / max(old):6.2f}")
 
 
 def main() -> None:
