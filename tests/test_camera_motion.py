@@ -245,3 +245,8 @@ def test_gyro_noise_is_seeded_and_of_the_configured_size():
     squares = [float(np.sum((map_points(n, centre) - map_points(e, centre)) ** 2))
                for n, e in zip(noisy, exact, strict=True)]
     assert np.mean(squares) / (2 * F**2 * sigma**2) == pytest.approx(1.0, rel=0.45)
+
+
+def test_gyro_noise_must_be_a_non_negative_angle():
+    with pytest.raises(InvalidValue, match="gyro_noise_rad"):
+        replace(straight_car_config(), gyro_noise_rad=-0.01)
