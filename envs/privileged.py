@@ -108,8 +108,6 @@ class GeometrySession(Session):
         self._stabilised = bool(gimbal.stabilised)
         self._drone = np.zeros(7)  # position, quaternion
         self._camera = (np.zeros((3, 3)), np.zeros(3))  # rotation, position
-        self._centres = np.zeros((len(targets), 3))
-        self._quaternions = np.zeros((len(targets), 4))
         self._halves = np.array([t.half_extents for t in targets], dtype=np.float64)
         self._truths = np.zeros((len(targets), 8))
         #: The distractors' visible boxes in the last frame, (4,) float64 pixels each, None
@@ -197,10 +195,9 @@ class GeometrySession(Session):
         rotation, centre = self._camera
         camera_pose_of(drone[:3], drone[3:], gimbal.pitch_rad, gimbal.yaw_rad, self._mount,
                        self._stabilised, rotation, centre)
-        centres, quaternions = self._centres, self._quaternions
-        for i, target in enumerate(self.world.targets):
-            centres[i] = target.position
-            quaternions[i] = target.quaternion
+        targets = self.world.targets
+        centres = np.array([target.position for target in targets], dtype=np.float64)
+        quaternions = np.array([target.quaternion for target in targets], dtype=np.float64)
         frame_truths(rotation, centre, self._intrinsics, centres, quaternions, self._halves, 1,
                      self._truths)
         return self._truths

@@ -311,9 +311,9 @@ class Gimbal:
         if not dt_s > 0.0:
             raise InvalidValue(f"dt_s must be > 0, got {dt_s!r}")
         cfg = self.config
-        pitch_limits, yaw_limits = cfg.pitch_limits_rad, cfg.yaw_limits_rad
+        (pitch_low, pitch_high), (yaw_low, yaw_high) = cfg.pitch_limits_rad, cfg.yaw_limits_rad
         pitch, yaw = self.pitch_rad, self.yaw_rad
-        for _ in range(count):
+        for _ in range(count):  # the clamps inline: floats in, floats out (as _clamp)
             if self._rates is not None:
                 new_pitch = pitch + self._rates[0] * dt_s
                 new_yaw = yaw + self._rates[1] * dt_s
@@ -321,9 +321,9 @@ class Gimbal:
                 max_p, max_y = cfg.max_pitch_rate_rad_s * dt_s, cfg.max_yaw_rate_rad_s * dt_s
                 new_pitch = pitch + _clamp(self._target[0] - pitch, -max_p, max_p)
                 new_yaw = yaw + _clamp(self._target[1] - yaw, -max_y, max_y)
-            pitch = _clamp(new_pitch, *pitch_limits)
-            yaw = _clamp(new_yaw, *yaw_limits)
-        self.pitch_rad, self.yaw_rad = pitch, yaw
+            pitch = min(max(new_pitch, pitch_low), pitch_high)
+            yaw = min(max(new_yaw, yaw_low), yaw_high)
+        self.pitch_rad, self.yaw_rad = float(pitch), float(yaw)
 
     def pose(self, drone_position: np.ndarray, drone_quaternion_xyzw: np.ndarray) -> CameraPose:
         """Camera pose for a drone at ``drone_position`` (m) with attitude ``(x, y, z, w)``."""
