@@ -58,7 +58,7 @@ from envs.loop import (
 from envs.loss import TrackStatus
 from envs.records import pair_iou
 from envs.servo import ServoInput, VisualServo
-from envs.tracker_model import ModelTracker, TrackerErrorModel, light_level_lux
+from envs.tracker_model import ModelTracker, TrackerErrorModel
 from sim.control import VelocitySetpoint
 from sim.groundtruth import NAN_BOX, GroundTruth, camera_pose_of, frame_truths, geometry_truth
 from sim.quadrotor import QuadState
@@ -71,6 +71,11 @@ EMPTY_IMAGE = np.zeros((0, 0, 3), np.uint8)
 #: The light level at the target is recomputed every this many frames (0.2 s at 30 Hz;
 #: :func:`envs.tracker_model.light_level_lux` costs about as much as the physics).
 LIGHT_PERIOD_FRAMES = 6
+#: A target's PyBullet body is placed at a frame's end only while it (at its new or its
+#: last placed pose) is within the two bounding spheres' radii plus this of the drone,
+#: metres: farther, it cannot touch the drone (Bullet reports contacts within about
+#: 0.02 m), and nothing else reads the target bodies in the privileged mode.
+CONTACT_REACH_MARGIN_M = 1.0
 
 
 class GeometrySession(Session):
@@ -109,6 +114,12 @@ class GeometrySession(Session):
         self._drone = np.zeros(7)  # position, quaternion
         self._camera = (np.zeros((3, 3)), np.zeros(3))  # rotation, position
         self._halves = np.array([t.half_extents for t in targets], dtype=np.float64)
+        drone_radius = math.hypot(*world.config.quadrotor.half_extents_m)
+        self._reach2 = (np.linalg.norm(self._halves, axis=1) + drone_radius
+                        + CONTACT_REACH_MARGIN_M) ** 2
+        #: where each target body was last placed (box centres, (N, 3) m)
+        self._placed = np.zeros((len(targets), 3))
+        self._centres = np.zeros((len(targets), 3))
         self._truths = np.zeros((len(targets), 8))
         #: The distractors' visible boxes in the last frame, (4,) float64 pixels each, None
         #: when not in the image, in ``world.targets[1:]`` order (what the error model takes).
@@ -120,6 +131,7 @@ class GeometrySession(Session):
         self.camera.gimbal.reset()
         self.index = 0
         self._flying = False
+        self._placed = self._target_centres()  # the world placed every body
         return self._capture({"physics": 0.0})
 
     def step(self) -> CameraFrame:
@@ -139,20 +151,40 @@ class GeometrySession(Session):
             for _ in range(steps):
                 world.step()
                 self.camera.gimbal.step(dt)
+            self._placed = self._target_centres()  # World.step placed every body
             return self._capture({"physics": 1e3 * (time.thread_time() - t0)})
         if not self._flying:
             self.integrator.load(drone)
             self._flying = True
         chasers = self.integrator.fly(drone.setpoint, world.wind.steps(steps))
         self._target_steps.step(dt, chasers[:-1])
-        for target in world.targets:
-            target.place()
         self.camera.gimbal.steps(dt, steps)
         for _ in range(steps):  # the clock as World.step advances it
             world.time_s += dt
-        drone.set_body_state(self.integrator.body, self.integrator.motor_speeds)
+        body = self.integrator.body
+        drone.set_body_state(body, self.integrator.motor_speeds)
+        self._place_near(body[:3])
         p.performCollisionDetection(physicsClientId=world.client)
         return self._capture({"physics": 1e3 * (time.thread_time() - t0)})
+
+    def _target_centres(self) -> np.ndarray:
+        """The targets' box centres now, (N, 3) metres (also kept for :meth:`_frame_truths`)."""
+        self._centres = np.array([target.position for target in self.world.targets],
+                                 dtype=np.float64)
+        return self._centres
+
+    def _place_near(self, drone_position: np.ndarray) -> None:
+        """Place the bodies of the targets the drone could touch (:data:`CONTACT_REACH_MARGIN_M`).
+
+        ``drone_position`` is the drone's (3,) position now, metres.
+        """
+        centres = self._target_centres()
+        near = (((centres - drone_position) ** 2).sum(axis=1) < self._reach2) \
+            | (((self._placed - drone_position) ** 2).sum(axis=1) < self._reach2)
+        targets = self.world.targets
+        for i in np.flatnonzero(near).tolist():
+            targets[i].place()
+            self._placed[i] = centres[i]
 
     def _capture(self, timing: dict[str, float]) -> CameraFrame:
         world = self.world
@@ -165,8 +197,8 @@ class GeometrySession(Session):
                        for row in truths[1:].tolist()]
         others = tuple(truth for truth, _ in distractors)
         self.distractor_boxes = [box for _, box in distractors]
-        if self.index % LIGHT_PERIOD_FRAMES == 0:
-            self._lux = light_level_lux(world, target.position, self._exposure_s)
+        if self.index % LIGHT_PERIOD_FRAMES == 0:  # light_level_lux's sum, from cached rows
+            self._lux = world.illuminance_lux(target.position, self._exposure_s)
         lux = self._lux
         self.last_timing_ms = {**timing, "render": 0.0, "night": 0.0,
                                "truth": 1e3 * (time.thread_time() - t0)}
@@ -196,10 +228,9 @@ class GeometrySession(Session):
         camera_pose_of(drone[:3], drone[3:], gimbal.pitch_rad, gimbal.yaw_rad, self._mount,
                        self._stabilised, rotation, centre)
         targets = self.world.targets
-        centres = np.array([target.position for target in targets], dtype=np.float64)
         quaternions = np.array([target.quaternion for target in targets], dtype=np.float64)
-        frame_truths(rotation, centre, self._intrinsics, centres, quaternions, self._halves, 1,
-                     self._truths)
+        frame_truths(rotation, centre, self._intrinsics, self._centres, quaternions,
+                     self._halves, 1, self._truths)
         return self._truths
 
     @staticmethod

@@ -155,3 +155,18 @@ class DirectionalLight:
 
 #: A local light source with a position (what ``World.lights()`` returns).
 LocalLight = PointLight | SpotLight
+
+
+def light_row(light: LocalLight) -> tuple[float, ...]:
+    """``light`` as the 9 floats of a :data:`sim.groundtruth.LIGHT_COLUMNS` row.
+
+    Position (m), (on-axis) intensity (cd), then for a spotlight its unit axis and the
+    cosines of its outer and inner half-angles; for a point light a zero axis and NaN
+    cosines.
+    """
+    if isinstance(light, SpotLight):
+        return (*light.position, light.intensity_cd, *light.direction,
+                math.cos(light.outer_angle_rad), math.cos(light.inner_angle_rad))
+    if isinstance(light, PointLight):
+        return (*light.position, light.intensity_cd, 0.0, 0.0, 0.0, math.nan, math.nan)
+    raise TypeError(f"light must be a PointLight or SpotLight, got {type(light).__name__}")

@@ -96,6 +96,10 @@ GREEN_LIGHT: Vec3 = (0.05, 0.80, 0.15)
 
 #: Low-beam peak intensity, cd (ECE R112 low beams peak at 10-30 kcd).
 HEADLIGHT_CD = 15_000.0
+#: Low-beam half-angles (inner full-intensity core, outer cut-off), radians.
+HEADLIGHT_ANGLES_RAD = (0.15, 0.45)
+#: Their cosines in a light row's order (outer, inner; :func:`sim.lights.light_row`).
+_HEADLIGHT_COS = (math.cos(HEADLIGHT_ANGLES_RAD[1]), math.cos(HEADLIGHT_ANGLES_RAD[0]))
 #: Tail and brake light intensity, cd (ECE R7: tail 4-17 cd, stop 60-185 cd).
 TAIL_CD = 8.0
 BRAKE_CD = 80.0
@@ -222,11 +226,16 @@ class Target:
         self.body_id = p.createMultiBody(0.0, collision, builder.visual_shape(mesh, spec.kind),
                                          physicsClientId=client)
         self._lights = _local_lights(spec.kind)
+        self._light_arrays = [(role, np.asarray(local),
+                               None if direction is None else np.asarray(direction))
+                              for role, _, local, direction in self._lights]
         self._offset = (0.0, 0.0, float(self.half_extents[2]) if spec.kind in GROUND_KINDS
                         else 0.0)
         self.state = Kinematics()
         self.time_s = 0.0
         self.acceleration = np.zeros(3)
+        self._quaternion_key: tuple[Kinematics, np.ndarray, float] | None = None
+        self._quaternion = (0.0, 0.0, 0.0, 1.0)
 
     @property
     def reference_offset(self) -> np.ndarray:
@@ -296,11 +305,25 @@ class Target:
 
     @property
     def quaternion(self) -> tuple[float, float, float, float]:
-        """Body to world rotation, PyBullet ``(x, y, z, w)``; drones tilt with acceleration."""
+        """Body to world rotation, PyBullet ``(x, y, z, w)``; drones tilt with acceleration.
+
+        Computed once per state: kept until :attr:`state`, its yaw or :attr:`acceleration`
+        is replaced (the motion steps assign new objects).
+        """
+        key = self._quaternion_key
+        state, acceleration = self.state, self.acceleration
+        if key is not None and key[0] is state and key[1] is acceleration \
+                and key[2] == state.yaw:
+            return self._quaternion
+        yaw = state.yaw
         if self.kind != "drone":
-            return (0.0, 0.0, math.sin(self.yaw / 2), math.cos(self.yaw / 2))
-        thrust = self.acceleration + np.array([0.0, 0.0, GRAVITY])
-        return quaternion_from_rotation(attitude_from_thrust(thrust, self.yaw))
+            quaternion = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+        else:
+            thrust = acceleration + np.array([0.0, 0.0, GRAVITY])
+            quaternion = quaternion_from_rotation(attitude_from_thrust(thrust, yaw))
+        self._quaternion_key = (state, acceleration, yaw)
+        self._quaternion = quaternion
+        return quaternion
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:
         """World axis-aligned bounds of the oriented box (lower, upper), (3,) each, metres."""
@@ -308,6 +331,40 @@ class Target:
         hx, hy, hz = self.half_extents
         half = np.array([c * hx + s * hy, s * hx + c * hy, hz])
         return self.position - half, self.position + half
+
+    @property
+    def light_count(self) -> int:
+        """How many rows :meth:`light_rows` writes (0 when ``lights_on`` is False)."""
+        return len(self._lights) if self.spec.lights_on else 0
+
+    def light_rows(self, out: np.ndarray) -> None:
+        """Write the target's lights now into ``out``, (:attr:`light_count`, 9), in place.
+
+        The rows of :func:`sim.lights.light_row` of :meth:`lights`, the same floats, except
+        that the strobe is always a row (intensity 0 while off).
+        """
+        if not self.spec.lights_on:
+            return
+        rot = rotation_from_quaternion(self.quaternion)
+        centre = self.position
+        braking = float(self.acceleration @ rot[:, 0]) < -BRAKE_DECEL_MPS2
+        strobe = (self.time_s % STROBE_PERIOD_S) < STROBE_ON_S
+        for i, (role, local, direction) in enumerate(self._light_arrays):
+            x, y, z = (centre + rot @ local).tolist()
+            if role == "head":
+                assert direction is not None
+                ax, ay, az = (rot @ direction).tolist()
+                norm = math.sqrt(ax * ax + ay * ay + az * az)  # as SpotLight normalises
+                out[i] = (x, y, z, HEADLIGHT_CD, ax / norm, ay / norm, az / norm,
+                          _HEADLIGHT_COS[0], _HEADLIGHT_COS[1])
+                continue
+            if role == "tail":
+                intensity = BRAKE_CD if braking else TAIL_CD
+            elif role in ("port", "starboard"):
+                intensity = NAV_CD
+            else:
+                intensity = STROBE_CD if strobe else 0.0
+            out[i] = (x, y, z, intensity, 0.0, 0.0, 0.0, math.nan, math.nan)
 
     def lights(self) -> list[PointLight | SpotLight]:
         """The target's lights now, world frame (empty when ``lights_on`` is False)."""
@@ -324,7 +381,8 @@ class Target:
             name = f"{self.name} {suffix}"
             if role == "head":
                 out.append(SpotLight(pos, tuple((rot @ np.asarray(direction)).tolist()),
-                                     HEADLIGHT_CD, 0.15, 0.45, HEADLIGHT_COLOUR, name))
+                                     HEADLIGHT_CD, *HEADLIGHT_ANGLES_RAD, HEADLIGHT_COLOUR,
+                                     name))
             elif role == "tail":
                 out.append(PointLight(pos, BRAKE_CD if braking else TAIL_CD, RED_LIGHT, name))
             elif role == "port":

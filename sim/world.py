@@ -52,6 +52,7 @@ from sim.emissive import (
     EmissiveConfig,
     sign_meshes,
 )
+from sim.groundtruth import LIGHT_COLUMNS, unshadowed_illuminance
 from sim.lamps import FLICKER_MODES, FLICKER_PRE_ROLL_S, MAINS_HZ, LampConfig, LampFlicker
 from sim.layout import (
     FACADE_WALLS,
@@ -64,7 +65,7 @@ from sim.layout import (
     Tree,
     build_layout,
 )
-from sim.lights import WHITE, AmbientLight, DirectionalLight, PointLight, SpotLight
+from sim.lights import WHITE, AmbientLight, DirectionalLight, PointLight, SpotLight, light_row
 from sim.quadrotor import Quadrotor, QuadrotorParams, rotation_from_quaternion
 from sim.render import load_egl
 from sim.scenery import (
@@ -292,6 +293,12 @@ class World:
             if lamps is not None else ()
         self._flickering = flickering if self._lamp_lights else ()
         self._flicker: tuple[LampFlicker, ...] = ()
+        # light_rows' array: the lamps' rows (steady intensities) written once here
+        count = len(self._lamp_lights) + sum(t.light_count for t in self.targets) \
+            + (cfg.drone_spotlight is not None)
+        self._light_rows = np.zeros((count, len(LIGHT_COLUMNS)))
+        for i, lamp in enumerate(self._lamp_lights):
+            self._light_rows[i] = light_row(lamp)
 
     def _check_motions(self) -> None:
         """Reject waypoint paths that start in or pass through an obstacle.
@@ -481,6 +488,49 @@ class World:
             direction = rot @ np.asarray(spot.direction)
             out.append(spot.moved(tuple(position.tolist()), tuple(direction.tolist())))
         return out
+
+    def light_rows(self, exposure_s: float = 0.0) -> np.ndarray:
+        """:meth:`lights` as one (k, 9) array of :data:`sim.groundtruth.LIGHT_COLUMNS` rows.
+
+        The rows of :func:`sim.lights.light_row` of :meth:`lights` in its order, the same
+        floats, except that a drone target's strobe is always a row (intensity 0 while
+        off). One array updated in place and returned by every call (the lamps' steady
+        rows are written once; flicker, target lights and the drone spotlight each call).
+        """
+        check_argument(exposure_s, "World.light_rows.exposure_s", unit="s", low=0.0,
+                       high=FLICKER_PRE_ROLL_S)
+        rows = self._light_rows
+        for i, flicker in zip(self._flickering, self._flicker, strict=True):
+            rows[i, 3] = self._lamp_lights[i].intensity_cd * flicker.factor(
+                self.time_s - exposure_s, self.time_s)
+        start = len(self._lamp_lights)
+        for target in self.targets:
+            end = start + target.light_count
+            target.light_rows(rows[start:end])
+            start = end
+        spot = self.config.drone_spotlight
+        if spot is not None:
+            pos, quat = p.getBasePositionAndOrientation(self.drone.body_id,
+                                                        physicsClientId=self.client)
+            rot = rotation_from_quaternion(quat)
+            x, y, z = (np.asarray(pos) + rot @ np.asarray(spot.position)).tolist()
+            ax, ay, az = (rot @ np.asarray(spot.direction)).tolist()
+            norm = math.sqrt(ax * ax + ay * ay + az * az)  # as SpotLight normalises
+            rows[start] = (x, y, z, spot.intensity_cd, ax / norm, ay / norm, az / norm,
+                           math.cos(spot.outer_angle_rad), math.cos(spot.inner_angle_rad))
+        return rows
+
+    def illuminance_lux(self, point: np.ndarray, exposure_s: float = 0.0) -> float:
+        """Unshadowed illuminance at ``point`` (world frame, m), lux, from :meth:`light_rows`.
+
+        The ambient sky, the sun and :func:`sim.groundtruth.unshadowed_illuminance` of
+        the local lights, in that order (no shadows, no surface orientation).
+        """
+        total = float(self.ambient.illuminance_lux)
+        if self.sun is not None:
+            total += float(self.sun.illuminance_lux)
+        return unshadowed_illuminance(np.asarray(point, dtype=np.float64),
+                                      self.light_rows(exposure_s), total)
 
     def body_ids_of_target(self, index: int) -> tuple[int, ...]:
         """PyBullet body ids whose segmentation pixels belong to target ``index``."""

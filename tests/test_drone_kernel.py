@@ -15,10 +15,10 @@ from envs.night_pursuit import NightPursuitEnv
 from envs.tracker_model import light_level_lux
 from scenarios.runner import RunOptions, configured_scenario
 from sim.control import VelocitySetpoint
-from sim.lights import SpotLight
+from sim.lights import SpotLight, light_row
 from sim.movers import EvasiveFlyer
 from sim.target_specs import EvasiveFlight, RoadMotion, TargetSpec, WaypointMotion
-from sim.targets import FrameSteps
+from sim.targets import STROBE_ON_S, STROBE_PERIOD_S, FrameSteps
 from sim.wind import WindConfig
 from sim.world import World
 
@@ -197,3 +197,38 @@ def test_light_level_is_the_sum_over_lights_of_the_documented_formula():
             assert light_level_lux(world, point, 0.02) == expected
     finally:
         world.close()
+
+
+def test_cached_light_rows_are_the_rows_of_the_light_objects_bit_for_bit():
+    # World.light_rows (one array updated in place) against light_row of every World.lights
+    # object, and World.illuminance_lux against light_level_lux, while the world steps:
+    # street lamps, flickering lamps, headlights and brake lights, drone nav lights and the
+    # strobe (a row of intensity 0 while off, absent from lights()), the drone spotlight
+    dark_seen = set()
+    for name in ("aerial_traffic_50m", "lamp_flicker_glare", "evasive_drone_dusk",
+                 "moonless_spotlight"):
+        config = configured_scenario(RunOptions(scenario=name)).loop_config().world
+        assert (config.drone_spotlight is not None) == (name == "moonless_spotlight")
+        world = World(config, seed=2)
+        try:
+            points = np.random.default_rng(3).uniform((-40, -40, 0), (40, 40, 10), (5, 3))
+            for step in range(300):
+                world.step()
+                if step % 7:
+                    continue
+                rows = world.light_rows(0.02)
+                assert rows is world.light_rows(0.02)  # the cached array
+                expected = np.array([light_row(light) for light in world.lights(0.02)])
+                dark = sum(t.kind == "drone" and t.spec.lights_on
+                           and t.time_s % STROBE_PERIOD_S >= STROBE_ON_S for t in world.targets)
+                assert len(rows) == len(expected) + dark  # only dark strobes are extra
+                np.testing.assert_array_equal(rows[rows[:, 3] != 0.0],
+                                              expected[expected[:, 3] != 0.0])
+                assert (rows[:, 3] == 0.0).sum() == (expected[:, 3] == 0.0).sum() + dark
+                dark_seen.add(dark > 0)
+                for point in points:
+                    assert world.illuminance_lux(point, 0.02) == light_level_lux(world, point,
+                                                                                 0.02)
+        finally:
+            world.close()
+    assert dark_seen == {True, False}  # strobes seen off and on

@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from envs.loss import TrackStatus
 from envs.night_pursuit import NightPursuitEnv, _mean_square_change
+from envs.privileged import CONTACT_REACH_MARGIN_M
 from envs.servo import ServoInput
 from sim.control import VelocitySetpoint
 from sim.groundtruth import OrientedBox, ground_truth, unshadowed_illuminance
@@ -124,3 +126,37 @@ def test_velocity_setpoint_keeps_floats_and_checks_the_rest():
             VelocitySetpoint(0.0, 0.0, 0.0, bad)
     with pytest.raises(TypeError, match=r"VelocitySetpoint\.vz_down"):
         VelocitySetpoint(0.0, 0.0, "down")
+
+
+def test_bodies_left_unplaced_are_out_of_the_drones_reach_and_quaternions_are_fresh():
+    # privileged frames place only the target bodies the drone could touch: every body not
+    # at its target's pose is, at its pose and the target's, farther from the drone than
+    # the two bounding spheres plus CONTACT_REACH_MARGIN_M (so the contact query sees what
+    # placing all would); the cached Target.quaternion equals a fresh computation
+    for name, seed in (("aerial_traffic_50m", 4), ("evasive_drone_dusk", 1)):
+        env = NightPursuitEnv(name, resolution=(160, 120), observation_source="model")
+        try:
+            env.reset(seed=seed)
+            world = env.loop.world
+            drone_radius = math.hypot(*world.config.quadrotor.half_extents_m)
+            stale = 0
+            for _ in range(90):
+                env.step(env.servo_action())
+                drone = np.asarray(p.getBasePositionAndOrientation(
+                    world.drone.body_id, physicsClientId=world.client)[0])
+                for target in world.targets:
+                    cached = target.quaternion
+                    target._quaternion_key = None
+                    assert target.quaternion == cached
+                    body = np.asarray(p.getBasePositionAndOrientation(
+                        target.body_id, physicsClientId=world.client)[0])
+                    if np.allclose(body, target.position, rtol=0.0, atol=1e-9):
+                        continue
+                    stale += 1
+                    reach = (np.linalg.norm(target.half_extents) + drone_radius
+                             + CONTACT_REACH_MARGIN_M)
+                    assert np.linalg.norm(body - drone) >= reach
+                    assert np.linalg.norm(target.position - drone) >= reach
+            assert stale > 0  # bodies were left unplaced
+        finally:
+            env.close()
