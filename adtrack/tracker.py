@@ -289,6 +289,11 @@ class ADTrack:
         scale = self._scale * self._space.factors[best]
         self._scale = float(np.clip(scale, self._space.min_factor, self._space.max_factor))
         self._tick("scale", start)
+        clamped = self._inside(self._pos)  # a smaller box at the clamp may no longer touch
+        if not np.array_equal(clamped, self._pos):
+            translation = translation + (clamped - self._pos)
+            self._pos = clamped
+            self._velocity = self._pos - previous
         result_box = self._box()
 
         start = time.perf_counter()

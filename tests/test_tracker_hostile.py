@@ -147,6 +147,30 @@ def test_a_one_pixel_box_keeps_the_search_window_at_the_template_size():
     tracker.update(textured())
 
 
+def leaving_target(cx: float, cy: float, side: float, rng, shape=(120, 160)) -> np.ndarray:
+    """A noisy dark frame with a yellow (2 side) x (1.4 side) target centred at (cx, cy) px."""
+    frame = rng.normal(30.0, 8.0, (*shape, 3)).clip(0, 255)
+    rows, cols = np.mgrid[0:shape[0], 0:shape[1]]
+    frame[(abs(cols - cx) < side) & (abs(rows - cy) < 0.7 * side)] = (200, 180, 60)
+    return frame.astype(np.uint8)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_a_shrinking_target_that_leaves_the_image_keeps_the_box_touching_it(name):
+    """The clamp holds after the scale update: a box that shrinks at the border would
+    otherwise end beyond it (adtrack: x = -8.5 with w = 8 on frame 25, before the fix).
+    """
+    rng = np.random.default_rng(0)
+    cx, cy, side = 40.0, 60.0, 8.0
+    tracker = adtrack.create(name)
+    tracker.init(leaving_target(cx, cy, side, rng),
+                 (cx - side, cy - 0.7 * side, 2 * side, 1.4 * side))
+    for _ in range(40):
+        cx, side = cx - 2.0, max(2.0, 0.97 * side)  # out of the image at about frame 25
+        box = tracker.update(leaving_target(cx, cy, side, rng)).box
+        assert inside(box, shape=(120, 160)), box
+
+
 def test_a_box_larger_than_the_image_is_cut_to_the_image():
     np.testing.assert_array_equal(
         limit_box(np.array([100.0, 100.0, 5000.0, 5000.0]), SHAPE, 1.0), [100, 100, 220, 140]
