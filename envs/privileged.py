@@ -42,6 +42,7 @@ import math
 import time
 from typing import Any
 
+import numba
 import numpy as np
 import pybullet as p
 
@@ -120,6 +121,8 @@ class GeometrySession(Session):
         #: where each target body was last placed (box centres, (N, 3) m)
         self._placed = np.zeros((len(targets), 3))
         self._centres = np.zeros((len(targets), 3))
+        self._offsets = np.array([t.reference_offset for t in targets], dtype=np.float64)
+        self._near = np.zeros(len(targets), dtype=np.bool_)
         self._truths = np.zeros((len(targets), 8))
         #: The distractors' visible boxes in the last frame, (4,) float64 pixels each, None
         #: when not in the image, in ``world.targets[1:]`` order (what the error model takes).
@@ -169,8 +172,9 @@ class GeometrySession(Session):
 
     def _target_centres(self) -> np.ndarray:
         """The targets' box centres now, (N, 3) metres (also kept for :meth:`_frame_truths`)."""
-        self._centres = np.array([target.position for target in self.world.targets],
-                                 dtype=np.float64)
+        # Target.position's sum, one array for all
+        self._centres = np.array([target.state.position for target in self.world.targets],
+                                 dtype=np.float64) + self._offsets
         return self._centres
 
     def _place_near(self, drone_position: np.ndarray) -> None:
@@ -179,10 +183,10 @@ class GeometrySession(Session):
         ``drone_position`` is the drone's (3,) position now, metres.
         """
         centres = self._target_centres()
-        near = (((centres - drone_position) ** 2).sum(axis=1) < self._reach2) \
-            | (((self._placed - drone_position) ** 2).sum(axis=1) < self._reach2)
+        if not _within_reach(centres, self._placed, drone_position, self._reach2, self._near):
+            return
         targets = self.world.targets
-        for i in np.flatnonzero(near).tolist():
+        for i in np.flatnonzero(self._near).tolist():
             targets[i].place()
             self._placed[i] = centres[i]
 
@@ -273,6 +277,24 @@ class GeometrySession(Session):
         return GroundTruth((x0, y0, x1 - x0, y1 - y0), truth.projected_box, visibility,
                            truth.in_frame, truth.in_frame_fraction, pixels, truth.distance_m,
                            truth.centre_px)
+
+
+@numba.njit(cache=True, nogil=True)
+def _within_reach(centres: np.ndarray, placed: np.ndarray, point: np.ndarray,
+                  reach2: np.ndarray, near: np.ndarray) -> bool:
+    """``near[i]``: row ``i`` of ``centres`` or of ``placed`` (m) is within ``sqrt(reach2[i])``.
+
+    Of ``point`` (m), in place; whether any is.
+    """
+    found = False
+    for i in range(centres.shape[0]):
+        now = old = 0.0
+        for j in range(3):
+            now += (centres[i, j] - point[j]) ** 2
+            old += (placed[i, j] - point[j]) ** 2
+        near[i] = now < reach2[i] or old < reach2[i]
+        found = found or near[i]
+    return found
 
 
 def _finite_box(box: tuple[float, ...]) -> np.ndarray | None:
