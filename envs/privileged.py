@@ -11,8 +11,9 @@ whole frame by one compiled call (:class:`envs.drone_kernel.DroneIntegrator`: th
 controller, motors, drag, wind draws and Bullet's integration, so PyBullet's
 trajectory to round-off), the targets step at the physics rate as in the world
 (:class:`sim.targets.FrameSteps`: the path followers in one compiled call, evasive
-flight compiled per target, bit for bit; their PyBullet bodies are placed once, at the
-frame's end), and then one PyBullet contact query gives the crash flag. There is no
+flight compiled per target, bit for bit; at the frame's end only the PyBullet bodies
+the drone could touch are placed, :data:`CONTACT_REACH_MARGIN_M`), and then one
+PyBullet contact query gives the crash flag. There is no
 contact response: a drone that touches something in the middle of a frame and leaves
 it before the frame's end is not reported (the full loop reads its contacts after the
 frame's last step too, but bounces). With open-loop motor commands or the thrust cut,
