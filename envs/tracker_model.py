@@ -57,8 +57,6 @@ from adtrack.errors import InvalidType, InvalidValue
 from adtrack.fields import check_fields, invalid, spec
 from adtrack.tracker import TrackResult
 from envs.loss import ground_truth_lost
-from sim.groundtruth import unshadowed_illuminance
-from sim.lights import PointLight, SpotLight
 
 #: Lux added before taking logarithms of the light level (a moonless sky is ~0.002 lux).
 LUX_FLOOR = 0.01
@@ -121,29 +119,10 @@ def light_level_lux(world: Any, point: np.ndarray, exposure_s: float = 0.0) -> f
 
     The ambient sky, the sun (facing it) and each local light facing the point
     (``I f / d^2``, ``f`` the spotlight's smoothstep cone factor, 1 for a point light);
-    shadows are ignored. A cheap light covariate computed without rendering, the
-    same in the fit and in the privileged env.
+    shadows are ignored (:meth:`sim.world.World.illuminance_lux`). A cheap light
+    covariate computed without rendering, the same in the fit and in the privileged env.
     """
-    point = np.asarray(point, dtype=np.float64)
-    total = float(world.ambient.illuminance_lux)
-    if world.sun is not None:
-        total += float(world.sun.illuminance_lux)
-    lights = world.lights(exposure_s=exposure_s)
-    for light in lights:
-        if not isinstance(light, (PointLight, SpotLight)):
-            raise InvalidType(f"unknown light {light!r}")
-    if not lights:
-        return total
-    # the terms in order, each dot product a @ b (sim.groundtruth.unshadowed_illuminance)
-    rows: list[float] = []
-    for light in lights:
-        rows.extend(light.position)
-        if isinstance(light, SpotLight):
-            rows.extend((light.intensity_cd, *light.direction, math.cos(light.outer_angle_rad),
-                         math.cos(light.inner_angle_rad)))
-        else:
-            rows.extend((light.intensity_cd, 0.0, 0.0, 0.0, math.nan, math.nan))
-    return unshadowed_illuminance(point, np.array(rows).reshape(-1, 9), total)
+    return float(world.illuminance_lux(point, exposure_s))
 
 
 @dataclass(frozen=True)

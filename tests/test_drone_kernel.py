@@ -172,36 +172,42 @@ def test_compiled_evasive_flight_is_the_python_steps_bit_for_bit():
         many.close()
 
 
+def formula_lux(world: World, point: np.ndarray, exposure_s: float) -> float:
+    """I f / d^2 per light object (f: the spotlight's smoothstep cone factor), one light at
+    a time with a @ b dots, after the ambient sky and the sun.
+    """
+    expected = world.ambient.illuminance_lux + (
+        world.sun.illuminance_lux if world.sun is not None else 0.0)
+    for light in world.lights(exposure_s=exposure_s):
+        offset = point - np.asarray(light.position)
+        d2 = max(float(offset @ offset), 1e-4)
+        factor = 1.0
+        if isinstance(light, SpotLight):
+            cos = float(offset @ np.asarray(light.direction)) / math.sqrt(d2)
+            lo, hi = math.cos(light.outer_angle_rad), math.cos(light.inner_angle_rad)
+            t = min(max((cos - lo) / (hi - lo), 0.0), 1.0)
+            factor = t * t * (3.0 - 2.0 * t)
+        expected += light.intensity_cd * factor / d2
+    return expected
+
+
 def test_light_level_is_the_sum_over_lights_of_the_documented_formula():
-    # I f / d^2 per light (f: the spotlight's smoothstep cone factor), one light at a time
-    # with a @ b dots, against the batched function, on the shipped urban night (street
-    # lamps, headlights, tail lights) at several points and exposures: bit for bit
+    # the documented formula against the batched function, on the shipped urban night
+    # (street lamps, headlights, tail lights) at several points: bit for bit
     world = World(configured_scenario(RunOptions(scenario="urban_night_car")).loop_config()
                   .world, seed=2)
     try:
         lights = world.lights(exposure_s=0.02)
         assert any(isinstance(light, SpotLight) for light in lights) and len(lights) > 10
         for point in np.random.default_rng(1).uniform((-60, -60, 0), (60, 60, 10), (40, 3)):
-            expected = world.ambient.illuminance_lux + (
-                world.sun.illuminance_lux if world.sun is not None else 0.0)
-            for light in lights:
-                offset = point - np.asarray(light.position)
-                d2 = max(float(offset @ offset), 1e-4)
-                factor = 1.0
-                if isinstance(light, SpotLight):
-                    cos = float(offset @ np.asarray(light.direction)) / math.sqrt(d2)
-                    lo, hi = math.cos(light.outer_angle_rad), math.cos(light.inner_angle_rad)
-                    t = min(max((cos - lo) / (hi - lo), 0.0), 1.0)
-                    factor = t * t * (3.0 - 2.0 * t)
-                expected += light.intensity_cd * factor / d2
-            assert light_level_lux(world, point, 0.02) == expected
+            assert light_level_lux(world, point, 0.02) == formula_lux(world, point, 0.02)
     finally:
         world.close()
 
 
 def test_cached_light_rows_are_the_rows_of_the_light_objects_bit_for_bit():
     # World.light_rows (one array updated in place) against light_row of every World.lights
-    # object, and World.illuminance_lux against light_level_lux, while the world steps:
+    # object, and World.illuminance_lux against the formula, while the world steps:
     # street lamps, flickering lamps, headlights and brake lights, drone nav lights and the
     # strobe (a row of intensity 0 while off, absent from lights()), the drone spotlight
     dark_seen = set()
@@ -227,8 +233,7 @@ def test_cached_light_rows_are_the_rows_of_the_light_objects_bit_for_bit():
                 assert (rows[:, 3] == 0.0).sum() == (expected[:, 3] == 0.0).sum() + dark
                 dark_seen.add(dark > 0)
                 for point in points:
-                    assert world.illuminance_lux(point, 0.02) == light_level_lux(world, point,
-                                                                                 0.02)
+                    assert world.illuminance_lux(point, 0.02) == formula_lux(world, point, 0.02)
         finally:
             world.close()
     assert dark_seen == {True, False}  # strobes seen off and on
