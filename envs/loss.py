@@ -33,6 +33,20 @@ is not > 0 (a tracker that never reported confidence) makes every frame count
 as confidence 0. :meth:`LossDetector.calibration` reports the level, its
 spread (median absolute deviation over the level) and where it came from.
 
+How far below a calibrated level the thresholds lie (``calibrated_scale``):
+
+``"mad"`` (default)
+    In robust standard deviations of the calibration frames,
+    ``sigma = max(1.4826 * MAD, min_sigma * level)``: the detector compares
+    ``1 - (level - confidence) / (mad_scale * sigma)``, so a threshold ``t``
+    lies ``(1 - t) * mad_scale`` sigmas below the level (``lost_below`` 0.4 and
+    ``mad_scale`` 6: 3.6 sigma). A confidence such as a PSR does not fall
+    towards 0 on a loss (the PSR of a response without the target is that of
+    noise, about 3-4), so fractions of its level mean little; its scatter
+    while tracking does.
+``"level"``
+    As fractions of the level, like a declared one: ``confidence / level``.
+
 Scoring (:func:`score_loss_detection`)
 --------------------------------------
 The ground truth marks a frame *lost* when it lies in a run of consecutive
@@ -92,6 +106,10 @@ class TrackStatus(enum.IntEnum):
                          f"or 0..{len(cls) - 1}, got {value!r}")
 
 
+#: Median absolute deviation to standard deviation for normally distributed values.
+MAD_TO_SIGMA = 1.4826
+
+
 def frames_for(duration_s: float, frame_period_s: float) -> int:
     """Consecutive frames that make up ``duration_s``: ``max(1, ceil(duration / period))``."""
     return max(1, math.ceil(duration_s / frame_period_s - 1e-9))
@@ -129,6 +147,16 @@ class LossConfig:
     calibration_frames: int = spec(10, "Frames after the start of a track over which the "
                                        "confidence level of a tracker that declares none is "
                                        "measured.", unit="frames", low=1)
+    calibrated_scale: str = spec("mad", "Unit of the thresholds for a calibrated level: "
+                                        "'mad' (robust standard deviations of the calibration "
+                                        "frames) or 'level' (fractions of the level).",
+                                 choices=("mad", "level"))
+    mad_scale: float = spec(6.0, "With calibrated_scale 'mad': robust standard deviations "
+                                 "below the level per unit of (1 - threshold).", low=0.0,
+                            low_open=True)
+    min_sigma: float = spec(0.05, "With calibrated_scale 'mad': least robust standard "
+                                  "deviation, as a fraction of the level.", low=0.0,
+                            low_open=True)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -181,30 +209,43 @@ class LossDetector:
         self._level = level
         self._declared = level is not None
         self._samples: list[float] = []
+        self._sigma = 0.0
 
     def calibration(self) -> dict[str, float | int | bool | None]:
         """The confidence level in use, JSON-ready.
 
         ``level`` (None while none is known), ``declared`` (by the tracker) or calibrated
-        over ``frames`` frames with ``spread`` (median absolute deviation / level; None
-        when declared).
+        over ``frames`` frames with ``spread`` (median absolute deviation / level) and
+        ``sigma`` (the robust standard deviation the thresholds use / level, None unless
+        ``calibrated_scale`` is ``"mad"``); both None when declared.
         """
-        spread = None
+        spread = sigma = None
         if self._samples and self._level is not None and self._level > 0:
             samples = np.asarray(self._samples)
             spread = float(np.median(np.abs(samples - self._level)) / self._level)
+            if self.config.calibrated_scale == "mad":
+                sigma = self._sigma / self._level
         return {"level": self._level, "declared": self._declared,
-                "frames": len(self._samples), "spread": spread}
+                "frames": len(self._samples), "spread": spread, "sigma": sigma}
 
     def _normalised(self, c: float, finite: bool) -> float:
-        """``c`` over the level, calibrating the level on the first frames."""
-        if not self._declared and len(self._samples) < self.config.calibration_frames:
+        """``c`` against the level (module docstring), calibrating it on the first frames."""
+        cfg = self.config
+        if not self._declared and len(self._samples) < cfg.calibration_frames:
             if finite:
                 self._samples.append(c)
-            self._level = float(np.median(self._samples)) if self._samples else None
+            if self._samples:
+                samples = np.asarray(self._samples)
+                self._level = float(np.median(samples))
+                mad = float(np.median(np.abs(samples - self._level)))
+                self._sigma = max(MAD_TO_SIGMA * mad, cfg.min_sigma * self._level)
+            else:
+                self._level = None
         if self._level is None or self._level <= 0:
             return 0.0
-        return c / self._level
+        if self._declared or cfg.calibrated_scale == "level":
+            return c / self._level
+        return 1.0 - (self._level - c) / (cfg.mad_scale * self._sigma)
 
     def update(self, confidence: float, in_image: bool = True) -> TrackStatus:
         """Status of the next frame.

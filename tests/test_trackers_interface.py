@@ -259,12 +259,13 @@ def test_declared_level_scales_the_thresholds() -> None:
     scaled = LossDetector(LossConfig(), 0.04)
     scaled.reset(level=8.0)  # a power of two: c * 8 / 8 == c exactly
     assert _statuses(raw, values) == _statuses(scaled, [8.0 * v for v in values])
-    assert scaled.calibration() == {"level": 8.0, "declared": True, "frames": 0, "spread": None}
+    assert scaled.calibration() == {"level": 8.0, "declared": True, "frames": 0, "spread": None,
+                                    "sigma": None}
 
 
 def test_calibrated_level_is_the_median_of_the_first_frames() -> None:
     # 25 Hz: LOST after 0.3 s = 8 frames below 0.4 x level, recovery after 0.2 s = 5 frames
-    detector = LossDetector(LossConfig(calibration_frames=5), 0.04)
+    detector = LossDetector(LossConfig(calibration_frames=5, calibrated_scale="level"), 0.04)
     detector.reset(level=None)
     first = [20.0, 24.0, math.nan, 16.0, 22.0, 18.0]  # NaN is skipped; median 20
     assert _statuses(detector, first) == [TrackStatus.TRACKING] * 2 + [TrackStatus.UNCERTAIN] + \
