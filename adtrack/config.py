@@ -34,8 +34,10 @@ class PlusConfig:
     estimated noise as the features see it (:meth:`adtrack.plus.ADTrackPlus._image`: the
     frame's, :func:`adtrack.plus.noise_sigma`, over the scale when the window is
     area-averaged down to the template) is above ``dark_denoise_above`` (2 gray levels);
-    where the window is area-averaged (scale > 1), until it falls below
-    ``dark_denoise_above / dark_denoise_margin`` (1.5: 1.33).
+    where the window is area-averaged (scale > 1) with hysteresis on both sides
+    (:func:`adtrack.plus.judge_noisy`): after the first dark frame the verdict changes only
+    when the noise rises above ``dark_denoise_above * dark_denoise_margin`` (1.5: 3) or
+    falls below ``dark_denoise_above / dark_denoise_margin`` (1.33).
     ``loss_evidence`` ("count"): with ``TrackerConfig.redetect``, doubtful frames add to and
     reliable frames take from a count that declares the loss at ``redetect_after``
     (:class:`adtrack.plus.HysteresisRedetector`); "run": the faithful rule,
@@ -76,8 +78,9 @@ class PlusConfig:
     dark_denoise_above: float = spec(2.0, "Estimated noise (as the features see it) above "
                                           "which a dark frame is blurred.", unit="gray levels",
                                      low=0.0)
-    dark_denoise_margin: float = spec(1.5, "Blurred until the noise falls below "
-                                           "dark_denoise_above / this (hysteresis).", low=1.0)
+    dark_denoise_margin: float = spec(1.5, "Verdict kept until the noise leaves "
+                                           "dark_denoise_above / x this (hysteresis).",
+                                      low=1.0)
     rollback_frames: int = spec(10, "Age of the model copy a declared loss goes back to "
                                     "(0: off).", unit="frames", low=0)
     loss_evidence: str = spec("count", "Loss rule: count (doubtful add, reliable take) or run "

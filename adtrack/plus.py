@@ -52,6 +52,20 @@ def judge_dark(log_average: float, was_dark: bool, threshold: float, bright_marg
     return was_dark
 
 
+def judge_noisy(seen: float, was_noisy: bool | None, above: float, margin: float) -> bool:
+    """Whether a dark frame is blurred, given the noise the features see and the last verdict.
+
+    ``seen`` and ``above`` in gray levels, ``margin >= 1``.  With no verdict to keep
+    (``was_noisy`` None: the first dark frame) noisy above ``above``; otherwise the last
+    verdict stands until ``seen`` rises above ``above * margin`` or falls below
+    ``above / margin`` (hysteresis on both sides: a blur switched on or off mid-track
+    changes the features the model learnt from).
+    """
+    if was_noisy is None or seen > above * margin or seen < above / margin:
+        return seen > above
+    return was_noisy
+
+
 def illumination_changed(before: float, after: float, step: float) -> bool:
     """Whether a log-average luminance went from ``before`` to ``after`` by a factor ``step``.
 
@@ -238,7 +252,7 @@ class ADTrackPlus(ADTrack):
         self.illumination_steps: list[int] = []
         #: Per frame since :meth:`init`: whether it was blurred as dark and noisy (:meth:`_image`).
         self.noisy_history: list[bool] = []
-        self._noisy = False
+        self._noisy: bool | None = None
         self._dark = False
         self._level = 0.0
 
@@ -252,7 +266,7 @@ class ADTrackPlus(ADTrack):
         self._level = frame_log_average(frame)
         self._dark = self._judge(self._level, was_dark=True)
         self.dark_history, self.loss_frames, self.illumination_steps = [self._dark], [], []
-        self.noisy_history, self._noisy = [], False
+        self.noisy_history, self._noisy = [], None
         self._snapshots: list[_Snapshot] = []
         result = super().init(frame, box)
         if self._redetector is not None and self.plus.loss_evidence == "count":
@@ -371,22 +385,22 @@ class ADTrackPlus(ADTrack):
         The noise the features see is the frame's (:func:`noise_sigma`) divided by the
         current scale (frame pixels per patch pixel) when that is above 1, as the search
         window is then area-averaged down to the template and its noise falls by that
-        factor.  The frame is noisy above ``dark_denoise_above``; while the scale is above
-        1 (the seen noise then moves with the scale every frame) it stays noisy until the
-        noise falls below ``dark_denoise_above / dark_denoise_margin`` (hysteresis).
-        :attr:`noisy_history` keeps the verdicts (this is called once per frame, by
-        ``init`` and ``update``).
+        factor.  The verdict is :func:`judge_noisy`'s, with hysteresis only while the scale
+        is above 1 (the seen noise then moves with the scale every frame): the first dark
+        frame (at ``init`` or after a bright one) is judged by ``dark_denoise_above``
+        alone, later ones keep the verdict until the noise leaves the band
+        ``dark_denoise_above`` / x ``dark_denoise_margin``.  :attr:`noisy_history` keeps
+        the verdicts (this is called once per frame, by ``init`` and ``update``).
         """
         image = super()._image(frame)
         sigma = self.plus.dark_denoise_sigma
         if not (self._dark and sigma > 0):
+            self._noisy = None
             self.noisy_history.append(False)
             return image
         seen = noise_sigma(image) / max(self._scale, 1.0)
-        above = self.plus.dark_denoise_above
         margin = self.plus.dark_denoise_margin if self._scale > 1 else 1.0
-        if seen > above or seen < above / margin:
-            self._noisy = seen > above
+        self._noisy = judge_noisy(seen, self._noisy, self.plus.dark_denoise_above, margin)
         self.noisy_history.append(self._noisy)
         return cv2.GaussianBlur(image, (0, 0), sigma) if self._noisy else image
 

@@ -201,20 +201,21 @@ def test_the_blur_follows_the_noise_the_features_see():
 
 
 def test_the_blur_decision_has_hysteresis_where_the_window_is_averaged():
-    # A 64 px box: scale 2, the features see half the frame's noise.  Blurred above 2
-    # gray levels as seen, no longer below 2 / 1.5 = 1.33, in between as the frame before:
-    # frame noise 8, 3.6, 2.0, 3.6, 5.0 (seen 4, 1.8, 1.0, 1.8, 2.5) -> blurred, blurred,
-    # not, not, blurred.  A 20 px box (scale 0.625, not averaged): no hysteresis, each
-    # frame by its own noise: 4, 1.8, 1.0, 1.8, 2.5 -> blurred, not, not, not, blurred.
+    # A 64 px box: scale 2, the features see half the frame's noise.  The first frame is
+    # blurred above 2 gray levels as seen; later ones change verdict only below 2 / 1.5 =
+    # 1.33 or above 2 x 1.5 = 3, in between as the frame before: frame noise 8, 3.6, 2.0,
+    # 3.6, 5.0, 6.4 (seen 4, 1.8, 1.0, 1.8, 2.5, 3.2) -> blurred, blurred, not, not, not,
+    # blurred.  A 20 px box (scale 0.625, not averaged): no hysteresis, each frame by its
+    # own noise: 4, 1.8, 1.0, 1.8, 2.5, 3.2 -> blurred, not, not, not, blurred, blurred.
     rng = np.random.default_rng(2)
 
     def dark(noise: float) -> np.ndarray:
         image = np.round(20 + rng.normal(0, noise, (240, 320)))
         return np.clip(image, 0, 255).astype(np.uint8)
 
-    levels = (4.0, 1.8, 1.0, 1.8, 2.5)
-    for side, factor, blurred in ((64, 2.0, [True, True, False, False, True]),
-                                  (20, 1.0, [True, False, False, False, True])):
+    levels = (4.0, 1.8, 1.0, 1.8, 2.5, 3.2)
+    for side, factor, blurred in ((64, 2.0, [True, True, False, False, False, True]),
+                                  (20, 1.0, [True, False, False, False, True, True])):
         frames = [dark(factor * level) for level in levels]
         tracker = adtrack.create("adtrack_plus")
         tracker.init(frames[0], (160 - side / 2, 120 - side / 2, side, side))
