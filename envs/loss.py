@@ -36,14 +36,15 @@ spread (median absolute deviation over the level) and where it came from.
 How far below a calibrated level the thresholds lie (``calibrated_scale``):
 
 ``"mad"`` (default)
-    In robust standard deviations of the calibration frames,
-    ``sigma = max(1.4826 * MAD, min_sigma * level)``: the detector compares
-    ``1 - (level - confidence) / (mad_scale * sigma)``, so a threshold ``t``
-    lies ``(1 - t) * mad_scale`` sigmas below the level (``lost_below`` 0.4 and
-    ``mad_scale`` 6: 3.6 sigma). A confidence such as a PSR does not fall
-    towards 0 on a loss (the PSR of a response without the target is that of
-    noise, about 3-4), so fractions of its level mean little; its scatter
-    while tracking does.
+    In robust standard deviations of the calibration frames, ``sigma = 1.4826 *
+    MAD`` clipped to ``[min_sigma * level, level / mad_scale]``: the detector
+    compares ``1 - (level - confidence) / (mad_scale * sigma)``, so a threshold
+    ``t`` lies ``(1 - t) * mad_scale`` sigmas below the level (``lost_below`` 0.4
+    and ``mad_scale`` 6: 3.6 sigma), and never further below it than as a fraction
+    of the level (a widely scattered calibration falls back to ``"level"``). A
+    confidence such as a PSR does not fall towards 0 on a loss (the PSR of a
+    response without the target is that of noise, about 4), so fractions of its
+    level mean little; its scatter while tracking does.
 ``"level"``
     As fractions of the level, like a declared one: ``confidence / level``.
 
@@ -164,6 +165,8 @@ class LossConfig:
             invalid(self, "lost_below", f"at most uncertain_below ({self.uncertain_below:g})")
         if self.recover_above < self.lost_below:
             invalid(self, "recover_above", f"at least lost_below ({self.lost_below:g})")
+        if self.min_sigma * self.mad_scale > 1.0:
+            invalid(self, "min_sigma", f"at most 1 / mad_scale ({1.0 / self.mad_scale:g})")
 
     @classmethod
     def from_mapping(cls, values: dict[str, object]) -> LossConfig:
@@ -238,7 +241,8 @@ class LossDetector:
                 samples = np.asarray(self._samples)
                 self._level = float(np.median(samples))
                 mad = float(np.median(np.abs(samples - self._level)))
-                self._sigma = max(MAD_TO_SIGMA * mad, cfg.min_sigma * self._level)
+                self._sigma = min(max(MAD_TO_SIGMA * mad, cfg.min_sigma * self._level),
+                                  self._level / cfg.mad_scale)
             else:
                 self._level = None
         if self._level is None or self._level <= 0:

@@ -65,14 +65,15 @@ def test_least_sigma_when_the_calibration_frames_do_not_scatter() -> None:
     assert _statuses(detector, [8.1] * 8) == [U] * 7 + [L]
 
 
-def test_a_wide_calibration_scatter_widens_the_thresholds() -> None:
-    # |deviations| 0, 4, 4, 2, 2 -> MAD 2, sigma 2.9652: lost below 10 - 3.6 x 2.9652 = -0.67,
-    # so only a failed frame (fail()) is lost: a confidence this noisy cannot show a loss
+def test_a_wide_calibration_scatter_falls_back_to_fractions_of_the_level() -> None:
+    # |deviations| 0, 4, 4, 2, 2 -> MAD 2, 1.4826 x 2 = 2.9652 > level / mad_scale = 10 / 6:
+    # sigma is clipped there, so the thresholds are the fractions: lost below 0.4 x 10 = 4
     detector = _calibrated()
     _statuses(detector, [10.0, 14.0, 6.0, 12.0, 8.0])
-    assert detector.calibration()["sigma"] == pytest.approx(2 * MAD_TO_SIGMA / 10.0)
-    assert _statuses(detector, [0.0] * 20) == [U] * 20
-    assert detector.fail() == L
+    assert detector.calibration()["sigma"] == pytest.approx(1.0 / 6.0)
+    assert _statuses(detector, [4.1] * 10) == [U] * 10
+    assert _statuses(detector, [3.9] * 8) == [U] * 7 + [L]
+    assert _statuses(detector, [5.4] * 3 + [5.5] * 5) == [L] * 7 + [T]  # recover at 5.5
 
 
 def test_declared_levels_ignore_the_calibrated_scale() -> None:
@@ -92,6 +93,7 @@ def test_declared_levels_ignore_the_calibrated_scale() -> None:
     ({"mad_scale": 0.0}, InvalidValue, "mad_scale"),
     ({"min_sigma": -0.1}, InvalidValue, "min_sigma"),
     ({"mad_scale": "6"}, InvalidType, "mad_scale"),
+    ({"min_sigma": 0.2}, InvalidValue, "min_sigma"),  # 0.2 x mad_scale 6 > 1
 ])
 def test_bad_fields_name_themselves(fields: dict[str, object], error: type[Exception],
                                     name: str) -> None:

@@ -177,10 +177,15 @@ class DlibTracker:
     ``drectangle(x, y, x + w - 1, y + h - 1)`` and back, so boxes round-trip exactly.
 
     Confidence: dlib's ``update`` returns the peak-to-sidelobe ratio (PSR) of its
-    correlation response, reported as ``confidence`` and ``score`` (dlib's docs: larger
-    is surer; around 7 and below the target is probably lost). Its level while
-    tracking depends on the scene, so the adapter declares no ``confidence_level``
-    and the loop calibrates it from the first frames after ``init`` (:mod:`envs.loss`).
+    correlation response, reported as ``confidence`` and ``score`` (larger is surer):
+    the peak minus the mean of the 64 x 64 response outside an 8 x 8 square round the
+    peak, over their standard deviation. A response without the target still has a
+    PSR of about 4 (the largest of some thousands of noise values; measured on frames
+    of pure noise: median 4.4), so a PSR does not fall towards 0 on a loss. Its level
+    while tracking depends on the scene (7-10 in the loop at 160x120), so the adapter
+    declares no ``confidence_level`` and the loop calibrates it from the first frames
+    after ``init``, with thresholds in robust standard deviations below it
+    (:mod:`envs.loss`).
     ``init`` reports ``confidence`` NaN (no PSR before the first update).
 
     Raises
