@@ -28,7 +28,8 @@ declare 1.0, so their statuses are those of the raw confidence) is used as is.
 For any other tracker (e.g. dlib's PSR) the level is calibrated after each
 start of a track: it is the median of its finite confidences over the first
 ``calibration_frames`` frames, the running median of the frames so far
-standing in until then (so those frames read about 1). A calibrated level that
+standing in until then (so those frames read about 1; their thresholds are
+fractions of it whatever ``calibrated_scale``). A calibrated level that
 is not > 0 (a tracker that never reported confidence) makes every frame count
 as confidence 0. :meth:`LossDetector.calibration` reports the level, its
 spread (median absolute deviation over the level) and where it came from.
@@ -247,7 +248,8 @@ class LossDetector:
                 self._level = None
         if self._level is None or self._level <= 0:
             return 0.0
-        if self._declared or cfg.calibrated_scale == "level":
+        if self._declared or cfg.calibrated_scale == "level" or \
+                len(self._samples) < cfg.calibration_frames:
             return c / self._level
         return 1.0 - (self._level - c) / (cfg.mad_scale * self._sigma)
 

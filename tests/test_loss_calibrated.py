@@ -33,8 +33,7 @@ def _statuses(detector: LossDetector, values: list[float]) -> list[TrackStatus]:
 def test_thresholds_lie_robust_sigmas_below_the_level() -> None:
     assert round(LOST_AT, 5) == 4.66264 and round(UNCERTAIN_AT, 5) == 5.99698
     detector = _calibrated()
-    # while calibrating, the third frame's running figures are median 10, MAD 2 (sigma
-    # 2.9652): 8 > 10 - 2.7 x 2.9652 = 1.99, so every calibration frame is tracking
+    # while calibrating, thresholds are fractions of the running median (8 / 10 >= 0.55)
     assert _statuses(detector, FIRST) == [T] * 5
     calibration = detector.calibration()
     assert calibration["level"] == 10.0 and calibration["frames"] == 5
@@ -47,6 +46,14 @@ def test_thresholds_lie_robust_sigmas_below_the_level() -> None:
     # just above the lost threshold for longer than 0.3 s: uncertain, never lost
     assert _statuses(detector, [4.67] * 20) == [U] * 20
     assert _statuses(detector, [5.99, 6.0]) == [U, T]
+
+
+def test_calibration_frames_use_fractions_of_the_running_median() -> None:
+    # frame 4: running median 10 (MAD 0): 8.5 / 10 = 0.85 is tracking; after the five
+    # calibration frames (median 10, MAD 0 -> sigma 0.5) 8.5 reads 1 - 1.5 / 3 = 0.5
+    detector = _calibrated()
+    assert _statuses(detector, [10.0, 10.0, 10.0, 8.5, 10.0]) == [T] * 5
+    assert detector.update(8.5) == U
 
 
 def test_the_same_series_as_fractions_of_the_level_declares_no_loss() -> None:
