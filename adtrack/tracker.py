@@ -273,10 +273,7 @@ class ADTrack:
         z, z_m = found.z, found.z_m
         psr, apce, response = found.psr, found.apce, found.response
         translation = found.translation
-        self._pos = self._inside(centre + translation)
-        if not np.array_equal(self._pos, centre + translation):
-            translation = self._pos - centre
-        self._velocity = self._pos - previous
+        translation = self._place(centre + translation, centre, translation, previous)
         confidence = self._confidence(apce)
         if self._redetector is not None:
             verdict = self._redetector.judge(psr)
@@ -289,11 +286,8 @@ class ADTrack:
         scale = self._scale * self._space.factors[best]
         self._scale = float(np.clip(scale, self._space.min_factor, self._space.max_factor))
         self._tick("scale", start)
-        clamped = self._inside(self._pos)  # a smaller box at the clamp may no longer touch
-        if not np.array_equal(clamped, self._pos):
-            translation = translation + (clamped - self._pos)
-            self._pos = clamped
-            self._velocity = self._pos - previous
+        # again with the new size: a smaller box at the clamp may no longer touch the image
+        translation = self._place(self._pos, centre, translation, previous)
         result_box = self._box()
 
         start = time.perf_counter()
@@ -348,6 +342,17 @@ class ADTrack:
         """
         self._velocity = np.zeros(2)
         return TrackResult(box=self._box(), score=0.0, psr=0.0, apce=0.0, confidence=0.0)
+
+    def _place(self, pos: np.ndarray, centre: np.ndarray, translation: np.ndarray,
+               previous: np.ndarray) -> np.ndarray:
+        """Move to ``pos`` (row, col px) clamped by :meth:`_inside`; return the translation.
+
+        The velocity is taken since ``previous``; the translation is from the search
+        ``centre`` (``translation`` itself when nothing was clamped).
+        """
+        self._pos = self._inside(pos)
+        self._velocity = self._pos - previous
+        return translation if np.array_equal(self._pos, pos) else self._pos - centre
 
     def _inside(self, pos: np.ndarray) -> np.ndarray:
         """``pos`` (row, col px) clamped to the image grown by half the target size.

@@ -48,7 +48,7 @@ import numpy as np
 
 from adtrack.arguments import image_size
 from adtrack.eval.metrics import iou as box_iou
-from envs.loop import LoopConfig, PursuitLoop
+from envs.loop import LoopConfig, PursuitLoop, finite_box
 from envs.tracker_model import (
     DEFAULT_PARAMETERS,
     ErrorSample,
@@ -126,14 +126,14 @@ def collect(scenarios: Sequence[str], seeds: Sequence[int], resolution: tuple[in
             loop.session.step = step_and_keep  # type: ignore[method-assign]
             with loop:
                 step = loop.reset(seed)
-                rows, previous = 0, _box_or_none(step.truth.visible_box)
+                rows, previous = 0, finite_box(step.truth.visible_box)
                 for _ in range(config.frames):
                     step = loop.step()
                     frame = frames[-1]
                     exposure = loop.session.night.sensor.exposure.exposure_s
                     lux = light_level_lux(loop.world, loop.world.targets[0].position,
                                           exposure)
-                    box = _box_or_none(step.truth.visible_box)
+                    box = finite_box(step.truth.visible_box)
                     motion = image_motion(previous, box)
                     offset = math.nan if box is None else \
                         centre_offset(box, loop.width, loop.height)
@@ -146,12 +146,6 @@ def collect(scenarios: Sequence[str], seeds: Sequence[int], resolution: tuple[in
                         break
             print(f"{name} {spec} seed {seed}: {rows} frames, "
                   f"{time.process_time() - started:.1f} s CPU", flush=True)
-
-
-def _box_or_none(box: Sequence[float]) -> np.ndarray | None:
-    """``box`` as an array, or None when it is not finite or has no area."""
-    arr = np.asarray(box, dtype=np.float64)
-    return arr if np.all(np.isfinite(arr)) and arr[2] > 0 and arr[3] > 0 else None
 
 
 def _row(name: str, seed: int, step: object, frame: object, lux: float) -> list[object]:

@@ -261,9 +261,13 @@ class LoopStep:
         return self.crashed
 
 
-def _finite_box(box: tuple[float, ...] | np.ndarray) -> np.ndarray | None:
-    arr = np.asarray(box, dtype=np.float64)
-    return arr if np.all(np.isfinite(arr)) and arr[2] > 0 and arr[3] > 0 else None
+def finite_box(box: tuple[float, ...] | np.ndarray) -> np.ndarray | None:
+    """``box`` (x, y, w, h) as a (4,) float64 array when finite with w, h > 0, else None."""
+    x, y, w, h = box
+    if w > 0.0 and h > 0.0 and math.isfinite(x) and math.isfinite(y) and math.isfinite(w) \
+            and math.isfinite(h):
+        return np.array(box, dtype=np.float64)
+    return None
 
 
 def overlaps_image(box: np.ndarray, width: int, height: int) -> bool:
@@ -444,7 +448,7 @@ class PursuitLoop(LoopBase):
         self._gyro = np.random.default_rng(self._gyro_episodes.spawn(1)[0])
         self._rotation = self.session.camera.pose_in(self.world).rotation
         truth = frame.truth
-        box = _finite_box(truth.visible_box)
+        box = finite_box(truth.visible_box)
         if box is None:
             raise InvalidValue(
                 f"the target is not visible in the first frame (projected box "
@@ -463,7 +467,7 @@ class PursuitLoop(LoopBase):
         start = time.thread_time()
         if self.servo is not None:
             self.servo.reset(box if self.controller_name == "ibvs" else
-                             _finite_box(truth.projected_box))
+                             finite_box(truth.projected_box))
         self._hover()
         controller_ms = 1e3 * (time.thread_time() - start)
         status = TrackStatus.TRACKING
@@ -546,7 +550,7 @@ class PursuitLoop(LoopBase):
         if self.tracker_name is None:
             raise RuntimeError("PursuitLoop.retarget() needs a tracker (tracker=None)")
         region = np.asarray(box, dtype=np.float64)
-        if region.shape != (4,) or _finite_box(region) is None:
+        if region.shape != (4,) or finite_box(region) is None:
             raise InvalidValue(f"retarget box must be a finite (x, y, w, h) with w, h > 0, "
                              f"got {box!r}")
         if not overlaps_image(region, self.width, self.height):
@@ -654,7 +658,7 @@ class PursuitLoop(LoopBase):
             confidence = float(result.confidence)
         except (AttributeError, TypeError, ValueError) as exc:
             return f"update returned no (x, y, w, h) box and confidence ({exc})"
-        if _finite_box(box) is None:
+        if finite_box(box) is None:
             return f"update returned the box {tuple(box.tolist())} (not finite or no area)"
         x, y, w, h = box
         if x > self.width or y > self.height or x + w < 0 or y + h < 0:
@@ -665,7 +669,7 @@ class PursuitLoop(LoopBase):
         return None
 
     def _oracle_status(self, truth: GroundTruth) -> TrackStatus:
-        box = _finite_box(truth.projected_box)
+        box = finite_box(truth.projected_box)
         seen = box is not None and overlaps_image(box, self.width, self.height)
         return TrackStatus.TRACKING if seen else TrackStatus.LOST
 
@@ -673,7 +677,7 @@ class PursuitLoop(LoopBase):
                      truth: GroundTruth) -> ServoInput:
         if self.controller_name == "oracle":
             status = self._oracle_status(truth)
-            box = _finite_box(truth.projected_box) if status != TrackStatus.LOST else None
+            box = finite_box(truth.projected_box) if status != TrackStatus.LOST else None
         else:
             box = None if status == TrackStatus.LOST or track is None else np.asarray(track.box)
         gimbal = self.session.camera.gimbal

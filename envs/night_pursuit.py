@@ -456,12 +456,9 @@ class NightPursuitEnv(gym.Env[dict[str, Any], np.ndarray]):
             obs["status"] = np.int64(step.status)
         drone = step.drone
         rot = drone.rotation
-        # the body-yaw frame velocity (VelocitySetpoint.from_world's arithmetic), clipped
-        yaw = math.atan2(rot[1, 0], rot[0, 0])
-        c, s = math.cos(yaw), math.sin(yaw)
-        ve, vn, vu = drone.velocity.tolist()
+        body = VelocitySetpoint.from_world(drone.velocity, math.atan2(rot[1, 0], rot[0, 0]))
         obs["velocity"] = np.array([min(max(v, -MAX_OBS_SPEED_MPS), MAX_OBS_SPEED_MPS)
-                                    for v in (ve * c + vn * s, ve * s - vn * c, -vu)],
+                                    for v in (body.vx_forward, body.vy_right, body.vz_down)],
                                    np.float32)
         obs["attitude"] = np.clip(drone.euler, -math.pi, math.pi).astype(np.float32)
         space = cast(spaces.Box, self.observation_space["gimbal"])

@@ -54,6 +54,7 @@ from envs.loop import (
     LoopBase,
     LoopConfig,
     LoopStep,
+    finite_box,
     loop_config_of,
     overlaps_image,
 )
@@ -298,15 +299,6 @@ def _within_reach(centres: np.ndarray, placed: np.ndarray, point: np.ndarray,
     return found
 
 
-def _finite_box(box: tuple[float, ...]) -> np.ndarray | None:
-    """``box`` (x, y, w, h) as a (4,) float64 array when finite with w, h > 0, else None."""
-    x, y, w, h = box
-    if w > 0.0 and h > 0.0 and math.isfinite(x) and math.isfinite(y) and math.isfinite(w) \
-            and math.isfinite(h):
-        return np.array(box, dtype=np.float64)
-    return None
-
-
 class PrivilegedLoop(LoopBase):
     """The pursuit loop with the tracker replaced by its error model (module docstring).
 
@@ -358,7 +350,7 @@ class PrivilegedLoop(LoopBase):
             When the target is not visible in frame 0.
         """
         frame = self.session.reset(seed)
-        box = _finite_box(frame.truth.visible_box)
+        box = finite_box(frame.truth.visible_box)
         if box is None:
             raise InvalidValue(f"the target is not visible in the first frame (projected box "
                              f"{frame.truth.projected_box})")
@@ -368,7 +360,7 @@ class PrivilegedLoop(LoopBase):
         track = self.tracker.init(box)
         self.loss.reset()
         self.servo.reset(box if self.controller_name == "ibvs" else
-                         _finite_box(frame.truth.projected_box))
+                         finite_box(frame.truth.projected_box))
         self._hover()
         self.last = self._record(frame, track, TrackStatus.TRACKING, None, 0.0)
         return self.last
@@ -389,7 +381,7 @@ class PrivilegedLoop(LoopBase):
         truth = frame.truth
         start = time.thread_time()
         others = self.session.distractor_boxes
-        track = self.tracker.update(_finite_box(truth.visible_box), truth.visibility,
+        track = self.tracker.update(finite_box(truth.visible_box), truth.visibility,
                                     self.session.light_lux, others)
         tracker_ms = 1e3 * (time.thread_time() - start)
         status = self.loss.update(track.confidence,
@@ -397,7 +389,7 @@ class PrivilegedLoop(LoopBase):
         gimbal = self.session.camera.gimbal
         drone = self.world.drone.state()
         if self.controller_name == "oracle":
-            box = _finite_box(truth.projected_box)
+            box = finite_box(truth.projected_box)
             seen = box is not None and overlaps_image(box, self.width, self.height)
             servo_status, servo_box = (TrackStatus.TRACKING, box) if seen else \
                 (TrackStatus.LOST, None)
