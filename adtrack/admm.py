@@ -93,7 +93,7 @@ class DualFilterTrainer:
         inverse_rows = np.exp(phase) / grid_hw[0]
         self._inverse_rows = np.vstack([inverse_rows.real, inverse_rows.imag]).astype(np.float32)
         self._forward_rows = _planar(np.exp(-phase.T))
-        self._inverse_cols, self._forward_cols = _column_transforms(grid_hw[1], self.support_cols)
+        self._inverse_cols, self._forward_cols = real_dft_matrices(grid_hw[1], self.support_cols)
         self.label_f = label_f.astype(np.complex64)
         self.config = config
         self.coupling = config.coupling if config.target_filter else 0.0
@@ -190,7 +190,7 @@ class DualFilterTrainer:
         spectrum by the stacked real and imaginary parts of its matrix,
         ``(2 support x rows) @ (rows x 2 C*freqs)``, whose four partial products make
         the real and imaginary planes (:func:`_combine_parts`); the column transforms
-        multiply each plane (:func:`_column_transforms`); the forward row transform is
+        multiply each plane (:func:`real_dft_matrices`); the forward row transform is
         ``(2 rows x 2 support) @ (2 support x C*freqs)`` on the planes (:func:`_planar`).
         Equal to the FFT route up to float32 round-off.
         """
@@ -216,7 +216,7 @@ def _planar(matrix: np.ndarray) -> np.ndarray:
     return np.block([[re, -im], [im, re]]).astype(np.float32)
 
 
-def _column_transforms(n: int, support: slice) -> tuple[np.ndarray, np.ndarray]:
+def real_dft_matrices(n: int, support: slice) -> tuple[np.ndarray, np.ndarray]:
     """Real DFT matrices between a half spectrum of length ``n // 2 + 1`` and ``support``.
 
     A half spectrum is held as its real and imaginary planes.  Returns ``(inverse,

@@ -14,6 +14,7 @@ import numba
 import numpy as np
 import scipy.fft
 
+from adtrack.admm import real_dft_matrices
 from adtrack.config import TrackerConfig
 from adtrack.enhancer import enhance
 from adtrack.fhog import fhog_batch, fhog_num_channels
@@ -205,11 +206,8 @@ class ScaleFilter:
         self._scales = len(space.factors)
         self._label_f = space.label_f[: self._scales // 2 + 1]
         # rfft along the scales as one real product: (D, S) @ (S, 2F), interleaved parts.
-        angle = 2 * np.pi * np.outer(np.arange(self._scales), np.arange(self._label_f.size))
-        angle /= self._scales
-        dft = np.empty((self._scales, 2 * self._label_f.size))
-        dft[:, 0::2], dft[:, 1::2] = np.cos(angle), -np.sin(angle)
-        self._dft = dft.astype(np.float32)
+        forward = real_dft_matrices(self._scales, slice(0, self._scales))[1]
+        self._dft = np.stack([forward[0], forward[1]], axis=-1).reshape(self._scales, -1)
         self._detected: tuple[np.ndarray, np.ndarray] | None = None
 
     def _transform(self, sample: np.ndarray) -> np.ndarray:

@@ -14,10 +14,10 @@ import scipy.fft
 
 from adtrack.admm import (
     DualFilterTrainer,
-    _column_transforms,
     _combine_parts,
     _planar,
     blend_spectra,
+    real_dft_matrices,
 )
 from adtrack.config import TrackerConfig
 from adtrack.detection import fused_response_spectrum, newton_peak
@@ -139,10 +139,10 @@ def test_fused_response_spectrum_is_the_formula():
 
 
 @pytest.mark.parametrize("n", [40, 41, 7])
-def test_column_transforms_are_irfft_and_rfft_on_the_support(n):
+def testreal_dft_matrices_are_irfft_and_rfft_on_the_support(n):
     rng = np.random.default_rng(9)
     support = slice(n // 2 - 2, n // 2 + 2)
-    inverse, forward = _column_transforms(n, support)
+    inverse, forward = real_dft_matrices(n, support)
     half = _complex64(rng, 6, n // 2 + 1)
     got = half.real @ inverse[0] + half.imag @ inverse[1]
     np.testing.assert_allclose(got, scipy.fft.irfft(half, n)[:, support], atol=1e-6)
